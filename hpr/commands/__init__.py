@@ -1,0 +1,1 @@
+"""Subcommands of the ``hpr`` CLI; see :mod:`hpr.cli`."""

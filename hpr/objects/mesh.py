@@ -1,0 +1,64 @@
+"""Rigid object meshes: loading with explicit units, normals, mass properties."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from hpr.errors import HprError
+
+
+@dataclass
+class ObjectMesh:
+    """A rigid object in its own frame, SI units.
+
+    Attributes
+    ----------
+    name : str
+    vertices : (N, 3) float
+        Vertex positions in the object frame, metres.
+    faces : (F, 3) int
+        Triangles, counter-clockwise seen from outside.
+    mass : float
+        Kilograms.
+    center_of_mass : (3,) float
+        Object frame, metres.
+    inertia : (3, 3) float
+        Inertia tensor about the centre of mass, object-frame axes, kg m^2.
+    source : str
+        Where it was loaded from.
+    """
+
+    name: str
+    vertices: np.ndarray
+    faces: np.ndarray
+    mass: float
+    center_of_mass: np.ndarray
+    inertia: np.ndarray
+    source: str = ""
+    _normals: np.ndarray | None = field(default=None, repr=False, compare=False)
+
+    @property
+    def num_vertices(self) -> int:
+        return int(self.vertices.shape[0])
+
+    @property
+    def vertex_normals(self) -> np.ndarray:
+        """(N, 3) unit outward vertex normals (area-weighted)."""
+        if self._normals is None:
+            self._normals = np.asarray(self.to_trimesh().vertex_normals, dtype=np.float64)
+        return self._normals
+
+    def to_trimesh(self):
+        import trimesh
+
+        return trimesh.Trimesh(self.vertices, self.faces, process=False)
+
+
+def load_object(path: str | Path, **kwargs) -> ObjectMesh:
+    """Load an object mesh; see :func:`hpr.objects.loader.load_object_mesh`."""
+    from hpr.objects.loader import load_object_mesh
+
+    return load_object_mesh(path, **kwargs)
