@@ -29,6 +29,11 @@ class ObjectMesh:
         Inertia tensor about the centre of mass, object-frame axes, kg m^2.
     source : str
         Where it was loaded from.
+    is_watertight : bool or None
+        Whether the surface is closed and consistently oriented (``None``: not checked).
+        Signed distances and mass properties from volume need a watertight mesh.
+    volume : float or None
+        Enclosed volume in m^3 for a watertight mesh, else ``None``.
     """
 
     name: str
@@ -38,6 +43,8 @@ class ObjectMesh:
     center_of_mass: np.ndarray
     inertia: np.ndarray
     source: str = ""
+    is_watertight: bool | None = None
+    volume: float | None = None
     _normals: np.ndarray | None = field(default=None, repr=False, compare=False)
 
     @property
