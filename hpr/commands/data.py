@@ -1,0 +1,63 @@
+"""``hpr data check`` and ``hpr data convert``: inspect data sets, write sequence files.
+
+Thin layers over :func:`hpr.data.check.check_dataset` and
+:func:`hpr.data.loading.load_sequence` + :meth:`hpr.data.sequence.Sequence.save`.
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from hpr.data.noise import NOISE_PROTOCOLS
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    p = subparsers.add_parser("data", help="check ContactPose-layout data sets, convert grasps to sequence files")
+    sub = p.add_subparsers(dest="data_command", metavar="ACTION")
+    p.set_defaults(func=lambda args: (p.print_help(), 2)[1])
+
+    c = sub.add_parser(
+        "check",
+        help="list the grasps of a data set and every problem in them",
+        description="List the grasps found under DIR (a ContactPose data/ folder, its contactpose_data/ "
+        "folder, or one grasp folder) and every problem in them. Exit status 1 if there is any.",
+    )
+    c.add_argument("dir", type=Path, metavar="DIR")
+    c.add_argument("--models", type=Path, default=None, metavar="DIR", help="folder of the object models {object}.ply (millimetres)")
+    c.add_argument("--mano-dir", type=Path, default=None, metavar="D", help="MANO files, to also read each grasp into a sequence")
+    c.add_argument("--no-load", action="store_true", help="check files only; do not read grasps into sequences")
+    c.set_defaults(func=_check)
+
+    v = sub.add_parser(
+        "convert",
+        help="write a sequence file (.npz) from a ContactPose grasp folder",
+        description="Read GRASP_DIR (ContactPose layout) and write it as an hpr sequence file.",
+    )
+    v.add_argument("grasp_dir", type=Path, metavar="GRASP_DIR")
+    v.add_argument("--out", type=Path, required=True, metavar="FILE.npz")
+    v.add_argument("--mano-dir", type=Path, default=None, metavar="D", help="MANO files (MANO_RIGHT.pkl) the fits were made with")
+    v.add_argument("--models", type=Path, default=None, metavar="DIR", help="folder of the object models {object}.ply (millimetres)")
+    v.add_argument("--noise", choices=NOISE_PROTOCOLS, default="none", help="noise protocol to apply before writing (default none)")
+    v.add_argument("--seed", type=int, default=0)
+    v.set_defaults(func=_convert)
+
+
+def _check(args: argparse.Namespace) -> int:
+    from hpr.data.check import check_dataset
+
+    report = check_dataset(args.dir, models_dir=args.models, mano_dir=args.mano_dir, load=not args.no_load)
+    print(report.format())
+    return 0 if report.ok else 1
+
+
+def _convert(args: argparse.Namespace) -> int:
+    from hpr.data.loading import load_sequence
+    from hpr.errors import HprError
+
+    if args.out.suffix != ".npz":
+        raise HprError(f"--out {args.out}: a sequence file must end in .npz")
+    seq = load_sequence(args.grasp_dir, mano_dir=args.mano_dir, models_dir=args.models, noise=args.noise, seed=args.seed)
+    seq.save(args.out)
+    print(f"wrote {args.out}: sequence '{seq.name}', {seq.num_frames} frames, object {seq.object.name} ({seq.object.num_vertices} vertices)")
+    return 0

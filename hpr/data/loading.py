@@ -1,0 +1,168 @@
+"""Where sequences come from: a sequence file or a ContactPose grasp folder, and data sets.
+
+Every command that takes a SEQUENCE calls :func:`load_sequence`, so a ``.npz``
+sequence file (:meth:`hpr.data.sequence.Sequence.save`, or a user's own estimator
+output in that format) and a ContactPose grasp folder are interchangeable. A data set
+is a ContactPose-layout folder (real ContactPose's ``data/``, or one made by
+``hpr bench make``); :func:`iter_dataset` lists its grasps.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+
+from hpr.data.contactpose import (
+    ANNOTATIONS_FILE,
+    GRASPS_SUBDIR,
+    SESSION_PATTERN,
+    grasp_name,
+    read_contactpose_grasp,
+)
+from hpr.data.noise import apply_noise
+from hpr.data.sequence import Sequence
+from hpr.errors import HprError
+
+
+@dataclass(frozen=True)
+class GraspRef:
+    """One grasp of a data set.
+
+    Attributes
+    ----------
+    name : str
+        ``full{participant}_{intent}_{object}``, e.g. ``full28_use_bowl``.
+    path : Path
+        The grasp folder.
+    participant : int
+    intent : str
+    object_name : str
+    """
+
+    name: str
+    path: Path
+    participant: int
+    intent: str
+    object_name: str
+
+
+def grasps_root(root: str | Path) -> Path:
+    """The folder holding ``full{p}_{intent}/`` sessions: ``root/contactpose_data`` if it
+    exists (ContactPose's ``data/`` layout), else ``root`` itself."""
+    root = Path(root)
+    if not root.is_dir():
+        raise HprError(f"data set {root} does not exist or is not a folder")
+    sub = root / GRASPS_SUBDIR
+    return sub if sub.is_dir() else root
+
+
+def _is_one_handed(grasp_dir: Path) -> bool:
+    """Right hand valid, left not (ContactOpt's selection). Unreadable annotations
+    count as one-handed so that loading the grasp reports the problem."""
+    try:
+        hands = json.loads((grasp_dir / ANNOTATIONS_FILE).read_text())["hands"]
+        return (not bool(hands[0].get("valid", False))) and bool(hands[1].get("valid", False))
+    except (OSError, ValueError, KeyError, IndexError, TypeError, AttributeError):
+        return True
+
+
+def iter_dataset(root: str | Path, *, one_handed_only: bool = True) -> list[GraspRef]:
+    """List the grasps of a ContactPose-layout data set, sorted by participant, intent, object.
+
+    Parameters
+    ----------
+    root : str or Path
+        The data-set root (holding ``contactpose_data/``) or the folder of sessions.
+    one_handed_only : bool
+        Keep only grasps with just the right hand valid (the paper's and ContactOpt's
+        selection). Grasps whose ``annotations.json`` cannot be read are kept, so that
+        loading them names the problem instead of hiding the grasp.
+
+    Returns
+    -------
+    list of GraspRef
+    """
+    base = grasps_root(root)
+    refs = []
+    for session in base.iterdir():
+        match = SESSION_PATTERN.match(session.name)
+        if not match or not session.is_dir():
+            continue
+        for grasp in session.iterdir():
+            if not grasp.is_dir() or grasp.name.startswith("."):
+                continue
+            if one_handed_only and not _is_one_handed(grasp):
+                continue
+            participant, intent = int(match.group(1)), match.group(2)
+            refs.append(GraspRef(grasp_name(participant, intent, grasp.name), grasp, participant, intent, grasp.name))
+    refs.sort(key=lambda r: (r.participant, r.intent, r.object_name))
+    return refs
+
+
+def load_grasp(
+    ref: GraspRef | str | Path,
+    *,
+    mano_dir: str | Path | None = None,
+    hand_model=None,
+    models_dir: str | Path | None = None,
+    noise: str = "none",
+    seed: int = 0,
+    **reader_options,
+) -> Sequence:
+    """Read one grasp (a :class:`GraspRef` or a grasp folder) and apply a noise protocol.
+
+    Parameters
+    ----------
+    ref : GraspRef, str or Path
+    mano_dir, hand_model, models_dir
+        As in :func:`hpr.data.contactpose.read_contactpose_grasp`.
+    noise : {"none", "paper", "jitter"}
+        :func:`hpr.data.noise.apply_noise`.
+    seed : int
+    **reader_options
+        Passed to :func:`~hpr.data.contactpose.read_contactpose_grasp`.
+    """
+    path = ref.path if isinstance(ref, GraspRef) else Path(ref)
+    seq = read_contactpose_grasp(path, mano_dir=mano_dir, hand_model=hand_model, models_dir=models_dir, **reader_options)
+    return apply_noise(seq, noise, seed)
+
+
+def load_sequence(
+    path: str | Path,
+    *,
+    mano_dir: str | Path | None = None,
+    hand_model=None,
+    models_dir: str | Path | None = None,
+    noise: str = "none",
+    seed: int = 0,
+) -> Sequence:
+    """Load a SEQUENCE argument: a ``.npz`` sequence file or a ContactPose grasp folder.
+
+    Parameters
+    ----------
+    path : str or Path
+    mano_dir : str or Path, optional
+        MANO files for a ContactPose grasp (ignored for a sequence file).
+    hand_model : HandModel, optional
+        For a grasp folder, instead of ``mano_dir``.
+    models_dir : str or Path, optional
+        Object models of a grasp folder.
+    noise : {"none", "paper", "jitter"}
+        Noise protocol applied after loading (:mod:`hpr.data.noise`).
+    seed : int
+
+    Returns
+    -------
+    Sequence
+    """
+    path = Path(path)
+    if path.is_dir():
+        if not (path / ANNOTATIONS_FILE).is_file():
+            raise HprError(f"{path} is a folder without {ANNOTATIONS_FILE}: not a ContactPose grasp folder")
+        return load_grasp(path, mano_dir=mano_dir, hand_model=hand_model, models_dir=models_dir, noise=noise, seed=seed)
+    if not path.exists():
+        raise HprError(f"sequence {path} does not exist")
+    if path.suffix != ".npz":
+        raise HprError(f"sequence {path} is neither a .npz sequence file nor a ContactPose grasp folder")
+    return apply_noise(Sequence.load(path), noise, seed)
