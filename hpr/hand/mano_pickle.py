@@ -1,0 +1,551 @@
+"""Read the user's own MANO_RIGHT.pkl / MANO_LEFT.pkl without chumpy, safely.
+
+MANO's files (Romero et al. 2017, https://mano.is.tue.mpg.de) are Python-2 pickles:
+a dict of numpy arrays, a ``scipy.sparse`` csc ``J_regressor`` and, for
+``shapedirs`` (sometimes other keys), ``chumpy.ch.Ch`` objects. chumpy no longer
+installs on Python 3.11 with numpy >= 1.24, and a pickle is a program: unpickling
+calls whatever callables the file names. :class:`RestrictedUnpickler` therefore
+resolves only the names on a short allow-list (numpy array and dtype
+reconstruction, csc/csr sparse matrices, ``copy_reg._reconstructor``,
+``object``/``set``) and maps every ``chumpy.*`` class to :class:`ChumpyStandIn`, an
+inert record of the object's pickled state whose ``x``/``r`` give its array. Any
+other name (``os.system``, ``builtins.eval``, ``subprocess.Popen``...) stops the
+load with :class:`~hpr.errors.HprError` before anything is called.
+
+Every admitted callable is wrapped so that it only builds data: the sparse
+matrices and chumpy objects become stand-ins (scipy's own classes never see the
+file's state, and their private attribute names have changed across versions), and
+the wrappers check their argument types. Besides the names a Python-2 file uses,
+the list holds the two that Python 3 writes when someone re-pickles the
+arrays (``_codecs.encode`` for bytes at protocol <= 2, restricted to latin-1 strings;
+``numpy._core.numeric._frombuffer`` at protocol 5).
+
+The left-hand shapedirs fix
+---------------------------
+MANO_LEFT.pkl ships the right hand's shapedirs: its template is mirrored
+(x -> -x) but the x component of its shape blend shapes is not, so betas deform
+the left hand as a right hand would be deformed, reflected wrongly. The usual fix
+(used with both files at hand) negates ``shapedirs[:, 0, :]`` of the left model
+when it nearly equals the right model's. hpr decides from the left file alone
+(:func:`shapedirs_x_consistency`):
+
+1. For each shape direction k, fit by least squares the 3x3 matrix ``A_k`` with
+   ``shapedirs[:, :, k] - mean ~= (v_template - mean) @ A_k.T``: the linear part of
+   the deformation that beta k applies to the template.
+2. A proper mirror ``M = diag(-1, 1, 1)`` of a model maps ``A_k`` to ``M A_k M``,
+   which keeps the diagonal; copying the right hand's shapedirs into a mirrored
+   template instead gives ``A_k M``, which negates ``A_k[0, 0]`` (the stretch along
+   x) and keeps ``A_k[1, 1]`` and ``A_k[2, 2]``.
+3. Human hands grow and shrink in all directions together (MANO's leading shape
+   directions are dominated by overall size), so in a consistent model the stretch
+   along x agrees in sign with the stretch along y and z. The score
+   ``sum_k a_k b_k / sum_k |a_k| |b_k|`` with ``a_k = A_k[0, 0]`` and
+   ``b_k = A_k[1, 1] + A_k[2, 2]`` lies in [-1, 1] and is the same for a right
+   model and its proper mirror; it changes sign when only the x component was left
+   unmirrored.
+4. For a left file, a negative score means "x was not mirrored": hpr negates
+   ``shapedirs[:, 0, :]``. A score within +-0.1 of zero is reported as uncertain
+   (a warning); ``fix_left_shapedirs=True/False`` overrides the rule.
+"""
+
+from __future__ import annotations
+
+import io
+import logging
+import pickle
+import re
+from pathlib import Path
+
+import numpy as np
+
+from hpr.errors import HprError
+from hpr.hand.model import MANO_PARENTS, MANO_TIP_VERTEX_IDS, HandModel
+
+log = logging.getLogger(__name__)
+
+#: MANO's keys and their shapes (facts.md section 3). Other keys (hands_coeffs, J,
+#: bs_style, bs_type) are read when present but not needed.
+MANO_SHAPES: dict[str, tuple[int, ...]] = {
+    "v_template": (778, 3),
+    "shapedirs": (778, 3, 10),
+    "posedirs": (778, 3, 135),
+    "J_regressor": (16, 778),
+    "weights": (778, 16),
+    "kintree_table": (2, 16),
+    "f": (1538, 3),
+    "hands_components": (45, 45),
+    "hands_mean": (45,),
+}
+
+#: |score| below this makes the left-hand shapedirs decision "uncertain" (a warning).
+UNCERTAIN_SCORE = 0.1
+
+
+# --------------------------------------------------------------------------- stand-ins
+
+
+class ChumpyStandIn:
+    """Inert replacement for a chumpy class: keeps the pickled state, runs nothing.
+
+    Attributes
+    ----------
+    state : dict
+        What the pickle handed to ``__setstate__`` (for ``chumpy.ch.Ch``: ``x``, the
+        array, plus chumpy's bookkeeping).
+    chumpy_class : str
+        The chumpy class it replaces, e.g. ``"chumpy.ch.Ch"`` (class attribute).
+    """
+
+    chumpy_class = "chumpy.ch.Ch"
+
+    def __new__(cls, *args, **kwargs):
+        obj = super().__new__(cls)
+        obj.state = {"args": args, **kwargs} if (args or kwargs) else {}
+        return obj
+
+    def __init__(self, *args, **kwargs) -> None:
+        pass
+
+    def __setstate__(self, state) -> None:
+        if not isinstance(state, dict):
+            raise TypeError(f"{self.chumpy_class} state is a {type(state).__name__}, expected a dict")
+        self.state = dict(state)
+
+    @property
+    def x(self) -> np.ndarray:
+        """The array of a plain ``Ch`` (its ``x`` term)."""
+        if "x" not in self.state:
+            raise ValueError(
+                f"it holds a chumpy expression ({self.chumpy_class}) rather than a plain array, "
+                "which hpr cannot evaluate without chumpy"
+            )
+        value = self.state["x"]
+        if isinstance(value, ChumpyStandIn):
+            return value.x
+        return value
+
+    @property
+    def r(self) -> np.ndarray:
+        """chumpy's name for the evaluated array; the same as :attr:`x` here."""
+        return self.x
+
+
+_STAND_INS: dict[str, type] = {}
+
+
+def _chumpy_stand_in(module: str, name: str) -> type:
+    """One :class:`ChumpyStandIn` subclass per chumpy class name (for messages)."""
+    full = f"{module}.{name}"
+    if full not in _STAND_INS:
+        _STAND_INS[full] = type(name, (ChumpyStandIn,), {"chumpy_class": full})
+    return _STAND_INS[full]
+
+
+class SparseStandIn:
+    """Inert replacement for scipy's csc/csr matrix; :meth:`toarray` checks and densifies.
+
+    Attributes
+    ----------
+    format : {"csc", "csr"}
+        Compressed-column or compressed-row storage (class attribute).
+    state : dict
+        The pickled ``__dict__``: ``data``, ``indices``, ``indptr``, and ``_shape``
+        (or ``shape`` in very old scipy).
+    """
+
+    format = "csc"
+
+    def __new__(cls, *args, **kwargs):
+        obj = super().__new__(cls)
+        obj.state = {}
+        return obj
+
+    def __init__(self, *args, **kwargs) -> None:
+        pass
+
+    def __setstate__(self, state) -> None:
+        if not isinstance(state, dict):
+            raise TypeError(f"sparse matrix state is a {type(state).__name__}, expected a dict")
+        self.state = dict(state)
+
+    def toarray(self) -> np.ndarray:
+        """Dense (rows, cols) float64 array; ValueError if the storage is inconsistent."""
+        st = self.state
+        shape = st.get("_shape", st.get("shape"))
+        try:
+            rows, cols = (int(s) for s in shape)
+            data = np.asarray(st["data"], dtype=np.float64).ravel()
+            indices = np.asarray(st["indices"]).ravel()
+            indptr = np.asarray(st["indptr"]).ravel()
+        except (KeyError, TypeError, ValueError) as exc:
+            raise ValueError(f"its sparse {self.format} matrix is incomplete ({exc})") from None
+        if indices.dtype.kind not in "iu" or indptr.dtype.kind not in "iu":
+            raise ValueError(f"its sparse {self.format} matrix has non-integer indices")
+        major, minor = (cols, rows) if self.format == "csc" else (rows, cols)
+        if (
+            rows < 0 or cols < 0 or indptr.shape != (major + 1,) or indptr[0] != 0
+            or np.any(np.diff(indptr) < 0) or indptr[-1] != data.size or indices.size != data.size
+            or (indices.size and (indices.min() < 0 or indices.max() >= minor))
+        ):  # fmt: skip
+            raise ValueError(f"its sparse {self.format} matrix ({rows} x {cols}) has inconsistent indices")
+        dense = np.zeros((major, minor))
+        owner = np.repeat(np.arange(major), np.diff(indptr))
+        np.add.at(dense, (owner, indices.astype(np.int64)), data)
+        return dense.T.copy() if self.format == "csc" else dense
+
+
+class _CscStandIn(SparseStandIn):
+    format = "csc"
+
+
+class _CsrStandIn(SparseStandIn):
+    format = "csr"
+
+
+# --------------------------------------------------------------------------- allow-list
+
+# The real functions, found without importing numpy's private or deprecated modules.
+_NP_RECONSTRUCT = np.empty(0).__reduce__()[0]
+_NP_SCALAR = np.float64(0).__reduce__()[0]
+
+
+def _safe_reconstruct(subtype, shape, dtype):
+    """numpy's ``_reconstruct``, for plain ndarrays only."""
+    if subtype is not np.ndarray:
+        raise TypeError(f"_reconstruct of {subtype!r}, expected numpy.ndarray")
+    return _NP_RECONSTRUCT(subtype, shape, dtype)
+
+
+def _safe_scalar(dtype, *data):
+    """numpy's ``scalar`` (a numpy scalar from its dtype and raw bytes)."""
+    if not isinstance(dtype, np.dtype):
+        raise TypeError(f"scalar of {type(dtype).__name__}, expected a numpy dtype")
+    return _NP_SCALAR(dtype, *data)
+
+
+def _safe_frombuffer(buf, dtype, shape, order):
+    """What numpy's protocol-5 ``_frombuffer`` does, written out (a copy, so writable)."""
+    if not isinstance(dtype, np.dtype) or dtype.hasobject:
+        raise TypeError("_frombuffer needs a numeric numpy dtype")
+    if order not in ("C", "F"):
+        raise ValueError(f"_frombuffer order {order!r}")
+    flat = np.frombuffer(memoryview(buf), dtype=dtype)
+    if order == "F":
+        return flat.reshape(tuple(shape)[::-1]).T.copy()
+    return flat.reshape(tuple(shape)).copy()
+
+
+def _safe_latin1_encode(text, encoding="latin1", *rest):
+    """``_codecs.encode`` as Python 3 uses it for bytes at protocol <= 2, nothing more."""
+    if not isinstance(text, str) or str(encoding).lower().replace("-", "") != "latin1" or rest:
+        raise TypeError("only _codecs.encode(str, 'latin1') is allowed")
+    return text.encode("latin1")
+
+
+def _safe_reconstructor(cls, base, state):
+    """``copy_reg._reconstructor`` (protocol 0/1 objects), for the stand-ins only."""
+    if not (isinstance(cls, type) and issubclass(cls, (ChumpyStandIn, SparseStandIn))) or base is not object:
+        raise TypeError(f"_reconstructor of {cls!r} from {base!r}")
+    if state is not None:
+        raise TypeError("_reconstructor with a base state")
+    return cls.__new__(cls)
+
+
+class _DataOnly:
+    """An allow-listed callable. It refuses a pickle BUILD, so a file cannot set
+    attributes (defaults, ``__dict__``) on the shared functions behind the list."""
+
+    __slots__ = ("_fn",)
+
+    def __init__(self, fn) -> None:
+        object.__setattr__(self, "_fn", fn)
+
+    def __call__(self, *args, **kwargs):
+        return self._fn(*args, **kwargs)
+
+    def __setstate__(self, state) -> None:
+        raise TypeError("an allowed function takes no pickled state")
+
+    def __repr__(self) -> str:
+        return f"<allowed {self._fn.__name__}>"
+
+
+_ALLOWED: dict[str, object] = {}
+for _mod in ("numpy.core.multiarray", "numpy._core.multiarray"):
+    _ALLOWED[f"{_mod}._reconstruct"] = _DataOnly(_safe_reconstruct)
+    _ALLOWED[f"{_mod}.scalar"] = _DataOnly(_safe_scalar)
+for _mod in ("numpy.core.numeric", "numpy._core.numeric"):
+    _ALLOWED[f"{_mod}._frombuffer"] = _DataOnly(_safe_frombuffer)
+# Classes: numpy's and the builtins' refuse new attributes; the stand-ins define
+# __setstate__, so a BUILD aimed at the class itself fails.
+_ALLOWED["numpy.ndarray"] = np.ndarray
+_ALLOWED["numpy.dtype"] = np.dtype
+for _mod in ("scipy.sparse", "scipy.sparse.csc", "scipy.sparse._csc", "scipy.sparse.csr", "scipy.sparse._csr"):
+    _kind = _mod.rsplit(".", 1)[-1].lstrip("_")
+    if _kind in ("sparse", "csc"):
+        _ALLOWED[f"{_mod}.csc_matrix"] = _CscStandIn
+    if _kind in ("sparse", "csr"):
+        _ALLOWED[f"{_mod}.csr_matrix"] = _CsrStandIn
+for _mod in ("copy_reg", "copyreg"):
+    _ALLOWED[f"{_mod}._reconstructor"] = _DataOnly(_safe_reconstructor)
+for _mod in ("__builtin__", "builtins"):
+    # object: the base class _reconstructor names; set: chumpy's Ch pickles its
+    # ``_dirty_vars`` as a set. Both only hold data.
+    _ALLOWED[f"{_mod}.object"] = object
+    _ALLOWED[f"{_mod}.set"] = set
+    _ALLOWED[f"{_mod}.frozenset"] = frozenset
+_ALLOWED["_codecs.encode"] = _DataOnly(_safe_latin1_encode)
+
+_IDENTIFIER = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
+
+
+class RestrictedUnpickler(pickle.Unpickler):
+    """A :class:`pickle.Unpickler` that resolves only MANO's data types.
+
+    Parameters
+    ----------
+    file : binary file object
+        The pickle stream.
+    path : str or Path
+        The file's name, for error messages.
+
+    Notes
+    -----
+    Reads Python-2 pickles with ``encoding="latin1"`` (numpy's own advice for
+    Python-2 array pickles). ``find_class`` gets the names as written in the file
+    (``copy_reg``, ``__builtin__``), so both spellings are on the allow-list.
+    """
+
+    def __init__(self, file, path: str | Path) -> None:
+        super().__init__(file, encoding="latin1")
+        self.path = Path(path)
+
+    def find_class(self, module: str, name: str):
+        full = f"{module}.{name}"
+        if full in _ALLOWED:
+            return _ALLOWED[full]
+        if (module == "chumpy" or module.startswith("chumpy.")) and _IDENTIFIER.match(name):
+            return _chumpy_stand_in(module, name)
+        raise HprError(
+            f"refused to load {self.path}: it references {full}, which is not allowed in a MANO file"
+        )
+
+    def persistent_load(self, pid):
+        raise HprError(f"refused to load {self.path}: it uses persistent ids, which a MANO file does not")
+
+
+def read_restricted_pickle(path: str | Path) -> object:
+    """Unpickle ``path`` with :class:`RestrictedUnpickler`; every failure is an HprError.
+
+    Parameters
+    ----------
+    path : str or Path
+        A pickle file (Python 2 or 3, any protocol).
+
+    Returns
+    -------
+    object
+        The unpickled object, chumpy and sparse objects replaced by stand-ins.
+    """
+    path = Path(path)
+    if not path.exists():
+        raise HprError(f"MANO file {path} does not exist")
+    if not path.is_file():
+        raise HprError(f"MANO file {path} is not a file")
+    try:
+        raw = path.read_bytes()
+    except OSError as exc:
+        raise HprError(f"cannot read MANO file {path}: {exc.strerror or exc}") from None
+    if not raw:
+        raise HprError(f"MANO file {path} is empty")
+    try:
+        return RestrictedUnpickler(io.BytesIO(raw), path).load()
+    except HprError:
+        raise
+    except EOFError:
+        raise HprError(f"MANO file {path} is truncated (the pickle ends early)") from None
+    except Exception as exc:  # a corrupt pickle can fail in any of a dozen ways
+        detail = _one_line(exc)
+        if "truncated" in detail:
+            raise HprError(f"MANO file {path} is truncated ({detail})") from None
+        raise HprError(f"MANO file {path} is not a readable MANO pickle ({detail})") from None
+
+
+def _one_line(exc: BaseException) -> str:
+    text = " ".join(str(exc).split())
+    return f"{type(exc).__name__}: {text}"[:200] if text else type(exc).__name__
+
+
+# --------------------------------------------------------------------------- conversion
+
+
+def _to_array(value, key: str, path: Path) -> np.ndarray:
+    """A pickled value (ndarray, stand-in, list) -> numeric ndarray; HprError if not."""
+    try:
+        if isinstance(value, SparseStandIn):
+            value = value.toarray()
+        elif isinstance(value, ChumpyStandIn):
+            value = value.r
+            if isinstance(value, SparseStandIn):
+                value = value.toarray()
+        arr = np.asarray(value)
+    except (TypeError, ValueError, RecursionError) as exc:
+        raise HprError(f"MANO file {path}: '{key}' is unusable: {_one_line(exc)}") from None
+    if arr.dtype.kind not in "biuf":
+        raise HprError(f"MANO file {path}: '{key}' holds {arr.dtype} data, expected numbers")
+    return arr
+
+
+def shapedirs_x_consistency(v_template: np.ndarray, shapedirs: np.ndarray) -> float:
+    """Score in [-1, 1]: do the shape directions stretch x like they stretch y and z?
+
+    See the module docstring for the derivation. Positive for a consistent model
+    (a right hand, or a properly mirrored left); its sign flips when only the x
+    component of ``shapedirs`` was left unmirrored.
+
+    Parameters
+    ----------
+    v_template : (V, 3) float
+    shapedirs : (V, 3, K) float
+
+    Returns
+    -------
+    float
+        ``sum_k a_k b_k / sum_k |a_k| |b_k|`` (0.0 if the denominator vanishes).
+    """
+    v = np.asarray(v_template, dtype=np.float64)
+    s = np.asarray(shapedirs, dtype=np.float64)
+    k = s.shape[2]
+    x = v - v.mean(axis=0)
+    rhs = (s - s.mean(axis=0)).reshape(v.shape[0], 3 * k)  # column (c, k)
+    coef = np.linalg.lstsq(x, rhs, rcond=None)[0]  # (3 inputs d, 3 * K)
+    A = coef.reshape(3, 3, k).transpose(2, 1, 0)  # A[k, c, d]: d(offset_c)/d(x_d)
+    a = A[:, 0, 0]
+    b = A[:, 1, 1] + A[:, 2, 2]
+    den = float(np.sum(np.abs(a) * np.abs(b)))
+    if den <= 1e-300:
+        return 0.0
+    return float(np.sum(a * b) / den)
+
+
+def _orient_faces_outward(v: np.ndarray, f: np.ndarray, path: Path) -> np.ndarray:
+    """Flip the winding if the mesh's signed volume is negative (normals inward).
+
+    MANO's mesh is open at the wrist, but the missing cap is small next to the
+    hand, so the sign of the volume about the centroid is reliable.
+    """
+    tri = v[f] - v.mean(axis=0)
+    volume = float(np.einsum("ij,ij->i", tri[:, 0], np.cross(tri[:, 1], tri[:, 2])).sum() / 6.0)
+    if volume < 0:
+        log.info("%s: faces wound clockwise seen from outside; flipping them", path)
+        return f[:, [0, 2, 1]].copy()
+    return f
+
+
+def _side_from_name(path: Path) -> str | None:
+    name = path.name.upper()
+    left, right = "LEFT" in name, "RIGHT" in name
+    if left != right:
+        return "left" if left else "right"
+    return None
+
+
+def load_mano_pickle(
+    path: str | Path,
+    side: str = "right",
+    *,
+    fix_left_shapedirs: bool | None = None,
+) -> HandModel:
+    """Load a MANO ``.pkl`` (no chumpy needed) into a :class:`HandModel`.
+
+    Parameters
+    ----------
+    path : str or Path
+        MANO_RIGHT.pkl, MANO_LEFT.pkl, or another pickle in MANO's structure.
+    side : {"right", "left"}
+        Used when the file name does not say (a name containing LEFT or RIGHT,
+        case-insensitive, wins).
+    fix_left_shapedirs : bool, optional
+        Left files only: None (default) applies the rule of the module docstring;
+        True / False forces negating ``shapedirs[:, 0, :]`` or leaving it.
+
+    Returns
+    -------
+    HandModel
+        Dense float64 arrays, ``J_regressor`` densified, ``f`` and
+        ``kintree_table`` int64 (root parent -1), faces wound outwards,
+        ``tip_vertex_ids`` = :data:`~hpr.hand.model.MANO_TIP_VERTEX_IDS`.
+
+    Raises
+    ------
+    HprError
+        Missing, empty, truncated or non-pickle file; a reference to anything but
+        MANO's data types; missing keys; wrong shapes; non-finite values.
+    """
+    path = Path(path)
+    if side not in ("right", "left"):
+        raise HprError(f"hand side must be 'right' or 'left', not {side!r}")
+    side = _side_from_name(path) or side
+
+    data = read_restricted_pickle(path)
+    if not isinstance(data, dict):
+        raise HprError(f"MANO file {path} holds a {type(data).__name__}, not MANO's dictionary of arrays")
+    missing = [k for k in MANO_SHAPES if k not in data]
+    if missing:
+        raise HprError(f"MANO file {path} lacks the key(s) {', '.join(missing)}")
+    for key, expected in (("bs_style", "lbs"), ("bs_type", "lrotmin")):
+        value = data.get(key, expected)
+        value = value.decode("latin1") if isinstance(value, bytes) else str(value)
+        if value != expected:
+            raise HprError(f"MANO file {path}: {key} is {data[key]!r}; hpr implements only {expected!r}")
+
+    arrays: dict[str, np.ndarray] = {}
+    for key, shape in MANO_SHAPES.items():
+        arr = _to_array(data[key], key, path)
+        if arr.shape != shape:
+            raise HprError(f"MANO file {path}: '{key}' has shape {arr.shape}, expected {shape}")
+        if arr.dtype.kind == "f" and not np.all(np.isfinite(arr)):
+            raise HprError(f"MANO file {path}: '{key}' has non-finite values")
+        arrays[key] = arr
+
+    kintree = arrays["kintree_table"].astype(np.int64)
+    # MANO stores the root's parent as 2**32 - 1 (an unsigned -1).
+    kintree[0, 0] = -1 if kintree[0, 0] in (-1, 2**32 - 1) else kintree[0, 0]
+    if not np.array_equal(kintree[0], MANO_PARENTS):
+        raise HprError(
+            f"MANO file {path}: kintree_table parents {kintree[0].tolist()} differ from MANO's {MANO_PARENTS.tolist()}"
+        )
+    faces = arrays["f"].astype(np.int64)
+    if faces.min() < 0 or faces.max() >= 778:
+        raise HprError(f"MANO file {path}: faces index vertices outside 0..777")
+
+    v_template = arrays["v_template"].astype(np.float64)
+    shapedirs = arrays["shapedirs"].astype(np.float64)
+    if side == "left":
+        score = shapedirs_x_consistency(v_template, shapedirs)
+        fix = score < 0 if fix_left_shapedirs is None else bool(fix_left_shapedirs)
+        if fix_left_shapedirs is None and abs(score) < UNCERTAIN_SCORE:
+            log.warning(
+                "%s: left-hand shapedirs check is uncertain (score %.3f); %s the x component. "
+                "Pass fix_left_shapedirs=True/False to decide.",
+                path, score, "negating" if fix else "keeping",
+            )
+        if fix:
+            log.info("%s: left-hand shapedirs were not mirrored (score %.3f); negating x", path, score)
+            shapedirs = shapedirs.copy()
+            shapedirs[:, 0, :] *= -1.0
+
+    return HandModel(
+        v_template=v_template,
+        shapedirs=shapedirs,
+        posedirs=arrays["posedirs"].astype(np.float64),
+        J_regressor=arrays["J_regressor"].astype(np.float64),
+        weights=arrays["weights"].astype(np.float64),
+        kintree_table=kintree,
+        f=_orient_faces_outward(v_template, faces, path),
+        hands_components=arrays["hands_components"].astype(np.float64),
+        hands_mean=arrays["hands_mean"].astype(np.float64).ravel(),
+        side=side,
+        tip_vertex_ids=MANO_TIP_VERTEX_IDS.copy(),
+        source=str(path),
+    )
