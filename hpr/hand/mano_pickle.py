@@ -36,10 +36,12 @@ when it nearly equals the right model's. hpr decides from the left file alone
    which keeps the diagonal; copying the right hand's shapedirs into a mirrored
    template instead gives ``A_k M``, which negates ``A_k[0, 0]`` (the stretch along
    x) and keeps ``A_k[1, 1]`` and ``A_k[2, 2]``.
-3. Human hands grow and shrink in all directions together (MANO's leading shape
-   directions are dominated by overall size), so in a consistent model the stretch
-   along x agrees in sign with the stretch along y and z. The score
-   ``sum_k a_k b_k / sum_k |a_k| |b_k|`` with ``a_k = A_k[0, 0]`` and
+3. Human hands grow and shrink in all directions together, and a shape space
+   learnt from scans puts overall size first, so in a consistent model the stretch
+   along x agrees in sign with the stretch along y and z. (This is a prior about
+   the data, not a property checked on the licensed files, which are absent here;
+   the tests check it on MANO-structured fixtures and on hpr's built-in hand.)
+   The score ``sum_k a_k b_k / sum_k |a_k| |b_k|`` with ``a_k = A_k[0, 0]`` and
    ``b_k = A_k[1, 1] + A_k[2, 2]`` lies in [-1, 1] and is the same for a right
    model and its proper mirror; it changes sign when only the x component was left
    unmirrored.
