@@ -368,3 +368,15 @@ def test_builtin_hand_round_trip_if_present(tmp_path):
     assert back.hand_model == "builtin"
     out = _layer_out(model, back.hand_pose, back.hand_global_orient, back.betas, back.hand_transl)
     np.testing.assert_allclose(back.gt_joints, out.joints21.numpy(), atol=1e-9)
+
+
+def test_object_cache_gives_independent_copies(tmp_path):
+    model = make_tiny_hand_model()
+    grasp = write_contactpose_grasp(tmp_path, 1, "use", "ball", grasp_sequence(model, num_frames=4), model)
+    cache: dict = {}
+    a = read_contactpose_grasp(grasp, hand_model=model, object_cache=cache)
+    b = read_contactpose_grasp(grasp, hand_model=model, object_cache=cache)
+    assert len(cache) == 1 and a.object is not b.object
+    np.testing.assert_array_equal(a.object.vertices, b.object.vertices)
+    a.object.vertices[0] += 1.0
+    assert not np.allclose(a.object.vertices[0], b.object.vertices[0])

@@ -129,3 +129,14 @@ def test_empty_dataset_is_a_problem(tmp_path):
     assert not report.ok and "no grasp folders" in report.problems[0]
     with pytest.raises(HprError):
         check_dataset(tmp_path / "nope")
+
+
+def test_contact_map_on_other_geometry_is_a_warning(clean):
+    root, model, grasps = clean
+    moved = trimesh.load(grasps[0] / "ball.ply", process=False)
+    shifted = trimesh.Trimesh(moved.vertices + 0.01, moved.faces, process=False)
+    shifted.visual.vertex_colors = moved.visual.vertex_colors
+    shifted.export(grasps[0] / "ball.ply")
+    report = check_dataset(root, hand_model=model)
+    assert report.ok
+    assert any("differ from the object model's by up to 10 mm" in w for w in report.grasps[0].warnings)

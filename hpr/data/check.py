@@ -44,6 +44,8 @@ from hpr.errors import HprError
 
 #: Frame numbers listed per problem before "and N more".
 MAX_FRAMES_LISTED = 5
+#: Contact-map vertices further than this (metres) from the object model's draw a warning.
+CONTACT_MODEL_TOLERANCE = 1e-3
 
 
 @dataclass
@@ -247,6 +249,7 @@ def check_grasp(
     models_dir: str | Path | None = None,
     hand_model=None,
     object_cache: dict | None = None,
+    reader_cache: dict | None = None,
 ) -> GraspCheck:
     """Check one grasp folder, collecting every problem (see the module docstring).
 
@@ -259,7 +262,9 @@ def check_grasp(
         If given (and the grasp has no structural problem), the grasp is also read
         into a sequence with it.
     object_cache : dict, optional
-        Object-model path -> vertex count or error text, shared across grasps.
+        Object-model path -> vertices or error text, shared across grasps.
+    reader_cache : dict, optional
+        The reader's ``object_cache``, shared across grasps.
     """
     grasp_dir = Path(grasp_dir)
     name, _, _, object_name = parse_grasp_dir(grasp_dir)
@@ -277,6 +282,7 @@ def check_grasp(
     _check_fits(grasp_dir, hands, gc)
 
     num_vertices = None
+    model_vertices = None
     try:
         model_path = find_object_model(grasp_dir, object_name, models_dir)
     except HprError:
@@ -288,23 +294,32 @@ def check_grasp(
             from hpr.objects.loader import load_object_mesh
 
             try:
-                cache[key] = load_object_mesh(model_path, units="mm", mass=1.0).num_vertices
+                # Only the geometry is checked here; the mass comes with the full read.
+                cache[key] = load_object_mesh(model_path, units="mm", mass=1.0).vertices
             except HprError as exc:
                 cache[key] = f"object model {model_path.name}: {exc}"
         if isinstance(cache[key], str):
             gc.problems.append(cache[key])
         else:
-            num_vertices = cache[key]
+            model_vertices = cache[key]
+            num_vertices = model_vertices.shape[0]
 
     contact_path = grasp_dir / f"{object_name}.ply"
     if contact_path.is_file():
         try:
-            _, values = read_contact_ply(contact_path, name)
+            contact_vertices, values = read_contact_ply(contact_path, name)
             if num_vertices is not None and values.shape[0] != num_vertices:
                 gc.problems.append(
                     f"contact map {contact_path.name}: {values.shape[0]} vertices, but object model "
                     f"{object_name}.ply has {num_vertices}"
                 )
+            elif num_vertices is not None:
+                gap = float(np.abs(contact_vertices - model_vertices).max())
+                if gap > CONTACT_MODEL_TOLERANCE:
+                    gc.warnings.append(
+                        f"contact map {contact_path.name}: vertices differ from the object model's by up to "
+                        f"{gap * 1000:.3g} mm; the values are matched by vertex index"
+                    )
         except HprError as exc:
             gc.problems.append(str(exc).replace(f"grasp {name}: ", "", 1))
     else:
@@ -325,7 +340,9 @@ def check_grasp(
     if not gc.problems and hand_model is not None and hands is not None:
         if hands[1].get("valid", False):
             try:
-                read_contactpose_grasp(grasp_dir, hand_model=hand_model, models_dir=models_dir, side="right")
+                read_contactpose_grasp(
+                    grasp_dir, hand_model=hand_model, models_dir=models_dir, side="right", object_cache=reader_cache
+                )
                 gc.loaded = True
             except HprError as exc:
                 gc.problems.append(str(exc).replace(f"grasp {name}: ", "", 1))
@@ -414,7 +431,8 @@ def check_dataset(
             report.warnings.append("no hand model (pass --mano-dir): grasps checked but not read into sequences")
 
     cache: dict = {}
+    reader_cache: dict = {}
     for grasp_dir in grasp_dirs:
-        gc = check_grasp(grasp_dir, models_dir=models_dir, hand_model=model if model is not None else None, object_cache=cache)
+        gc = check_grasp(grasp_dir, models_dir=models_dir, hand_model=model, object_cache=cache, reader_cache=reader_cache)
         report.grasps.append(gc)
     return report

@@ -44,6 +44,7 @@ Files hpr adds (ContactPose has no forces, masses or frame rate):
 
 from __future__ import annotations
 
+import copy
 import json
 import re
 from dataclasses import dataclass
@@ -516,6 +517,7 @@ def read_contactpose_grasp(
     contact: str = "auto",
     gravity: np.ndarray | None = None,
     fps: float | None = None,
+    object_cache: dict | None = None,
 ):
     """Read a ContactPose grasp folder into a :class:`~hpr.data.sequence.Sequence`.
 
@@ -544,6 +546,9 @@ def read_contactpose_grasp(
         m/s^2; default the metadata's, else (0, -9.8, 0) (module docstring).
     fps : float, optional
         Default the metadata's, else 30.
+    object_cache : dict, optional
+        Shared across calls to load each object model once (a data set has many
+        grasps per object); each call gets its own copy of the mesh.
 
     Returns
     -------
@@ -589,10 +594,16 @@ def read_contactpose_grasp(
     model_path = find_object_model(grasp_dir, object_name, models_dir)
     masses = meta.get("object_masses", {}) if isinstance(meta.get("object_masses", {}), dict) else {}
     mass = masses.get(object_name)
-    try:
-        obj = load_object_mesh(model_path, units="mm", mass=mass, name=object_name)
-    except HprError as exc:
-        raise HprError(f"grasp {name}: {exc}") from None
+    key = (str(model_path.resolve()), model_path.stat().st_mtime_ns, mass)
+    if object_cache is not None and key in object_cache:
+        obj = copy.deepcopy(object_cache[key])
+    else:
+        try:
+            obj = load_object_mesh(model_path, units="mm", mass=mass, name=object_name)
+        except HprError as exc:
+            raise HprError(f"grasp {name}: {exc}") from None
+        if object_cache is not None:
+            object_cache[key] = copy.deepcopy(obj)
 
     gt_contact = None
     contact_path = grasp_dir / f"{object_name}.ply"
