@@ -380,3 +380,20 @@ def test_object_cache_gives_independent_copies(tmp_path):
     np.testing.assert_array_equal(a.object.vertices, b.object.vertices)
     a.object.vertices[0] += 1.0
     assert not np.allclose(a.object.vertices[0], b.object.vertices[0])
+
+
+def test_gt_joints_from_the_mano_fit(tmp_path):
+    model = make_tiny_hand_model()
+    exp = write_handmade_grasp(tmp_path, model)
+    # Make the annotation joints differ from the fit's, as triangulated joints do.
+    ann_path = exp["grasp"] / "annotations.json"
+    ann = json.loads(ann_path.read_text())
+    ann["hands"][1]["joints"] = (np.asarray(ann["hands"][1]["joints"]) + 0.004).tolist()
+    ann_path.write_text(json.dumps(ann))
+    from_ann = read_contactpose_grasp(exp["grasp"], hand_model=model)
+    from_fit = read_contactpose_grasp(exp["grasp"], hand_model=model, gt_joints_from="mano")
+    np.testing.assert_allclose(from_fit.gt_joints, exp["joints"], atol=1e-10)
+    gap = np.linalg.norm(from_ann.gt_joints - from_fit.gt_joints, axis=-1)
+    np.testing.assert_allclose(gap, 0.004 * np.sqrt(3), atol=1e-10)
+    with pytest.raises(HprError, match="gt_joints_from"):
+        read_contactpose_grasp(exp["grasp"], hand_model=model, gt_joints_from="both")

@@ -40,6 +40,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     v.add_argument("--models", type=Path, default=None, metavar="DIR", help="folder of the object models {object}.ply (millimetres)")
     v.add_argument("--noise", choices=NOISE_PROTOCOLS, default="none", help="noise protocol to apply before writing (default none)")
     v.add_argument("--seed", type=int, default=0)
+    v.add_argument(
+        "--gt-joints",
+        choices=("annotations", "mano"),
+        default="annotations",
+        help="ground-truth joints from the annotations (default) or from the MANO fit",
+    )
     v.set_defaults(func=_convert)
 
 
@@ -57,7 +63,16 @@ def _convert(args: argparse.Namespace) -> int:
 
     if args.out.suffix != ".npz":
         raise HprError(f"--out {args.out}: a sequence file must end in .npz")
-    seq = load_sequence(args.grasp_dir, mano_dir=args.mano_dir, models_dir=args.models, noise=args.noise, seed=args.seed)
+    if not args.grasp_dir.is_dir():
+        raise HprError(f"{args.grasp_dir} is not a grasp folder")
+    seq = load_sequence(
+        args.grasp_dir,
+        mano_dir=args.mano_dir,
+        models_dir=args.models,
+        noise=args.noise,
+        seed=args.seed,
+        gt_joints_from=args.gt_joints,
+    )
     seq.save(args.out)
     print(f"wrote {args.out}: sequence '{seq.name}', {seq.num_frames} frames, object {seq.object.name} ({seq.object.num_vertices} vertices)")
     return 0

@@ -182,6 +182,38 @@ def matrix_to_hand_params(matrix: np.ndarray, wrist: np.ndarray) -> tuple[np.nda
     return matrix_to_axis_angle_np(rot), transl
 
 
+def layer_joints21(hand_model, hand_pose: np.ndarray, global_orient: np.ndarray, betas: np.ndarray, transl: np.ndarray) -> np.ndarray:
+    """The hand layer's 21 OpenPose joints (float64, no gradients).
+
+    Parameters
+    ----------
+    hand_model : HandModel
+    hand_pose : (P,) float
+        Shared PCA coefficients (``flat_hand_mean = False``).
+    global_orient, transl : (T, 3) float
+    betas : (10,) float
+
+    Returns
+    -------
+    (T, 21, 3) float
+    """
+    import torch
+
+    from hpr.hand.layer import HandLayer
+
+    hand_pose = np.asarray(hand_pose, dtype=np.float64)
+    global_orient = np.atleast_2d(np.asarray(global_orient, dtype=np.float64))
+    layer = HandLayer(hand_model, ncomps=hand_pose.shape[-1], flat_hand_mean=False, dtype=torch.float64)
+    with torch.no_grad():
+        out = layer(
+            hand_pose=torch.as_tensor(np.broadcast_to(hand_pose, (global_orient.shape[0], hand_pose.shape[-1])).copy()),
+            global_orient=torch.as_tensor(global_orient),
+            betas=torch.as_tensor(np.asarray(betas, dtype=np.float64)),
+            transl=torch.as_tensor(np.atleast_2d(np.asarray(transl, dtype=np.float64))),
+        )
+    return out.joints21.numpy()
+
+
 # ------------------------------------------------------------------------ files
 def read_json(path: Path, grasp: str) -> Any:
     """Parse a JSON file; :class:`HprError` naming the grasp and file on failure."""
@@ -518,6 +550,7 @@ def read_contactpose_grasp(
     gravity: np.ndarray | None = None,
     fps: float | None = None,
     object_cache: dict | None = None,
+    gt_joints_from: str = "annotations",
 ):
     """Read a ContactPose grasp folder into a :class:`~hpr.data.sequence.Sequence`.
 
@@ -549,6 +582,10 @@ def read_contactpose_grasp(
     object_cache : dict, optional
         Shared across calls to load each object model once (a data set has many
         grasps per object); each call gets its own copy of the mesh.
+    gt_joints_from : {"annotations", "mano"}
+        Ground-truth joints from the annotations (ContactPose's triangulated joints,
+        which differ from the MANO fit's by the fit error) or the hand layer's 21
+        joints of the stored fit (the reference when only refinement is measured).
 
     Returns
     -------
@@ -567,6 +604,8 @@ def read_contactpose_grasp(
         raise HprError(f"grasp folder {grasp_dir} does not exist")
     if side not in HAND_INDEX:
         raise HprError(f"hand side must be 'right' or 'left', not {side!r}")
+    if gt_joints_from not in ("annotations", "mano"):
+        raise HprError(f"gt_joints_from must be 'annotations' or 'mano', not {gt_joints_from!r}")
     if contact not in ("auto", "raw", "contactpose", "none"):
         raise HprError(f"contact processing must be auto, raw, contactpose or none, not {contact!r}")
     meta_path, meta = find_dataset_metadata(grasp_dir)
@@ -588,8 +627,11 @@ def read_contactpose_grasp(
     mano_rest = hand_params_to_matrix(hand.pose[:3], np.zeros(3), j0)  # MANO's own global rotation
     wTm = wTo @ hand.oTh @ hand.hTm @ mano_rest
     global_orient, transl = matrix_to_hand_params(wTm, j0)
-    wTh = wTo @ hand.oTh
-    gt_joints = np.einsum("tij,kj->tki", wTh[:, :3, :3], hand.joints) + wTh[:, None, :3, 3]
+    if gt_joints_from == "annotations":
+        wTh = wTo @ hand.oTh
+        gt_joints = np.einsum("tij,kj->tki", wTh[:, :3, :3], hand.joints) + wTh[:, None, :3, 3]
+    else:
+        gt_joints = layer_joints21(model, pca, global_orient, hand.betas, transl)
 
     model_path = find_object_model(grasp_dir, object_name, models_dir)
     masses = meta.get("object_masses", {}) if isinstance(meta.get("object_masses", {}), dict) else {}
@@ -633,6 +675,7 @@ def read_contactpose_grasp(
         "one_handed": [bool(h.get("valid", False)) for h in hands] == [False, True],
         "moving": hand.moving,
         "mano_fits": fits_path.name,
+        "gt_joints_from": gt_joints_from,
         "contact_processing": mode if gt_contact is not None else None,
         "object_mass": "metadata" if mass is not None else "default density",
         "dataset_metadata": str(meta_path) if meta_path else None,
@@ -750,9 +793,6 @@ def write_contactpose_grasp(
     Path
         The grasp folder.
     """
-    import torch
-
-    from hpr.hand.layer import HandLayer
     from hpr.io import write_json_atomic
 
     if not SESSION_PATTERN.match(f"full{participant}_{intent}"):
@@ -784,16 +824,9 @@ def write_contactpose_grasp(
                 "write it with moving=True"
             )
 
-    layer = HandLayer(hand_model, ncomps=sequence.ncomps, flat_hand_mean=False, dtype=torch.float64)
     go_obj, tr_obj = matrix_to_hand_params(oTm[0], j0)
-    with torch.no_grad():
-        out = layer(
-            hand_pose=torch.as_tensor(sequence.hand_pose[None], dtype=torch.float64),
-            global_orient=torch.as_tensor(go_obj[None], dtype=torch.float64),
-            betas=torch.as_tensor(sequence.betas, dtype=torch.float64),
-            transl=torch.as_tensor(tr_obj[None], dtype=torch.float64),
-        )
-    joints = out.joints21[0].numpy()  # object frame at frame 0 = hand frame (oTh[0] = I)
+    # Object frame at frame 0 = the hand frame (oTh[0] = I).
+    joints = layer_joints21(hand_model, sequence.hand_pose, go_obj, sequence.betas, tr_obj)[0]
 
     frames = []
     for t in range(sequence.num_frames):

@@ -136,6 +136,7 @@ def load_sequence(
     models_dir: str | Path | None = None,
     noise: str = "none",
     seed: int = 0,
+    **reader_options,
 ) -> Sequence:
     """Load a SEQUENCE argument: a ``.npz`` sequence file or a ContactPose grasp folder.
 
@@ -151,6 +152,10 @@ def load_sequence(
     noise : {"none", "paper", "jitter"}
         Noise protocol applied after loading (:mod:`hpr.data.noise`).
     seed : int
+    **reader_options
+        For a grasp folder, passed to
+        :func:`~hpr.data.contactpose.read_contactpose_grasp` (``contact``,
+        ``gt_joints_from``, ``gravity``, ...).
 
     Returns
     -------
@@ -160,7 +165,9 @@ def load_sequence(
     if path.is_dir():
         if not (path / ANNOTATIONS_FILE).is_file():
             raise HprError(f"{path} is a folder without {ANNOTATIONS_FILE}: not a ContactPose grasp folder")
-        return load_grasp(path, mano_dir=mano_dir, hand_model=hand_model, models_dir=models_dir, noise=noise, seed=seed)
+        return load_grasp(
+            path, mano_dir=mano_dir, hand_model=hand_model, models_dir=models_dir, noise=noise, seed=seed, **reader_options
+        )
     if not path.exists():
         raise HprError(f"sequence {path} does not exist")
     if path.suffix != ".npz":
