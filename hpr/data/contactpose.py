@@ -364,8 +364,9 @@ def find_dataset_metadata(grasp_dir: Path) -> tuple[Path | None, dict]:
                 data = json.loads(path.read_text())
             except (json.JSONDecodeError, OSError, UnicodeDecodeError) as exc:
                 raise HprError(f"data-set metadata {path} is not readable JSON ({exc})") from None
-            if not isinstance(data, dict) or data.get("format") != DATASET_FORMAT:
-                raise HprError(f"data-set metadata {path} has format {getattr(data, 'get', lambda k: None)('format')!r}, expected {DATASET_FORMAT!r}")
+            found = data.get("format") if isinstance(data, dict) else None
+            if found != DATASET_FORMAT:
+                raise HprError(f"data-set metadata {path} has format {found!r}, expected {DATASET_FORMAT!r}")
             return path, data
     return None, {}
 
@@ -678,6 +679,7 @@ def read_contactpose_grasp(
         "gt_joints_from": gt_joints_from,
         "contact_processing": mode if gt_contact is not None else None,
         "object_mass": "metadata" if mass is not None else "default density",
+        "gravity_from": "argument" if gravity is not None else ("metadata" if "gravity" in meta else "OptiTrack Y-up convention"),
         "dataset_metadata": str(meta_path) if meta_path else None,
     }
     return Sequence(
@@ -753,6 +755,7 @@ def write_contactpose_grasp(
     hand_model_name: str = "builtin",
     generator: dict | None = None,
     tolerance: float = 1e-6,
+    update_metadata: bool = True,
 ) -> Path:
     """Write ``sequence`` as a ContactPose grasp folder under data-set root ``root``.
 
@@ -787,6 +790,9 @@ def write_contactpose_grasp(
         Recorded in the metadata (name, version, seed, ...).
     tolerance : float
         Metres (and radians) for the static-grasp check.
+    update_metadata : bool
+        Merge into ``hpr_dataset.json`` (a read-modify-write: parallel writers should
+        pass False and call :func:`update_dataset_metadata` once from one process).
 
     Returns
     -------
@@ -855,16 +861,17 @@ def write_contactpose_grasp(
             {"format": GT_FORCE_FORMAT, "frame": "world", "units": "N", "force": sequence.gt_hand_force.tolist()},
         )
     write_ply(root / MODELS_SUBDIR / f"{object_name}.ply", obj.vertices * 1000.0, obj.faces)
-    update_dataset_metadata(
-        root,
-        {
-            "hand_model": hand_model_name,
-            "ncomps": sequence.ncomps,
-            "fps": sequence.fps,
-            "gravity": sequence.gravity.tolist(),
-            "contact_encoding": "raw",
-            "object_masses": {object_name: float(obj.mass)},
-            "generator": dict(generator or {}),
-        },
-    )
+    if update_metadata:
+        update_dataset_metadata(
+            root,
+            {
+                "hand_model": hand_model_name,
+                "ncomps": sequence.ncomps,
+                "fps": sequence.fps,
+                "gravity": sequence.gravity.tolist(),
+                "contact_encoding": "raw",
+                "object_masses": {object_name: float(obj.mass)},
+                "generator": dict(generator or {}),
+            },
+        )
     return grasp_dir
