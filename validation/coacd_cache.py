@@ -1,0 +1,435 @@
+"""Convex decomposition of object meshes with CoACD, cached on disk.
+
+MuJoCo collides a mesh through its convex hull, so a concave object (a mug, a bowl)
+must be split into convex pieces. CoACD (Wei et al., SIGGRAPH 2022) does that well but
+slowly: 8 to 150 s per 8k-vertex YCB scan on this project's CPU (facts.md section 5).
+Each decomposition is therefore stored under a key made of a hash of the mesh arrays
+and every parameter that changes the result, so a mesh is decomposed once per machine.
+
+Cache root: ``cache_dir`` if given, else ``$HPR_CACHE_DIR/coacd``, else
+``~/.cache/hpr/coacd``. One ``.npz`` per decomposition, written atomically.
+
+Collision fidelity (:func:`collision_fidelity`) measures how far the hulls reach
+outside the true surface (hulls bridge concavities): the number to compare with the
+2 mm penetration tolerance of the refiner, reported per object as
+``collision_fidelity_mm``.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from hpr.errors import HprError
+
+#: Bump when the cached content or its meaning changes.
+CACHE_FORMAT = 2
+
+#: CoACD settings of the fast preview: coarser search, about 3 to 5x faster; its
+#: fidelity is measured like any other decomposition's, so reports show the cost.
+PREVIEW_SETTINGS = {"mcts_iterations": 60, "mcts_nodes": 10, "resolution": 1000, "preprocess_resolution": 30}
+
+Hull = tuple[np.ndarray, np.ndarray]
+
+
+@dataclass
+class Decomposition:
+    """Convex pieces of one mesh and how faithful they are.
+
+    Attributes
+    ----------
+    hulls : list of ((n, 3) float, (m, 3) int)
+        Convex pieces in the mesh's own frame, metres; faces outward.
+    fidelity_max_m : float
+        Largest distance of a hull-surface point outside the mesh from the mesh
+        surface, metres (NaN if not measured).
+    fidelity_p95_m : float
+        95th percentile of the same distances over all hull-surface samples.
+    seconds : float
+        Time CoACD took when the decomposition was made (0 for the convex shortcut).
+    from_cache : bool
+        True if read from the cache in this call.
+    key : str
+        The cache key (hex).
+    method : str
+        ``"convex"`` (the mesh was convex: one hull, CoACD skipped), ``"coacd"`` or
+        ``"coacd-preview"``.
+    """
+
+    hulls: list[Hull]
+    fidelity_max_m: float = float("nan")
+    fidelity_p95_m: float = float("nan")
+    seconds: float = 0.0
+    from_cache: bool = False
+    key: str = ""
+    method: str = "coacd"
+    params: dict = field(default_factory=dict)
+
+
+def default_cache_dir() -> Path:
+    """``$HPR_CACHE_DIR/coacd`` if the variable is set, else ``~/.cache/hpr/coacd``."""
+    root = os.environ.get("HPR_CACHE_DIR")
+    if root:
+        return Path(root).expanduser() / "coacd"
+    return Path.home() / ".cache" / "hpr" / "coacd"
+
+
+def check_mesh(vertices: np.ndarray, faces: np.ndarray, where: str = "object mesh") -> tuple[np.ndarray, np.ndarray]:
+    """Validate a triangle mesh for decomposition and simulation.
+
+    Parameters
+    ----------
+    vertices : (n, 3) float
+    faces : (m, 3) int
+    where : str
+        Name for error messages (the object or file).
+
+    Returns
+    -------
+    (n, 3) float64 and (m, 3) int64 copies.
+
+    Raises
+    ------
+    HprError
+        Wrong shapes, non-finite values, indices out of range, fewer than 4 vertices,
+        or a mesh flat or tiny in some direction (extent under 0.1 mm) or of (nearly)
+        zero volume.
+    """
+    v = np.asarray(vertices, dtype=np.float64)
+    f = np.asarray(faces)
+    if v.ndim != 2 or v.shape[1] != 3 or v.shape[0] < 4:
+        raise HprError(f"{where}: degenerate mesh, vertices have shape {v.shape} (need at least 4 x 3)")
+    if f.ndim != 2 or f.shape[1] != 3 or f.shape[0] < 4:
+        raise HprError(f"{where}: degenerate mesh, faces have shape {f.shape} (need at least 4 x 3)")
+    if not np.all(np.isfinite(v)):
+        raise HprError(f"{where}: mesh vertices have non-finite values")
+    if f.dtype.kind not in "iu":
+        raise HprError(f"{where}: mesh faces are not integers ({f.dtype})")
+    f = f.astype(np.int64)
+    if f.min() < 0 or f.max() >= v.shape[0]:
+        raise HprError(f"{where}: mesh faces index vertices outside 0..{v.shape[0] - 1}")
+    extent = v.max(0) - v.min(0)
+    if extent.min() < 1e-4:
+        raise HprError(f"{where}: degenerate mesh, flat or tiny (extents {np.round(extent * 1e3, 3).tolist()} mm)")
+    tri = v[f]
+    signed = np.einsum("ij,ij->i", tri[:, 0], np.cross(tri[:, 1], tri[:, 2])).sum() / 6.0
+    if abs(signed) < 1e-3 * float(np.prod(extent)):
+        raise HprError(f"{where}: degenerate mesh, enclosed volume {abs(signed) * 1e6:.3g} cm^3 is near zero (open or flat surface?)")
+    return v, f
+
+
+def mesh_key(vertices: np.ndarray, faces: np.ndarray, params: dict) -> str:
+    """Hex SHA-256 of the mesh arrays (float64 / int64, C order) and the parameters."""
+    h = hashlib.sha256()
+    h.update(np.ascontiguousarray(vertices, dtype=np.float64).tobytes())
+    h.update(np.ascontiguousarray(faces, dtype=np.int64).tobytes())
+    h.update(json.dumps({"format": CACHE_FORMAT, **params}, sort_keys=True).encode())
+    return h.hexdigest()
+
+
+def convex_decomposition(
+    vertices: np.ndarray,
+    faces: np.ndarray,
+    *,
+    threshold: float = 0.05,
+    max_hull_vertices: int = 64,
+    seed: int = 0,
+    cache_dir: str | Path | None = None,
+    preview: bool = False,
+) -> list[Hull]:
+    """Convex pieces of a mesh (CoACD), from the disk cache when available.
+
+    Parameters
+    ----------
+    vertices : (n, 3) float
+        Metres, object frame.
+    faces : (m, 3) int
+    threshold : float
+        CoACD's concavity threshold (smaller: more, tighter hulls, slower).
+    max_hull_vertices : int
+        Each hull is reduced to at most this many vertices (qhull's ``TA``), which
+        keeps MuJoCo's convex collision fast; MuJoCo's ``maxhullvert`` is set alike.
+    seed : int
+        CoACD's random seed (results are deterministic for a fixed seed).
+    cache_dir : str or Path, optional
+        Cache folder; default :func:`default_cache_dir`.
+    preview : bool
+        Coarser, faster CoACD search (:data:`PREVIEW_SETTINGS`).
+
+    Returns
+    -------
+    list of ((k, 3) float, (j, 3) int)
+        Hull vertices and outward triangles, in the mesh's frame.
+    """
+    return decompose(
+        vertices, faces, threshold=threshold, max_hull_vertices=max_hull_vertices,
+        seed=seed, cache_dir=cache_dir, preview=preview,
+    ).hulls  # fmt: skip
+
+
+def decompose(
+    vertices: np.ndarray,
+    faces: np.ndarray,
+    *,
+    threshold: float = 0.05,
+    max_hull_vertices: int = 64,
+    seed: int = 0,
+    cache_dir: str | Path | None = None,
+    preview: bool = False,
+    measure_fidelity: bool = True,
+    where: str = "object mesh",
+) -> Decomposition:
+    """Like :func:`convex_decomposition`, returning a :class:`Decomposition`.
+
+    The fidelity is measured once and cached with the hulls. A mesh whose volume
+    equals its convex hull's (within 0.1 %) is returned as that single hull without
+    running CoACD.
+    """
+    v, f = check_mesh(vertices, faces, where)
+    if max_hull_vertices < 4:
+        raise HprError(f"max_hull_vertices must be at least 4, not {max_hull_vertices}")
+    params = {
+        "threshold": float(threshold),
+        "max_hull_vertices": int(max_hull_vertices),
+        "seed": int(seed),
+        "preview": bool(preview),
+        "coacd": _coacd_version(),
+    }
+    key = mesh_key(v, f, params)
+    folder = Path(cache_dir) if cache_dir is not None else default_cache_dir()
+    path = folder / f"{key}.npz"
+    cached = _read(path)
+    if cached is not None and (not measure_fidelity or np.isfinite(cached.fidelity_max_m)):
+        cached.from_cache = True
+        return cached
+
+    if cached is not None:
+        dec = cached
+    else:
+        dec = _compute(v, f, params)
+        dec.key = key
+    if measure_fidelity and not np.isfinite(dec.fidelity_max_m):
+        dec.fidelity_max_m, dec.fidelity_p95_m = collision_fidelity(v, f, dec.hulls)
+    _write(path, dec)
+    dec.from_cache = cached is not None
+    return dec
+
+
+def _coacd_version() -> str:
+    try:
+        from importlib.metadata import version
+
+        return version("coacd")
+    except Exception:  # pragma: no cover - metadata missing in odd installs
+        return "unknown"
+
+
+def _compute(v: np.ndarray, f: np.ndarray, params: dict) -> Decomposition:
+    import trimesh
+
+    mesh = trimesh.Trimesh(v, f, process=False)
+    hull = mesh.convex_hull
+    # Convex input (boxes, most test meshes): CoACD would return the hull anyway.
+    if mesh.is_watertight and hull.volume > 0 and abs(mesh.volume) >= 0.999 * hull.volume:
+        pieces = [_cap_hull(np.asarray(hull.vertices), params["max_hull_vertices"])]
+        return Decomposition(hulls=pieces, seconds=0.0, method="convex", params=params)
+
+    import coacd
+
+    coacd.set_log_level("error")
+    extra = PREVIEW_SETTINGS if params["preview"] else {}
+    start = time.perf_counter()
+    try:
+        raw = coacd.run_coacd(
+            coacd.Mesh(v, f.astype(np.int32)),
+            threshold=params["threshold"],
+            seed=params["seed"],
+            **extra,
+        )
+    except Exception as exc:  # CoACD raises bare RuntimeErrors on broken input
+        raise HprError(f"CoACD failed on the object mesh ({exc})") from None
+    seconds = time.perf_counter() - start
+    pieces = []
+    for hv, _hf in raw:
+        hv = np.asarray(hv, dtype=np.float64)
+        if hv.shape[0] >= 4:
+            try:
+                pieces.append(_cap_hull(hv, params["max_hull_vertices"]))
+            except HprError:
+                continue  # a sliver hull with no volume adds nothing to collision
+    if not pieces:
+        raise HprError("CoACD returned no usable convex piece for the object mesh")
+    return Decomposition(
+        hulls=pieces, seconds=seconds, method="coacd-preview" if params["preview"] else "coacd", params=params
+    )
+
+
+def _cap_hull(points: np.ndarray, max_vertices: int) -> Hull:
+    """Convex hull of ``points`` with at most ``max_vertices`` vertices, faces outward."""
+    from scipy.spatial import ConvexHull, QhullError
+
+    opts = "Qt"
+    if points.shape[0] > max_vertices:
+        # qhull's TA<n> stops after n points beyond the initial simplex of 4.
+        opts += f" TA{max_vertices - 4}"
+    try:
+        h = ConvexHull(points, qhull_options=opts)
+    except QhullError:
+        raise HprError("convex hull of a piece is degenerate (flat or collinear points)") from None
+    used = np.unique(h.simplices)
+    remap = np.full(points.shape[0], -1)
+    remap[used] = np.arange(used.size)
+    verts = points[used]
+    tris = remap[h.simplices]
+    # qhull's simplices are not consistently wound: orient each away from the centroid.
+    centre = verts.mean(0)
+    a, b, c = verts[tris[:, 0]], verts[tris[:, 1]], verts[tris[:, 2]]
+    flip = np.einsum("ij,ij->i", np.cross(b - a, c - a), a - centre) < 0
+    tris[flip] = tris[flip][:, ::-1]
+    return verts, tris.astype(np.int64)
+
+
+def collision_fidelity(
+    vertices: np.ndarray, faces: np.ndarray, hulls: list[Hull], *, samples_per_m2: float = 2.5e5, max_samples: int = 5000, seed: int = 0
+) -> tuple[float, float]:
+    """How far the hulls reach outside the mesh.
+
+    Samples each hull's surface (one point per 4 mm^2, at most ``max_samples`` in
+    all, plus every hull vertex) and takes each sample's signed distance to the mesh,
+    positive outside (:func:`signed_distance_to_mesh`). Samples inside the mesh count as
+    0: hull faces inside the object (where hulls meet) never touch the hand.
+
+    Parameters
+    ----------
+    vertices : (n, 3) float
+    faces : (m, 3) int
+    hulls : list of ((k, 3) float, (j, 3) int)
+
+    Returns
+    -------
+    max_m, p95_m : float
+        Largest and 95th-percentile outside distance (metres) over all samples.
+    """
+    import trimesh
+
+    rng = np.random.default_rng(seed)
+    meshes = [trimesh.Trimesh(hv, hf, process=False) for hv, hf in hulls]
+    areas = [float(m.area) for m in meshes]
+    total = max(sum(areas), 1e-12)
+    budget = min(max_samples, int(total * samples_per_m2) + 100)
+    points = []
+    for tm, area in zip(meshes, areas):
+        n = max(10, int(budget * area / total))
+        pts, _ = trimesh.sample.sample_surface(tm, n, seed=int(rng.integers(1 << 31)))
+        points.append(np.asarray(pts))
+        points.append(np.asarray(tm.vertices))
+    d = np.clip(signed_distance_to_mesh(np.concatenate(points), vertices, faces), 0.0, None)
+    return float(d.max()), float(np.percentile(d, 95))
+
+
+def signed_distance_to_mesh(points: np.ndarray, vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """Signed distance of points to a triangle mesh, positive outside (numpy, no gradients).
+
+    The closest point comes from trimesh (an R-tree, fast for thousands of points on
+    a 16k-face scan); the sign is that of ``(p - q) . n`` with ``n`` the angle-weighted
+    pseudonormal of the closest feature (face, edge or vertex), exact for a closed,
+    consistently oriented mesh (Baerentzen and Aanaes 2005). trimesh's closest point
+    can be off by some 0.01 mm for points inside; outside it matched analytic
+    distances to 1e-9 m in the tests. Pseudonormals and hole
+    filling (MANO is open at the wrist) come from :mod:`hpr.geometry.distances`.
+
+    Parameters
+    ----------
+    points : (p, 3) float
+    vertices : (n, 3) float
+    faces : (m, 3) int
+
+    Returns
+    -------
+    (p,) float, metres
+    """
+    import torch
+    import trimesh
+
+    from hpr.geometry.distances import fill_holes
+
+    fill = fill_holes(np.asarray(faces), num_vertices=len(vertices))
+    topo = fill.topology()
+    v_t = fill.vertices(torch.as_tensor(np.asarray(vertices), dtype=torch.float64))
+    normals = topo.pseudonormals(v_t)
+    verts = v_t.numpy()
+    tris = topo.faces.numpy()
+    mesh = trimesh.Trimesh(verts, tris, process=False)
+    pts = np.asarray(points, dtype=np.float64)
+    closest, dist, tri = trimesh.proximity.closest_point(mesh, pts)
+    bary = trimesh.triangles.points_to_barycentric(mesh.triangles[tri], closest)
+    on_zero = bary < 1e-7
+    n = normals.face.numpy()[tri].copy()
+    zeros = on_zero.sum(axis=1)
+    # One zero weight: on the edge opposite that corner; edge k of a face is (v_k, v_k+1).
+    edge = zeros == 1
+    if edge.any():
+        corner = np.argmax(on_zero[edge], axis=1)
+        k = (corner + 1) % 3
+        n[edge] = normals.edge.numpy()[topo.face_edges.numpy()[tri[edge], k]]
+    vert = zeros >= 2
+    if vert.any():
+        corner = np.argmax(bary[vert], axis=1)
+        n[vert] = normals.vertex.numpy()[tris[tri[vert], corner]]
+    sign = np.where(np.einsum("ij,ij->i", pts - closest, n) >= 0, 1.0, -1.0)
+    return sign * dist
+
+
+def _write(path: Path, dec: Decomposition) -> None:
+    from hpr.io import atomic_path
+
+    arrays = {}
+    for i, (hv, hf) in enumerate(dec.hulls):
+        arrays[f"v{i}"] = hv
+        arrays[f"f{i}"] = hf
+    header = {
+        "format": CACHE_FORMAT,
+        "count": len(dec.hulls),
+        "fidelity_max_m": dec.fidelity_max_m,
+        "fidelity_p95_m": dec.fidelity_p95_m,
+        "seconds": dec.seconds,
+        "key": dec.key,
+        "method": dec.method,
+        "params": dec.params,
+    }
+    try:
+        with atomic_path(path) as tmp:
+            with open(tmp, "wb") as fh:
+                np.savez(fh, header=np.array(json.dumps(header)), **arrays)
+    except OSError:
+        # A read-only or full cache must not stop validation; it only costs time.
+        pass
+
+
+def _read(path: Path) -> Decomposition | None:
+    if not path.is_file():
+        return None
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            header = json.loads(str(data["header"]))
+            if header.get("format") != CACHE_FORMAT:
+                return None
+            hulls = [(data[f"v{i}"].astype(np.float64), data[f"f{i}"].astype(np.int64)) for i in range(int(header["count"]))]
+    except (OSError, ValueError, KeyError, EOFError, json.JSONDecodeError):
+        return None  # a damaged cache entry is recomputed and overwritten
+    nan = float("nan")
+    return Decomposition(
+        hulls=hulls,
+        fidelity_max_m=float(header.get("fidelity_max_m") if header.get("fidelity_max_m") is not None else nan),
+        fidelity_p95_m=float(header.get("fidelity_p95_m") if header.get("fidelity_p95_m") is not None else nan),
+        seconds=float(header.get("seconds", 0.0)),
+        key=str(header.get("key", "")),
+        method=str(header.get("method", "coacd")),
+        params=dict(header.get("params", {})),
+    )
