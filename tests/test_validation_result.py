@@ -1,0 +1,65 @@
+"""ValidationResult rows (units in column names) and force agreement."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from validation.result import ValidationResult, force_agreement
+
+
+def test_row_converts_units_only_in_named_columns():
+    r = ValidationResult(
+        name="s",
+        held=True,
+        max_translation_drift=0.0123,
+        mean_translation_drift=0.004,
+        max_rotation_drift=math.radians(12.0),
+        static_displacement=0.021,
+        penetration_depth=0.0015,
+        intersection_volume=2.5e-6,
+        tracking_error_max=0.0007,
+        collision_fidelity=0.0033,
+        sim_seconds=13.3,
+        wall_seconds=0.5,
+        warnings={"contactfull": 2},
+    )
+    row = r.to_row()
+    assert row["max_drift_mm"] == pytest.approx(12.3)
+    assert row["mean_drift_mm"] == pytest.approx(4.0)
+    assert row["max_rot_drift_deg"] == pytest.approx(12.0)
+    assert row["static_displacement_cm"] == pytest.approx(2.1)
+    assert row["penetration_depth_mm"] == pytest.approx(1.5)
+    assert row["intersection_volume_cm3"] == pytest.approx(2.5)
+    assert row["tracking_error_max_mm"] == pytest.approx(0.7)
+    assert row["collision_fidelity_mm"] == pytest.approx(3.3)
+    assert row["realtime_factor"] == pytest.approx(26.6)
+    assert row["mujoco_warnings"] == "contactfull=2"
+    assert math.isnan(row["drop_time_s"]) and math.isnan(row["force_cosine_median"])
+    # Every numeric column that is not a ratio names its unit.
+    unitless = {"name", "status", "reason", "held", "hand_mode", "num_frames", "realtime_factor", "mujoco_warnings"}
+    for key in row:
+        if key in unitless or "cosine" in key or "rel_error" in key or "auc" in key:
+            continue
+        assert key.rsplit("_", 1)[-1] in {"mm", "cm", "deg", "cm3", "s"}, key
+
+
+def test_force_agreement():
+    rng = np.random.default_rng(0)
+    ref = rng.normal(size=(50, 3))
+    cos, rel, per = force_agreement(ref * 1.5, ref)
+    assert cos == pytest.approx(1.0) and rel == pytest.approx(0.5)
+    cos, rel, per = force_agreement(-ref, ref)
+    assert cos == pytest.approx(-1.0) and rel == pytest.approx(0.0)
+    # Orthogonal forces of equal size.
+    a = np.tile([1.0, 0, 0], (10, 1))
+    b = np.tile([0, 2.0, 0], (10, 1))
+    cos, rel, per = force_agreement(a, b)
+    assert cos == pytest.approx(0.0) and rel == pytest.approx(0.5)
+    # Frames without force have no direction: skipped, NaN in the per-frame cosine.
+    a[:4] = 0.0
+    cos, _, per = force_agreement(a, b, min_force=0.05)
+    assert np.isnan(per[:4]).all() and np.allclose(per[4:], 0.0)
+    assert math.isnan(force_agreement(np.zeros((5, 3)), b[:5])[0])

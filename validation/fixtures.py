@@ -1,0 +1,214 @@
+"""Small synthetic grasps with known outcomes, for tests, benchmarks and smoke checks.
+
+They need neither MANO's files nor the built-in hand: a "pad hand" is a valid
+MANO-format :class:`~hpr.hand.HandModel` whose 16 parts are boxes (one per joint,
+skinning weight 1 on its joint), posed at rest (``flat_hand_mean=True``, zero
+coefficients), so each part sits exactly where it is defined. Placing a few pads
+around a box object with a set penetration gives a grasp whose physics is easy to
+reason about:
+
+- :func:`pinch_grasp`: two pads squeeze a box with 1 mm penetration each while the
+  hand lifts it along a minimum-jerk path: held. Offset the hand 3 cm and it drops.
+- :func:`resting_box`: a box resting on a palm plate: the hand's net force equals
+  ``m |g|`` (9.8 N for 1 kg).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from hpr.hand.model import MANO_PARENTS, HandModel
+from hpr.objects.mesh import ObjectMesh
+
+#: Box corners, unit half-extent, and outward triangles (trimesh's box winding).
+_CORNERS = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)], dtype=np.float64)
+_BOX_FACES = np.array(
+    [[0, 1, 3], [0, 3, 2], [4, 6, 7], [4, 7, 5], [0, 4, 5], [0, 5, 1],
+     [2, 3, 7], [2, 7, 6], [0, 2, 6], [0, 6, 4], [1, 5, 7], [1, 7, 3]]
+)  # fmt: skip
+
+#: Native joint indices handy for placing pads.
+WRIST, INDEX3, MIDDLE3, THUMB3 = 0, 3, 6, 15
+
+
+def _box(center, half) -> np.ndarray:
+    return np.asarray(center, dtype=np.float64) + _CORNERS * np.asarray(half, dtype=np.float64)
+
+
+def _outward_faces(verts: np.ndarray) -> np.ndarray:
+    faces = _BOX_FACES.copy()
+    centre = verts.mean(0)
+    a, b, c = verts[faces[:, 0]], verts[faces[:, 1]], verts[faces[:, 2]]
+    flip = np.einsum("ij,ij->i", np.cross(b - a, c - a), a - centre) < 0
+    faces[flip] = faces[flip][:, ::-1]
+    return faces
+
+
+def box_object(size=(0.04, 0.04, 0.04), mass: float = 0.1, name: str = "box") -> ObjectMesh:
+    """A solid box centred on its frame's origin.
+
+    Parameters
+    ----------
+    size : (3,) float
+        Edge lengths, metres.
+    mass : float
+        Kilograms (uniform density).
+    """
+    half = np.asarray(size, dtype=np.float64) / 2
+    verts = _box(np.zeros(3), half)
+    a, b, c = np.asarray(size, dtype=np.float64)
+    inertia = mass / 12.0 * np.diag([b * b + c * c, a * a + c * c, a * a + b * b])
+    return ObjectMesh(name=name, vertices=verts, faces=_outward_faces(verts), mass=float(mass),
+                      center_of_mass=np.zeros(3), inertia=inertia, source="validation.fixtures")  # fmt: skip
+
+
+def pad_hand_model(pads: dict[int, tuple], *, spare_half: float = 0.004) -> HandModel:
+    """A MANO-format hand whose parts are boxes.
+
+    Parameters
+    ----------
+    pads : dict of joint -> (center (3,), half_extents (3,))
+        Box of each listed joint, in the rest (= posed) hand frame, metres.
+    spare_half : float
+        Half-extent of the small cubes given to unlisted joints, placed in a row
+        15 cm above the origin (+y), clear of any object near the origin.
+
+    Returns
+    -------
+    HandModel
+        Zero shape and pose blend shapes, identity PCA basis, zero mean pose,
+        skinning weight 1 on each box's joint.
+    """
+    verts, faces, weights = [], [], []
+    for j in range(16):
+        if j in pads:
+            center, half = pads[j]
+        else:
+            center, half = (-0.06 + 0.008 * j, 0.15, 0.0), (spare_half,) * 3
+        v = _box(center, half)
+        faces.append(_outward_faces(v) + 8 * j)
+        verts.append(v)
+        w = np.zeros((8, 16))
+        w[:, j] = 1.0
+        weights.append(w)
+    v = np.concatenate(verts)
+    nv = v.shape[0]
+    regressor = np.zeros((16, nv))
+    for j in range(16):
+        regressor[j, 8 * j : 8 * j + 8] = 1.0 / 8.0
+    return HandModel(
+        v_template=v,
+        shapedirs=np.zeros((nv, 3, 10)),
+        posedirs=np.zeros((nv, 3, 135)),
+        J_regressor=regressor,
+        weights=np.concatenate(weights),
+        kintree_table=np.stack([MANO_PARENTS, np.arange(16)]),
+        f=np.concatenate(faces),
+        hands_components=np.eye(45),
+        hands_mean=np.zeros(45),
+        tip_vertex_ids=np.array([8 * 15, 8 * 3, 8 * 6, 8 * 12, 8 * 9]),
+        source="validation.fixtures.pad_hand_model",
+    )
+
+
+def minimum_jerk(num_frames: int, start, end, *, hold_frames: int = 0) -> np.ndarray:
+    """(T, 3) positions: ``hold_frames`` at ``start``, then a minimum-jerk move to ``end``.
+
+    The profile 10 s^3 - 15 s^4 + 6 s^5 has zero velocity and acceleration at both ends.
+    """
+    start = np.asarray(start, dtype=np.float64)
+    end = np.asarray(end, dtype=np.float64)
+    moving = num_frames - hold_frames
+    s = np.zeros(num_frames)
+    if moving > 1:
+        u = np.linspace(0.0, 1.0, moving)
+        s[hold_frames:] = 10 * u**3 - 15 * u**4 + 6 * u**5
+    return start + s[:, None] * (end - start)
+
+
+def _sequence(name, obj, obj_transl, hand_transl, fps, gravity, meta):
+    from hpr.data.sequence import Sequence
+
+    t = obj_transl.shape[0]
+    return Sequence(
+        name=name,
+        object=obj,
+        object_rotvec=np.zeros((t, 3)),
+        object_transl=obj_transl,
+        hand_global_orient=np.zeros((t, 3)),
+        hand_transl=hand_transl,
+        hand_pose=np.zeros(15),
+        hand_model="validation.fixtures",
+        ncomps=15,
+        flat_hand_mean=True,
+        pose_space="pca",
+        fps=fps,
+        gravity=np.asarray(gravity, dtype=np.float64),
+        meta=meta,
+    )
+
+
+def pinch_grasp(
+    *,
+    box_size: float = 0.04,
+    mass: float = 0.1,
+    penetration: float = 0.001,
+    pad_half=(0.005, 0.008, 0.008),
+    lift=(0.0, 0.10, 0.0),
+    num_frames: int = 45,
+    hold_frames: int = 10,
+    fps: float = 30.0,
+    offset=(0.0, 0.0, 0.0),
+    gravity=(0.0, -9.8, 0.0),
+    name: str = "pinch",
+):
+    """Two pads (thumb tip, index tip) squeeze a box and lift it.
+
+    Parameters
+    ----------
+    box_size : float
+        Edge of the cubic object, metres.
+    mass : float
+        Object mass, kg.
+    penetration : float
+        How far each pad reaches into the box at rest, metres (grasps need 0.5-2 mm).
+    pad_half : (3,) float
+        Half-extents of each pad, metres.
+    lift : (3,) float
+        Displacement of hand and object over the sequence, metres.
+    num_frames, hold_frames : int
+        Frames in all, and still frames before the minimum-jerk move.
+    fps : float
+    offset : (3,) float
+        Hand displacement from the grasp, metres (e.g. (0, 0.03, 0): 3 cm away, drops).
+    gravity : (3,) float
+
+    Returns
+    -------
+    hand : HandModel
+    sequence : hpr.data.Sequence
+    """
+    half = box_size / 2
+    px = half + pad_half[0] - penetration
+    hand = pad_hand_model({THUMB3: ((px, 0.0, 0.0), pad_half), INDEX3: ((-px, 0.0, 0.0), pad_half)})
+    obj = box_object((box_size,) * 3, mass)
+    obj_transl = minimum_jerk(num_frames, (0, 0, 0), lift, hold_frames=hold_frames)
+    hand_transl = obj_transl + np.asarray(offset, dtype=np.float64)
+    meta = {"fixture": "pinch_grasp", "penetration_m": penetration, "offset_m": list(map(float, offset))}
+    return hand, _sequence(name, obj, obj_transl, hand_transl, fps, gravity, meta)
+
+
+def resting_box(
+    *, box_size: float = 0.04, mass: float = 1.0, num_frames: int = 31, fps: float = 30.0, gravity=(0.0, -9.8, 0.0), name: str = "resting"
+):
+    """A box resting on a palm plate (wrist part), hand and box still.
+
+    The plate's top face touches the box's bottom face (no penetration); gravity is
+    along -y. Returns ``(hand, sequence)``.
+    """
+    half = box_size / 2
+    plate_half = (0.03, 0.005, 0.03)
+    hand = pad_hand_model({WRIST: ((0.0, -half - plate_half[1], 0.0), plate_half)})
+    obj = box_object((box_size,) * 3, mass)
+    zeros = np.zeros((num_frames, 3))
+    return hand, _sequence(name, obj, zeros, zeros.copy(), fps, gravity, {"fixture": "resting_box"})

@@ -1,0 +1,565 @@
+"""Replay a sequence in its scene: the hand follows the poses, the object is free.
+
+The hand's mocap targets follow the sequence's per-frame poses, interpolated to the
+simulation step (positions by cubic spline or linearly, rotations by slerp). The
+object starts at its frame-0 pose with the trajectory's initial velocity and from then
+on moves only under gravity and the hand's contacts. Per frame this records the
+simulated object pose, its drift from the sequence's trajectory, the hand-object
+contacts (position, world force on the object) and the net hand force.
+
+Contact forces: ``mj_contactForce`` gives a contact's force in its contact frame
+(normal first); rows of ``contact.frame`` are that frame's axes in world
+coordinates, so the world force is ``frame.T @ f[:3]``. MuJoCo's contact normal points
+from ``geom[0]`` to ``geom[1]`` and the force is the one acting on ``geom[1]``'s
+body; for the object as ``geom[0]`` the sign flips (facts.md section 4).
+
+Net hand force, two estimates per frame (N, world frame, hand on object):
+
+- ``hand_force``: the sum of hand-object contact forces at the frame's instant;
+- ``hand_force_impulse``: the average over the frame intervals around the frame,
+  ``m (v_com(i+1) - v_com(i-1)) / (t(i+1) - t(i-1)) - m g`` (one-sided at the ends):
+  the hand is the only thing besides gravity acting on the object, so this is the
+  exact time average of the contact forces, free of the step-to-step chatter of a
+  stiff grasp, and directly comparable with forces from finite differences of a
+  trajectory (the refiner's physics term).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+from typing import Literal
+
+import numpy as np
+
+from hpr.errors import HprError
+from hpr.geometry.rotations import axis_angle_to_matrix_np
+
+_WARNING_NAMES = ("inertia", "contactfull", "cnstrfull", "badqpos", "badqvel", "badqacc", "badctrl")
+
+
+@dataclass
+class ReplayConfig:
+    """How a sequence is replayed and judged.
+
+    Attributes
+    ----------
+    timestep : float or None
+        Simulation step, seconds; None: the scene's (2 ms by default).
+    interpolation : {"cubic", "linear"}
+        Position interpolation between frames (rotations always slerp).
+    hold_translation : float
+        Held means the object's centre of mass stays within this distance of the
+        trajectory's for the whole sequence, metres (DexGraspBench: 5 cm).
+    hold_rotation : float
+        ... and its orientation within this angle, radians (DexGraspBench: 15 deg).
+    static_duration : float
+        Length of the static hold test, seconds (ObMan-style: hand frozen at frame 0).
+    initial_velocity : bool
+        Start the object (and the hand) with the trajectory's velocity at frame 0.
+    contact_radius : float
+        Object vertices within this distance of a simulated contact point count as in
+        contact for the simulated contact map, metres.
+    max_initial_penetration : float
+        A hand starting deeper than this inside the object (in the simulator's
+        geometry) is reported as failed without simulating, metres
+        (DexGraspBench counts over 1 cm as failure).
+    force_estimate : {"impulse", "contacts"}
+        Which net hand force (module docstring) force agreement uses.
+    """
+
+    timestep: float | None = None
+    interpolation: Literal["cubic", "linear"] = "cubic"
+    hold_translation: float = 0.05
+    hold_rotation: float = math.radians(15.0)
+    static_duration: float = 1.0
+    initial_velocity: bool = True
+    contact_radius: float = 0.005
+    max_initial_penetration: float = 0.01
+    force_estimate: Literal["impulse", "contacts"] = "impulse"
+
+
+@dataclass
+class FrameContacts:
+    """Hand-object contacts at one frame.
+
+    Attributes
+    ----------
+    position_world : (n, 3) float
+    position_object : (n, 3) float
+        The same points in the object's frame (simulated pose), metres.
+    force_world : (n, 3) float
+        Force of the hand on the object at each contact, world frame, newtons.
+    depth : (n,) float
+        Penetration depth (positive inside), metres.
+    """
+
+    position_world: np.ndarray
+    position_object: np.ndarray
+    force_world: np.ndarray
+    depth: np.ndarray
+
+
+@dataclass
+class ReplayResult:
+    """What one replay recorded; arrays have one row per sequence frame (T).
+
+    Attributes
+    ----------
+    frame : (T,) int
+    time : (T,) float
+        Simulation time of each record, seconds (the step nearest to frame / fps).
+    object_pos, object_quat : (T, 3), (T, 4) float
+        Simulated object frame origin (m) and orientation (w-first quaternion).
+    object_com, reference_com : (T, 3) float
+        Simulated and reference centre of mass, world, metres.
+    translation_drift : (T,) float
+        Distance between them, metres.
+    rotation_drift : (T,) float
+        Angle between simulated and reference orientation, radians.
+    hand_force : (T, 3) float
+        Sum of hand-object contact forces on the object at the frame, N.
+    hand_force_impulse : (T, 3) float
+        Impulse-averaged net hand force around the frame, N.
+    contacts : list of FrameContacts
+    tracking_error : (T,) float
+        Largest distance of a simulated hand joint from its target, metres.
+    penetration : (T,) float
+        Deepest hand-object contact in the simulator, metres (0 without contact).
+    held : bool
+    drop_time : float or None
+        First time the drift left the thresholds, seconds.
+    warnings : dict of str to int
+        MuJoCo warnings raised during the replay (name: count).
+    steps : int
+    wall_seconds : float
+        Time of the replay loop including interpolation and readout.
+    sim_seconds : float
+    """
+
+    frame: np.ndarray
+    time: np.ndarray
+    object_pos: np.ndarray
+    object_quat: np.ndarray
+    object_com: np.ndarray
+    reference_com: np.ndarray
+    translation_drift: np.ndarray
+    rotation_drift: np.ndarray
+    hand_force: np.ndarray
+    hand_force_impulse: np.ndarray
+    contacts: list[FrameContacts]
+    tracking_error: np.ndarray
+    penetration: np.ndarray
+    held: bool
+    drop_time: float | None
+    warnings: dict[str, int] = field(default_factory=dict)
+    steps: int = 0
+    wall_seconds: float = 0.0
+    sim_seconds: float = 0.0
+
+    @property
+    def realtime_factor(self) -> float:
+        """Simulated seconds per wall-clock second."""
+        return self.sim_seconds / self.wall_seconds if self.wall_seconds > 0 else float("inf")
+
+    @property
+    def stable(self) -> bool:
+        """False if MuJoCo reported bad accelerations/positions/velocities (a blow-up)."""
+        return not any(self.warnings.get(k, 0) for k in ("badqpos", "badqvel", "badqacc"))
+
+
+@dataclass
+class StaticHoldResult:
+    """The static hold test (hand frozen at frame 0, object released at rest).
+
+    Attributes
+    ----------
+    displacement : float
+        Distance the object's centre of mass moved, metres.
+    rotation : float
+        Angle it turned, radians.
+    duration : float
+        Seconds simulated.
+    warnings : dict of str to int
+    """
+
+    displacement: float
+    rotation: float
+    duration: float
+    warnings: dict[str, int] = field(default_factory=dict)
+
+
+@dataclass
+class Trajectory:
+    """Interpolated targets at every simulation step (k = 0..n)."""
+
+    times: np.ndarray  # (n+1,)
+    body_pos: np.ndarray  # (n+1, H, 3)
+    body_quat: np.ndarray  # (n+1, H, 4) w-first
+    body_linvel0: np.ndarray  # (H, 3) world
+    body_angvel0: np.ndarray  # (H, 3) world
+    object_pos: np.ndarray  # (n+1, 3)
+    object_rot: object  # scipy Rotation of n+1
+    object_linvel0: np.ndarray  # (3,)
+    object_angvel0: np.ndarray  # (3,) world
+
+
+def timestep_of(scene, config: ReplayConfig) -> float:
+    dt = float(config.timestep) if config.timestep is not None else float(scene.model.opt.timestep)
+    if not (0 < dt <= 0.01):
+        raise HprError(f"replay.timestep must be in (0, 0.01] s, not {dt}")
+    return dt
+
+
+def interpolate(scene, sequence, posed, config: ReplayConfig) -> Trajectory:
+    """Interpolate object and hand-target poses to every simulation step.
+
+    Parameters
+    ----------
+    scene : Scene
+    sequence : hpr.data.Sequence
+    posed : PosedHand
+        The hand layer's output for every frame (:func:`validation.hand_parts.pose_hand`).
+    config : ReplayConfig
+    """
+    from scipy.interpolate import CubicSpline, interp1d
+    from scipy.spatial.transform import Rotation, Slerp
+
+    dt = timestep_of(scene, config)
+    frames = sequence.num_frames
+    t_frames = np.arange(frames) / sequence.fps
+    n = int(round(t_frames[-1] / dt))
+    times = np.arange(n + 1) * dt
+    times[-1] = min(times[-1], t_frames[-1])
+    h = min(dt, t_frames[-1])
+
+    def positions(values):  # (T, ...) -> callable of times
+        flat = values.reshape(frames, -1)
+        if config.interpolation == "cubic" and frames >= 4:
+            return CubicSpline(t_frames, flat, axis=0)
+        if config.interpolation not in ("cubic", "linear"):
+            raise HprError(f"replay.interpolation must be 'cubic' or 'linear', not {config.interpolation!r}")
+        return interp1d(t_frames, flat, axis=0, assume_sorted=True)
+
+    def slerp(mats):
+        return Slerp(t_frames, Rotation.from_matrix(mats))
+
+    # Hand targets: each body follows the world frame of its frame joint.
+    fj = scene.body_frame_joint
+    tgt_pos = posed.joint_frames[:, fj][:, :, :3, 3]  # (T, H, 3); one fancy index keeps axis order
+    pos_f = positions(tgt_pos)
+    body_pos = pos_f(times).reshape(n + 1, len(fj), 3)
+    body_quat = np.empty((n + 1, len(fj), 4))
+    angvel0 = np.zeros((len(fj), 3))
+    for b, j in enumerate(fj):
+        s = slerp(posed.joint_frames[:, j, :3, :3])
+        q = s(times).as_quat()
+        body_quat[:, b] = q[:, [3, 0, 1, 2]]
+        angvel0[b] = (s([h]) * s([0.0]).inv()).as_rotvec()[0] / h
+    linvel0 = (pos_f(np.array([h])) - pos_f(np.array([0.0]))).reshape(len(fj), 3) / h
+
+    obj_f = positions(sequence.object_transl)
+    obj_pos = obj_f(times).reshape(n + 1, 3)
+    obj_s = slerp(axis_angle_to_matrix_np(sequence.object_rotvec))
+    obj_rot = obj_s(times)
+    obj_lin0 = (obj_f(np.array([h])) - obj_f(np.array([0.0]))).reshape(3) / h
+    obj_ang0 = (obj_s([h]) * obj_s([0.0]).inv()).as_rotvec()[0] / h
+    return Trajectory(
+        times=times,
+        body_pos=body_pos,
+        body_quat=body_quat,
+        body_linvel0=linvel0,
+        body_angvel0=angvel0,
+        object_pos=obj_pos,
+        object_rot=obj_rot,
+        object_linvel0=obj_lin0,
+        object_angvel0=obj_ang0,
+    )
+
+
+def _set_initial_state(scene, data, traj: Trajectory, with_velocity: bool) -> None:
+    """Object and hand bodies at their step-0 poses (and velocities)."""
+    import mujoco
+
+    q0 = traj.object_rot[0].as_quat()[[3, 0, 1, 2]]
+    oq, ov = scene.object_qpos_adr, scene.object_dof_adr
+    data.qpos[oq : oq + 3] = traj.object_pos[0]
+    data.qpos[oq + 3 : oq + 7] = q0
+    data.qvel[ov : ov + 6] = 0.0
+    if with_velocity:
+        rot0 = traj.object_rot[0].as_matrix()
+        data.qvel[ov : ov + 3] = traj.object_linvel0
+        # A free joint's angular velocity is in the body's local frame.
+        data.qvel[ov + 3 : ov + 6] = rot0.T @ traj.object_angvel0
+    for b in range(len(scene.hand_body_ids)):
+        qa, da = scene.hand_qpos_adr[b], scene.hand_dof_adr[b]
+        data.qpos[qa : qa + 3] = traj.body_pos[0, b]
+        data.qpos[qa + 3 : qa + 7] = traj.body_quat[0, b]
+        data.qvel[da : da + 6] = 0.0
+        if with_velocity:
+            rot = _quat_to_matrix(traj.body_quat[0, b])
+            data.qvel[da : da + 3] = traj.body_linvel0[b]
+            data.qvel[da + 3 : da + 6] = rot.T @ traj.body_angvel0[b]
+    data.mocap_pos[scene.mocap_ids] = traj.body_pos[0]
+    data.mocap_quat[scene.mocap_ids] = traj.body_quat[0]
+    mujoco.mj_forward(scene.model, data)
+
+
+def _quat_to_matrix(q: np.ndarray) -> np.ndarray:
+    import mujoco
+
+    out = np.empty(9)
+    mujoco.mju_quat2Mat(out, np.asarray(q, dtype=np.float64))
+    return out.reshape(3, 3)
+
+
+class _ContactReader:
+    """Hand-object contacts of the current state, force on the object in world frame."""
+
+    def __init__(self, scene) -> None:
+        ngeom = scene.model.ngeom
+        self.is_obj = np.zeros(ngeom, dtype=bool)
+        self.is_obj[scene.object_geom_ids] = True
+        self.is_hand = np.zeros(ngeom, dtype=bool)
+        self.is_hand[scene.hand_geom_ids] = True
+        self.model = scene.model
+        self.buf = np.zeros(6)
+
+    def read(self, data) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Positions (n, 3), forces on the object (n, 3), depths (n,) of hand-object contacts."""
+        import mujoco
+
+        ncon = data.ncon
+        if ncon == 0:
+            return np.zeros((0, 3)), np.zeros((0, 3)), np.zeros(0)
+        con = data.contact
+        geom = np.asarray(con.geom)[:ncon]
+        g0_obj, g1_obj = self.is_obj[geom[:, 0]], self.is_obj[geom[:, 1]]
+        pair = (g0_obj & self.is_hand[geom[:, 1]]) | (g1_obj & self.is_hand[geom[:, 0]])
+        pair &= np.asarray(con.efc_address)[:ncon] >= 0  # excluded/inactive contacts carry no force
+        idx = np.flatnonzero(pair)
+        if idx.size == 0:
+            return np.zeros((0, 3)), np.zeros((0, 3)), np.zeros(0)
+        frames = np.asarray(con.frame)[:ncon][idx].reshape(-1, 3, 3)
+        local = np.empty((idx.size, 3))
+        for row, i in enumerate(idx):
+            mujoco.mj_contactForce(self.model, data, int(i), self.buf)
+            local[row] = self.buf[:3]
+        world = np.einsum("nij,ni->nj", frames, local)
+        # The force acts on geom[1]'s body; flip it where the object is geom[0].
+        world[g0_obj[idx]] *= -1.0
+        pos = np.asarray(con.pos)[:ncon][idx].copy()
+        depth = -np.asarray(con.dist)[:ncon][idx]
+        return pos, world, depth
+
+
+def initial_penetration(scene, sequence, posed=None, config: ReplayConfig | None = None) -> float:
+    """Deepest hand-object penetration at frame 0 in the simulator's geometry, metres."""
+    from validation.hand_parts import pose_hand
+
+    config = config or ReplayConfig()
+    posed = posed if posed is not None else pose_hand(scene.hand, sequence, np.arange(sequence.num_frames))
+    traj = interpolate(scene, sequence, posed, config)
+    data = scene.make_data()
+    _set_initial_state(scene, data, traj, with_velocity=False)
+    _, _, depth = _ContactReader(scene).read(data)
+    return float(depth.max()) if depth.size else 0.0
+
+
+def replay(scene, sequence, config: ReplayConfig | None = None, *, posed=None) -> ReplayResult:
+    """Simulate the sequence: hand driven along its poses, object free.
+
+    Parameters
+    ----------
+    scene : Scene
+        From :func:`validation.scene.build_scene` for this sequence.
+    sequence : hpr.data.Sequence
+    config : ReplayConfig, optional
+    posed : PosedHand, optional
+        The hand layer's output for every frame, if already computed.
+
+    Returns
+    -------
+    ReplayResult
+    """
+    import mujoco
+    from scipy.spatial.transform import Rotation
+
+    from validation.hand_parts import pose_hand
+
+    config = config or ReplayConfig()
+    start = time.perf_counter()
+    posed = posed if posed is not None else pose_hand(scene.hand, sequence)
+    model = scene.model
+    dt = timestep_of(scene, config)
+    model.opt.timestep = dt
+    traj = interpolate(scene, sequence, posed, config)
+    n = traj.times.size - 1
+    frames = sequence.num_frames
+    record_step = np.minimum(np.round(np.arange(frames) / sequence.fps / dt).astype(np.int64), n)
+    record_at = np.full(n + 1, -1, dtype=np.int64)
+    record_at[record_step] = np.arange(frames)
+
+    data = mujoco.MjData(model)
+    _set_initial_state(scene, data, traj, config.initial_velocity)
+    reader = _ContactReader(scene)
+    oid = scene.object_body_id
+    hand_ids = scene.hand_body_ids
+    mocap = scene.mocap_ids
+    joints = np.flatnonzero(scene.joint_body >= 0)
+    j_body = scene.joint_body[joints]
+    j_off = scene.joint_offsets[joints, :3, 3]  # (J, 3) joint origin in its body's frame
+    mass = float(model.body_mass[oid])
+    com_local = model.body_ipos[oid].copy()
+
+    obj_pos = np.zeros((frames, 3))
+    obj_quat = np.zeros((frames, 4))
+    obj_com = np.zeros((frames, 3))
+    com_vel = np.zeros((frames, 3))
+    force = np.zeros((frames, 3))
+    tracking = np.zeros(frames)
+    penetration = np.zeros(frames)
+    contacts: list[FrameContacts] = [None] * frames  # type: ignore[list-item]
+
+    forward = mujoco.mj_forward
+
+    def record(i: int, k: int) -> None:
+        # After mj_step, positions are integrated but xpos, contacts and forces still
+        # describe the state before the step: recompute them at the current state,
+        # with the targets the next step will use, so the forces are the ones that act.
+        nxt = min(k + 1, n)
+        data.mocap_pos[mocap] = body_pos[nxt]
+        data.mocap_quat[mocap] = body_quat[nxt]
+        forward(model, data)
+        obj_pos[i] = data.xpos[oid]
+        obj_quat[i] = data.xquat[oid]
+        rot = data.xmat[oid].reshape(3, 3)
+        obj_com[i] = data.xipos[oid]
+        ov = scene.object_dof_adr
+        omega_world = rot @ data.qvel[ov + 3 : ov + 6]
+        com_vel[i] = data.qvel[ov : ov + 3] + np.cross(omega_world, rot @ com_local)
+        pos, f, depth = reader.read(data)
+        force[i] = f.sum(axis=0) if f.size else 0.0
+        penetration[i] = depth.max() if depth.size else 0.0
+        contacts[i] = FrameContacts(pos, (pos - data.xpos[oid]) @ rot, f, depth)
+        # Tracking: simulated joint origins against the same points on the targets.
+        bx = data.xpos[hand_ids][j_body]
+        bm = data.xmat[hand_ids].reshape(-1, 3, 3)[j_body]
+        tq = traj.body_quat[k][j_body]
+        tm = Rotation.from_quat(tq[:, [1, 2, 3, 0]]).as_matrix()
+        sim = bx + np.einsum("nij,nj->ni", bm, j_off)
+        tgt = traj.body_pos[k][j_body] + np.einsum("nij,nj->ni", tm, j_off)
+        tracking[i] = np.linalg.norm(sim - tgt, axis=1).max()
+
+    body_pos, body_quat = traj.body_pos, traj.body_quat
+    record(0, 0)
+    step = mujoco.mj_step
+    for k in range(1, n + 1):
+        data.mocap_pos[mocap] = body_pos[k]
+        data.mocap_quat[mocap] = body_quat[k]
+        step(model, data)
+        i = record_at[k]
+        if i >= 0:
+            record(int(i), k)
+    warnings = _warnings(data)
+
+    # Reference at the recorded instants (the step times, within dt/2 of the frames).
+    k_rec = record_step
+    ref_rot = traj.object_rot[k_rec]
+    ref_com = traj.object_pos[k_rec] + ref_rot.apply(com_local)
+    sim_rot = Rotation.from_quat(obj_quat[:, [1, 2, 3, 0]])
+    rot_drift = (sim_rot * ref_rot.inv()).magnitude()
+    drift = np.linalg.norm(obj_com - ref_com, axis=1)
+    if not np.all(np.isfinite(obj_com)):
+        drift = np.where(np.isfinite(drift), drift, np.inf)
+    out = (drift > config.hold_translation) | (rot_drift > config.hold_rotation) | ~np.isfinite(rot_drift)
+    times = traj.times[k_rec]
+    drop_time = float(times[np.argmax(out)]) if out.any() else None
+    unstable = any(warnings.get(k, 0) for k in ("badqpos", "badqvel", "badqacc"))
+    held = drop_time is None and not unstable
+
+    gravity = np.asarray(model.opt.gravity, dtype=np.float64)
+    impulse = np.zeros((frames, 3))
+    lo = np.maximum(np.arange(frames) - 1, 0)
+    hi = np.minimum(np.arange(frames) + 1, frames - 1)
+    span = times[hi] - times[lo]
+    ok = span > 0
+    impulse[ok] = mass * (com_vel[hi[ok]] - com_vel[lo[ok]]) / span[ok, None] - mass * gravity
+    impulse[~ok] = force[~ok]
+    wall = time.perf_counter() - start
+    return ReplayResult(
+        frame=np.arange(frames),
+        time=times,
+        object_pos=obj_pos,
+        object_quat=obj_quat,
+        object_com=obj_com,
+        reference_com=ref_com,
+        translation_drift=drift,
+        rotation_drift=rot_drift,
+        hand_force=force,
+        hand_force_impulse=impulse,
+        contacts=contacts,
+        tracking_error=tracking,
+        penetration=penetration,
+        held=held,
+        drop_time=drop_time,
+        warnings=warnings,
+        steps=n,
+        wall_seconds=wall,
+        sim_seconds=float(traj.times[-1]),
+    )
+
+
+def static_hold_test(scene, sequence, config: ReplayConfig | None = None, *, posed=None) -> StaticHoldResult:
+    """Freeze the hand at frame 0, release the object at rest, simulate, measure.
+
+    ObMan's "simulation displacement" counterpart: the displacement of the object's
+    centre of mass after ``config.static_duration`` seconds under the sequence's
+    gravity (ObMan reports it in cm; hpr's result rows do too).
+
+    Parameters
+    ----------
+    scene : Scene
+    sequence : hpr.data.Sequence
+    config : ReplayConfig, optional
+    posed : PosedHand, optional
+    """
+    import mujoco
+    from scipy.spatial.transform import Rotation
+
+    from validation.hand_parts import pose_hand
+
+    config = config or ReplayConfig()
+    posed = posed if posed is not None else pose_hand(scene.hand, sequence)
+    dt = timestep_of(scene, config)
+    scene.model.opt.timestep = dt
+    traj = interpolate(scene, sequence, posed, config)
+    data = mujoco.MjData(scene.model)
+    _set_initial_state(scene, data, traj, with_velocity=False)
+    oid = scene.object_body_id
+    com0 = data.xipos[oid].copy()
+    q0 = data.xquat[oid].copy()
+    steps = max(1, int(round(config.static_duration / dt)))
+    for _ in range(steps):
+        mujoco.mj_step(scene.model, data)
+    mujoco.mj_forward(scene.model, data)  # xipos of the final state, not the one before
+    com1 = data.xipos[oid]
+    q1 = data.xquat[oid]
+    r = Rotation.from_quat(q1[[1, 2, 3, 0]]) * Rotation.from_quat(q0[[1, 2, 3, 0]]).inv()
+    disp = float(np.linalg.norm(com1 - com0))
+    return StaticHoldResult(
+        displacement=disp if np.isfinite(disp) else float("inf"),
+        rotation=float(r.magnitude()),
+        duration=steps * dt,
+        warnings=_warnings(data),
+    )
+
+
+def _warnings(data) -> dict[str, int]:
+    """Nonzero MuJoCo warning counters by name."""
+    out = {}
+    for i, name in enumerate(_WARNING_NAMES):
+        if i < len(data.warning) and data.warning[i].number:
+            out[name] = int(data.warning[i].number)
+    return out

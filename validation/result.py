@@ -1,0 +1,198 @@
+"""The outcome of validating one sequence in MuJoCo.
+
+Fields are SI (metres, radians, seconds, newtons, m^3). :meth:`ValidationResult.to_row`
+converts to the units people read (mm, cm, deg, cm^3) for ``validation.csv``, with the
+unit in every column name; the per-frame table stays SI, unit-suffixed too.
+
+Definitions (also in the README's validation section):
+
+- held: the simulated object's centre of mass stays within ``hold_translation``
+  (5 cm) and its orientation within ``hold_rotation`` (15 deg) of the sequence's
+  trajectory for the whole sequence, and the simulation stayed stable
+  (DexGraspBench's thresholds).
+- drop time: the first time either threshold is exceeded.
+- static displacement: centre-of-mass displacement after the static hold test (hand
+  frozen at frame 0, object released at rest for 1 s), like ObMan's simulation
+  displacement (which PyBullet measures after 35 steps of 1/240 s; not identical).
+- force agreement: per frame, cosine similarity and relative magnitude error
+  ``| |f_sim| - |f_learned| | / |f_learned|`` between the simulated net hand force and
+  the learned one; medians over frames where both exceed ``min_force`` newtons. The
+  squeeze of a stiff simulated grasp is an artefact of penetration times constraint
+  stiffness; the net force (what moves the object) is the comparable quantity.
+- contact AUC: ROC-AUC of learned contact probability against the simulated contact
+  map (vertices within ``contact_radius`` of a simulated contact, per frame), and of
+  the simulated map (fraction of frames in contact) against ground-truth contact
+  thresholded at 0.4 (the paper's).
+- tracking error: largest distance of a simulated hand joint from its target.
+- collision fidelity: how far the object's convex hulls reach outside its mesh.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+NAN = float("nan")
+
+
+@dataclass
+class ValidationResult:
+    """One sequence's validation.
+
+    Attributes
+    ----------
+    name : str
+    status : {"ok", "failed"}
+        "failed": the sequence could not be judged or starts impossibly (deep
+        penetration, degenerate mesh, unstable simulation); ``reason`` says why.
+    reason : str
+    held : bool
+    drop_time : float or None
+        Seconds.
+    max_translation_drift, mean_translation_drift : float
+        Metres.
+    max_rotation_drift, mean_rotation_drift : float
+        Radians.
+    static_displacement : float
+        Metres (static hold test).
+    static_rotation : float
+        Radians.
+    penetration_depth : float
+        Deepest hand-object penetration of the sequence's meshes, metres (hpr.metrics).
+    intersection_volume : float
+        Hand-object intersection volume, m^3 (hpr.metrics).
+    initial_penetration : float
+        Deepest penetration at frame 0 in the simulator's hull geometry, metres.
+    force_cosine_median : float
+        Median cosine similarity, simulated vs learned hand force (NaN without one).
+    force_relative_error_median : float
+        Median relative magnitude error, simulated vs learned.
+    gt_force_cosine_median, gt_force_relative_error_median : float
+        The same against the sequence's ground-truth hand force, when it has one.
+    contact_auc_learned : float
+        ROC-AUC of learned p_c against the simulated contact map.
+    contact_auc_gt : float
+        ROC-AUC of the simulated contact map against ground-truth contact (>= 0.4).
+    tracking_error_max, tracking_error_mean : float
+        Metres.
+    collision_fidelity : float
+        Largest reach of the object's hulls outside its mesh, metres.
+    hand_fidelity : float
+        Largest reach of the hand's hulls outside its skin, metres.
+    hand_mode : str
+    num_frames : int
+    sim_seconds, wall_seconds : float
+        Simulated time and the replay's wall time.
+    warnings : dict of str to int
+        MuJoCo warnings of the replay.
+    per_frame : pandas.DataFrame or None
+        One row per frame (SI, unit-suffixed columns).
+    """
+
+    name: str
+    status: str = "ok"
+    reason: str = ""
+    held: bool = False
+    drop_time: float | None = None
+    max_translation_drift: float = NAN
+    mean_translation_drift: float = NAN
+    max_rotation_drift: float = NAN
+    mean_rotation_drift: float = NAN
+    static_displacement: float = NAN
+    static_rotation: float = NAN
+    penetration_depth: float = NAN
+    intersection_volume: float = NAN
+    initial_penetration: float = NAN
+    force_cosine_median: float = NAN
+    force_relative_error_median: float = NAN
+    gt_force_cosine_median: float = NAN
+    gt_force_relative_error_median: float = NAN
+    contact_auc_learned: float = NAN
+    contact_auc_gt: float = NAN
+    tracking_error_max: float = NAN
+    tracking_error_mean: float = NAN
+    collision_fidelity: float = NAN
+    hand_fidelity: float = NAN
+    hand_mode: str = ""
+    num_frames: int = 0
+    sim_seconds: float = NAN
+    wall_seconds: float = NAN
+    warnings: dict[str, int] = field(default_factory=dict)
+    per_frame: Any = None
+
+    @property
+    def realtime_factor(self) -> float:
+        if not (self.wall_seconds > 0):
+            return NAN
+        return self.sim_seconds / self.wall_seconds
+
+    def to_row(self) -> dict[str, Any]:
+        """One ``validation.csv`` row: units converted for reading, named in the columns."""
+
+        def scaled(value, factor):
+            return NAN if value is None or not math.isfinite(value) else value * factor
+
+        return {
+            "name": self.name,
+            "status": self.status,
+            "reason": self.reason,
+            "held": bool(self.held),
+            "drop_time_s": NAN if self.drop_time is None else self.drop_time,
+            "max_drift_mm": scaled(self.max_translation_drift, 1e3),
+            "mean_drift_mm": scaled(self.mean_translation_drift, 1e3),
+            "max_rot_drift_deg": scaled(self.max_rotation_drift, 180.0 / math.pi),
+            "mean_rot_drift_deg": scaled(self.mean_rotation_drift, 180.0 / math.pi),
+            "static_displacement_cm": scaled(self.static_displacement, 1e2),
+            "static_rotation_deg": scaled(self.static_rotation, 180.0 / math.pi),
+            "penetration_depth_mm": scaled(self.penetration_depth, 1e3),
+            "intersection_volume_cm3": scaled(self.intersection_volume, 1e6),
+            "initial_penetration_mm": scaled(self.initial_penetration, 1e3),
+            "force_cosine_median": self.force_cosine_median,
+            "force_rel_error_median": self.force_relative_error_median,
+            "gt_force_cosine_median": self.gt_force_cosine_median,
+            "gt_force_rel_error_median": self.gt_force_relative_error_median,
+            "contact_auc_learned": self.contact_auc_learned,
+            "contact_auc_gt": self.contact_auc_gt,
+            "tracking_error_max_mm": scaled(self.tracking_error_max, 1e3),
+            "tracking_error_mean_mm": scaled(self.tracking_error_mean, 1e3),
+            "collision_fidelity_mm": scaled(self.collision_fidelity, 1e3),
+            "hand_fidelity_mm": scaled(self.hand_fidelity, 1e3),
+            "hand_mode": self.hand_mode,
+            "num_frames": int(self.num_frames),
+            "sim_s": self.sim_seconds,
+            "wall_s": self.wall_seconds,
+            "realtime_factor": self.realtime_factor,
+            "mujoco_warnings": ";".join(f"{k}={v}" for k, v in sorted(self.warnings.items())),
+        }
+
+
+def force_agreement(simulated: np.ndarray, reference: np.ndarray, *, min_force: float = 0.05) -> tuple[float, float, np.ndarray]:
+    """Per-frame cosine similarity and medians of it and of the relative magnitude error.
+
+    Parameters
+    ----------
+    simulated, reference : (T, 3) float
+        Net hand force on the object, newtons.
+    min_force : float
+        Frames where either force is smaller (N) have no defined direction and are skipped.
+
+    Returns
+    -------
+    cosine_median, relative_error_median : float
+        NaN if no frame qualifies.
+    cosine : (T,) float
+        Per-frame cosine (NaN where skipped).
+    """
+    sim = np.asarray(simulated, dtype=np.float64)
+    ref = np.asarray(reference, dtype=np.float64)
+    ns, nr = np.linalg.norm(sim, axis=1), np.linalg.norm(ref, axis=1)
+    ok = (ns > min_force) & (nr > min_force) & np.isfinite(ns) & np.isfinite(nr)
+    cosine = np.full(sim.shape[0], NAN)
+    if not ok.any():
+        return NAN, NAN, cosine
+    cosine[ok] = np.einsum("ij,ij->i", sim[ok], ref[ok]) / (ns[ok] * nr[ok])
+    rel = np.abs(ns[ok] - nr[ok]) / nr[ok]
+    return float(np.median(cosine[ok])), float(np.median(rel)), cosine
