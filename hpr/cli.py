@@ -20,6 +20,7 @@ from hpr.errors import HprError
 COMMAND_MODULES = (
     "hpr.commands.demo",
     "hpr.commands.data",
+    "hpr.commands.validate",
 )
 
 

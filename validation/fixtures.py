@@ -44,7 +44,7 @@ def _outward_faces(verts: np.ndarray) -> np.ndarray:
     return faces
 
 
-def box_object(size=(0.04, 0.04, 0.04), mass: float = 0.1, name: str = "box") -> ObjectMesh:
+def box_object(size=(0.04, 0.04, 0.04), mass: float = 0.1, name: str = "box", subdivisions: int = 0) -> ObjectMesh:
     """A solid box centred on its frame's origin.
 
     Parameters
@@ -53,12 +53,22 @@ def box_object(size=(0.04, 0.04, 0.04), mass: float = 0.1, name: str = "box") ->
         Edge lengths, metres.
     mass : float
         Kilograms (uniform density).
+    subdivisions : int
+        Split every triangle into 4 this many times (vertices on the faces, for
+        per-vertex contact maps).
     """
     half = np.asarray(size, dtype=np.float64) / 2
     verts = _box(np.zeros(3), half)
+    faces = _outward_faces(verts)
+    if subdivisions:
+        import trimesh
+
+        for _ in range(subdivisions):
+            verts, faces = trimesh.remesh.subdivide(verts, faces)
+        verts, faces = np.asarray(verts, dtype=np.float64), np.asarray(faces, dtype=np.int64)
     a, b, c = np.asarray(size, dtype=np.float64)
     inertia = mass / 12.0 * np.diag([b * b + c * c, a * a + c * c, a * a + b * b])
-    return ObjectMesh(name=name, vertices=verts, faces=_outward_faces(verts), mass=float(mass),
+    return ObjectMesh(name=name, vertices=verts, faces=faces, mass=float(mass),
                       center_of_mass=np.zeros(3), inertia=inertia, source="validation.fixtures")  # fmt: skip
 
 
@@ -161,6 +171,7 @@ def pinch_grasp(
     offset=(0.0, 0.0, 0.0),
     gravity=(0.0, -9.8, 0.0),
     name: str = "pinch",
+    subdivisions: int = 0,
 ):
     """Two pads (thumb tip, index tip) squeeze a box and lift it.
 
@@ -182,6 +193,9 @@ def pinch_grasp(
     offset : (3,) float
         Hand displacement from the grasp, metres (e.g. (0, 0.03, 0): 3 cm away, drops).
     gravity : (3,) float
+    name : str
+    subdivisions : int
+        Subdivisions of the box's triangles (see :func:`box_object`).
 
     Returns
     -------
@@ -191,7 +205,7 @@ def pinch_grasp(
     half = box_size / 2
     px = half + pad_half[0] - penetration
     hand = pad_hand_model({THUMB3: ((px, 0.0, 0.0), pad_half), INDEX3: ((-px, 0.0, 0.0), pad_half)})
-    obj = box_object((box_size,) * 3, mass)
+    obj = box_object((box_size,) * 3, mass, subdivisions=subdivisions)
     obj_transl = minimum_jerk(num_frames, (0, 0, 0), lift, hold_frames=hold_frames)
     hand_transl = obj_transl + np.asarray(offset, dtype=np.float64)
     meta = {"fixture": "pinch_grasp", "penetration_m": penetration, "offset_m": list(map(float, offset))}

@@ -1,0 +1,506 @@
+"""Validate sequences in MuJoCo: scene, replay, static hold test, metrics, files.
+
+:func:`validate_sequence` judges one sequence (optionally with the refiner's learned
+forces and contact), :func:`validate_many` a collection, writing
+``validation.csv`` (one row per sequence) and per sequence ``<name>/per_frame.csv``
+and ``<name>/scene.xml``. :func:`load_inputs` turns the ``hpr validate`` INPUT (a
+sequence file, a refinement-result folder, a data set) into what these take.
+
+Problems of one sequence (degenerate mesh, a hand starting deep in the object, an
+unstable simulation, a file that does not load within a data set) give a row with
+``status = "failed"`` and the reason; they never stop the other sequences.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable, Iterable
+
+import numpy as np
+
+from hpr.errors import HprError
+from validation.replay import ReplayConfig, initial_penetration, replay, static_hold_test
+from validation.result import ValidationResult, force_agreement
+from validation.scene import SceneConfig, build_scene
+
+#: Ground-truth contact values at or above this count as contact (the paper's threshold).
+GT_CONTACT_THRESHOLD = 0.4
+
+VALIDATION_CSV = "validation.csv"
+PER_FRAME_CSV = "per_frame.csv"
+SCENE_XML = "scene.xml"
+
+
+@dataclass
+class ValidateConfig:
+    """Everything ``hpr validate`` can be told (``--config`` TOML, ``--set key=value``).
+
+    Attributes
+    ----------
+    scene : SceneConfig
+    replay : ReplayConfig
+    hand_model : str
+        Hand model for every sequence: ``"builtin"``, a MANO ``.pkl`` or folder, an
+        ``.npz``; empty: each sequence's own ``hand_model`` field.
+    min_force : float
+        Frames where the simulated or learned hand force is below this (N) are left
+        out of force agreement (no direction).
+    static_test : bool
+        Run the static hold test.
+    mesh_metrics : bool
+        Compute penetration depth and intersection volume of the meshes (hpr.metrics).
+    """
+
+    scene: SceneConfig = field(default_factory=SceneConfig)
+    replay: ReplayConfig = field(default_factory=ReplayConfig)
+    hand_model: str = ""
+    min_force: float = 0.05
+    static_test: bool = True
+    mesh_metrics: bool = True
+
+
+@dataclass
+class ValidationItem:
+    """One thing to validate: a sequence, its learned physics if any, and its hand.
+
+    ``load`` defers reading (and its errors) to validation time, so one broken file
+    in a data set becomes a failed row rather than stopping the run.
+    """
+
+    name: str
+    load: Callable[[], tuple[Any, Any]]  # -> (Sequence, learned or None)
+    hand: Any = None
+
+
+def validate_sequence(
+    sequence,
+    hand=None,
+    *,
+    learned=None,
+    scene_config: SceneConfig | None = None,
+    replay_config: ReplayConfig | None = None,
+    out_dir: str | Path | None = None,
+    min_force: float = 0.05,
+    static_test: bool = True,
+    mesh_metrics: bool = True,
+) -> ValidationResult:
+    """Replay one sequence in MuJoCo and score it.
+
+    Parameters
+    ----------
+    sequence : hpr.data.Sequence or None
+        The sequence to replay; None: ``learned.sequence`` (the refined one).
+    hand : HandModel, optional
+        Its hand model; default ``load_hand_model(sequence.hand_model, sequence.side)``.
+    learned : object, optional
+        The refiner's result: ``learned.sequence``, ``learned.hand_force`` (T, 3) N
+        (hand on object, world frame) and ``learned.contact_prob`` (T, N).
+    scene_config, replay_config : optional
+    out_dir : str or Path, optional
+        If given, ``per_frame.csv`` and ``scene.xml`` are written there.
+    min_force : float
+        See :class:`ValidateConfig`.
+    static_test, mesh_metrics : bool
+
+    Returns
+    -------
+    ValidationResult
+        ``status = "failed"`` with a reason for sequences that cannot be judged.
+    """
+    if sequence is None:
+        if learned is None:
+            raise ValueError("validate_sequence needs a sequence or a learned result")
+        sequence = learned.sequence
+    scene_config = scene_config or SceneConfig()
+    replay_config = replay_config or ReplayConfig()
+    result = ValidationResult(name=sequence.name, num_frames=sequence.num_frames)
+    try:
+        if hand is None:
+            from hpr.hand.model import load_hand_model
+
+            hand = load_hand_model(sequence.hand_model, side=sequence.side)
+        from validation.hand_parts import pose_hand
+
+        posed = pose_hand(hand, sequence)
+        _check_finite_pose(sequence, posed)
+        scene = build_scene(sequence, hand, scene_config, posed=posed)
+    except HprError as exc:
+        return _failed(result, str(exc))
+    result.hand_mode = scene.mode
+    result.collision_fidelity = scene.object_fidelity_m
+    result.hand_fidelity = scene.hand_fidelity_m
+    if out_dir is not None:
+        scene.save_xml(Path(out_dir) / SCENE_XML)
+    if mesh_metrics:
+        result.penetration_depth, result.intersection_volume = _mesh_metrics(sequence, hand, posed)
+
+    result.initial_penetration = initial_penetration(scene, sequence, posed, replay_config)
+    if result.initial_penetration > replay_config.max_initial_penetration:
+        return _failed(
+            result,
+            f"hand starts {result.initial_penetration * 1e3:.1f} mm inside the object "
+            f"(more than {replay_config.max_initial_penetration * 1e3:g} mm); not simulated",
+        )
+
+    rep = replay(scene, sequence, replay_config, posed=posed)
+    result.held = rep.held
+    result.drop_time = rep.drop_time
+    finite = np.isfinite(rep.translation_drift)
+    result.max_translation_drift = float(np.max(rep.translation_drift))
+    result.mean_translation_drift = float(np.mean(rep.translation_drift[finite])) if finite.any() else math.inf
+    result.max_rotation_drift = float(np.max(rep.rotation_drift))
+    result.mean_rotation_drift = float(np.mean(rep.rotation_drift))
+    result.tracking_error_max = float(np.max(rep.tracking_error))
+    result.tracking_error_mean = float(np.mean(rep.tracking_error))
+    result.sim_seconds = rep.sim_seconds
+    result.wall_seconds = rep.wall_seconds
+    result.warnings = dict(rep.warnings)
+
+    if static_test:
+        st = static_hold_test(scene, sequence, replay_config, posed=posed)
+        result.static_displacement = st.displacement
+        result.static_rotation = st.rotation
+        for k, v in st.warnings.items():
+            result.warnings[f"static_{k}"] = v
+
+    sim_force = rep.hand_force_impulse if replay_config.force_estimate == "impulse" else rep.hand_force
+    if replay_config.force_estimate not in ("impulse", "contacts"):
+        raise HprError(f"replay.force_estimate must be 'impulse' or 'contacts', not {replay_config.force_estimate!r}")
+    learned_cos = None
+    if learned is not None and getattr(learned, "hand_force", None) is not None:
+        lf = np.asarray(learned.hand_force, dtype=np.float64)
+        if lf.shape == sim_force.shape:
+            result.force_cosine_median, result.force_relative_error_median, learned_cos = force_agreement(
+                sim_force, lf, min_force=min_force
+            )
+    gt_cos = None
+    if sequence.gt_hand_force is not None:
+        result.gt_force_cosine_median, result.gt_force_relative_error_median, gt_cos = force_agreement(
+            sim_force, sequence.gt_hand_force, min_force=min_force
+        )
+
+    labels = simulated_contact_map(rep, sequence.object.vertices, replay_config.contact_radius)
+    if learned is not None and getattr(learned, "contact_prob", None) is not None:
+        prob = np.asarray(learned.contact_prob, dtype=np.float64)
+        if prob.shape == labels.shape:
+            result.contact_auc_learned = _auc(prob.ravel(), labels.ravel().astype(np.float64), threshold=0.5)
+    if sequence.gt_contact is not None:
+        result.contact_auc_gt = _auc(labels.mean(axis=0), sequence.gt_contact, threshold=GT_CONTACT_THRESHOLD)
+
+    result.per_frame = per_frame_table(rep, learned=learned, learned_cos=learned_cos, gt=sequence.gt_hand_force, gt_cos=gt_cos)
+    if not rep.stable:
+        _failed(result, "simulation unstable (MuJoCo warnings: " + ", ".join(f"{k} x{v}" for k, v in rep.warnings.items()) + ")")
+    if out_dir is not None:
+        write_csv(Path(out_dir) / PER_FRAME_CSV, result.per_frame)
+    return result
+
+
+def _failed(result: ValidationResult, reason: str) -> ValidationResult:
+    result.status = "failed"
+    result.reason = reason
+    result.held = False
+    return result
+
+
+def _check_finite_pose(sequence, posed) -> None:
+    from hpr.errors import require_finite
+
+    require_finite("posed hand vertices", posed.vertices, f"sequence '{sequence.name}'")
+    require_finite("posed hand joint frames", posed.joint_frames, f"sequence '{sequence.name}'")
+
+
+def simulated_contact_map(rep, object_vertices: np.ndarray, radius: float) -> np.ndarray:
+    """(T, N) bool: object vertices within ``radius`` of a simulated contact, per frame.
+
+    Contact points are taken in the object's frame (its simulated pose), so the map
+    stays on the object even when it slips.
+    """
+    from scipy.spatial import cKDTree
+
+    tree = cKDTree(np.asarray(object_vertices, dtype=np.float64))
+    out = np.zeros((len(rep.contacts), tree.n), dtype=bool)
+    for i, fc in enumerate(rep.contacts):
+        if fc is None or fc.position_object.shape[0] == 0:
+            continue
+        for hits in tree.query_ball_point(fc.position_object, r=radius):
+            out[i, hits] = True
+    return out
+
+
+def per_frame_table(rep, *, learned=None, learned_cos=None, gt=None, gt_cos=None):
+    """The per-frame DataFrame (SI units, unit-suffixed column names)."""
+    import pandas as pd
+
+    cols: dict[str, Any] = {
+        "frame": rep.frame,
+        "time_s": rep.time,
+    }
+    for axis, k in zip("xyz", range(3)):
+        cols[f"com_{axis}_m"] = rep.object_com[:, k]
+    for axis, k in zip("xyz", range(3)):
+        cols[f"ref_com_{axis}_m"] = rep.reference_com[:, k]
+    cols["drift_m"] = rep.translation_drift
+    cols["rot_drift_rad"] = rep.rotation_drift
+    for axis, k in zip("xyz", range(3)):
+        cols[f"hand_force_{axis}_N"] = rep.hand_force[:, k]
+    for axis, k in zip("xyz", range(3)):
+        cols[f"hand_force_impulse_{axis}_N"] = rep.hand_force_impulse[:, k]
+    if learned is not None and getattr(learned, "hand_force", None) is not None:
+        lf = np.asarray(learned.hand_force)
+        if lf.shape == rep.hand_force.shape:
+            for axis, k in zip("xyz", range(3)):
+                cols[f"learned_force_{axis}_N"] = lf[:, k]
+    if learned_cos is not None:
+        cols["learned_force_cosine"] = learned_cos
+    if gt is not None:
+        for axis, k in zip("xyz", range(3)):
+            cols[f"gt_force_{axis}_N"] = np.asarray(gt)[:, k]
+    if gt_cos is not None:
+        cols["gt_force_cosine"] = gt_cos
+    cols["num_contacts"] = [0 if c is None else c.depth.size for c in rep.contacts]
+    cols["sim_penetration_m"] = rep.penetration
+    cols["tracking_error_m"] = rep.tracking_error
+    return pd.DataFrame(cols)
+
+
+def write_csv(path: str | Path, frame) -> Path:
+    """Write a DataFrame as CSV atomically."""
+    from hpr.io import atomic_path
+
+    with atomic_path(path) as tmp:
+        frame.to_csv(tmp, index=False)
+    return Path(path)
+
+
+def _metrics_module():
+    try:
+        from hpr import metrics
+    except ImportError:
+        return None
+    return metrics
+
+
+def _mesh_metrics(sequence, hand, posed) -> tuple[float, float]:
+    """Max penetration depth (m) and intersection volume (m^3) over the sequence's frames,
+    from :mod:`hpr.metrics`; NaN while that module is not available."""
+    metrics = _metrics_module()
+    if metrics is None or not hasattr(metrics, "max_penetration_depth"):
+        return math.nan, math.nan
+    from hpr.geometry.rotations import axis_angle_to_matrix_np
+
+    rot = axis_angle_to_matrix_np(sequence.object_rotvec)
+    obj_world = np.einsum("tij,nj->tni", rot, sequence.object.vertices) + sequence.object_transl[:, None]
+    faces_h = np.asarray(hand.f)
+    faces_o = np.asarray(sequence.object.faces)
+    depth = float(metrics.max_penetration_depth(posed.vertices, faces_h, obj_world, faces_o))
+    volume = math.nan
+    if hasattr(metrics, "intersection_volume"):
+        volume = float(metrics.intersection_volume(posed.vertices, faces_h, obj_world, faces_o))
+    return depth, volume
+
+
+def _auc(scores: np.ndarray, truth: np.ndarray, *, threshold: float) -> float:
+    """ROC-AUC via :func:`hpr.metrics.contact_auc`; NaN if unavailable or one class only."""
+    metrics = _metrics_module()
+    if metrics is None or not hasattr(metrics, "contact_auc"):
+        return math.nan
+    labels = np.asarray(truth) >= threshold
+    if labels.all() or not labels.any():
+        return math.nan
+    return float(metrics.contact_auc(np.asarray(scores, dtype=np.float64), np.asarray(truth, dtype=np.float64), threshold=threshold))
+
+
+# ---------------------------------------------------------------------- many
+
+
+def validate_many(
+    items: Iterable,
+    *,
+    config: ValidateConfig | None = None,
+    out_dir: str | Path | None = None,
+    hand=None,
+    progress: bool = False,
+) -> list[ValidationResult]:
+    """Validate several sequences; write ``validation.csv`` and per-sequence files.
+
+    Parameters
+    ----------
+    items : iterable
+        Each a :class:`ValidationItem`, a ``Sequence``, or a ``(Sequence, learned)`` pair.
+    config : ValidateConfig, optional
+    out_dir : str or Path, optional
+        Output folder: ``validation.csv`` plus ``<name>/per_frame.csv`` and
+        ``<name>/scene.xml`` per sequence.
+    hand : HandModel, optional
+        For every sequence; default per sequence (``config.hand_model`` or its own).
+    progress : bool
+        Show a progress bar (tqdm) on stderr.
+
+    Returns
+    -------
+    list of ValidationResult
+    """
+    import pandas as pd
+
+    config = config or ValidateConfig()
+    items = [_as_item(x) for x in items]
+    hands: dict[tuple[str, str], Any] = {}
+    results: list[ValidationResult] = []
+    used: set[str] = set()
+    iterator = items
+    if progress:
+        from tqdm import tqdm
+
+        iterator = tqdm(items, desc="validate", unit="seq")
+    for item in iterator:
+        try:
+            sequence, learned = item.load()
+        except HprError as exc:
+            results.append(_failed(ValidationResult(name=item.name), str(exc)))
+            continue
+        name = _unique(_safe_name(sequence.name), used)
+        seq_hand = item.hand or hand
+        if seq_hand is None:
+            spec = config.hand_model or sequence.hand_model
+            key = (str(spec), sequence.side)
+            if key not in hands:
+                try:
+                    from hpr.hand.model import load_hand_model
+
+                    hands[key] = load_hand_model(spec, side=sequence.side)
+                except HprError as exc:
+                    hands[key] = exc
+            seq_hand = hands[key]
+            if isinstance(seq_hand, HprError):
+                results.append(_failed(ValidationResult(name=sequence.name, num_frames=sequence.num_frames), str(seq_hand)))
+                continue
+        res = validate_sequence(
+            sequence,
+            seq_hand,
+            learned=learned,
+            scene_config=config.scene,
+            replay_config=config.replay,
+            out_dir=None if out_dir is None else Path(out_dir) / name,
+            min_force=config.min_force,
+            static_test=config.static_test,
+            mesh_metrics=config.mesh_metrics,
+        )
+        results.append(res)
+    if out_dir is not None:
+        write_csv(Path(out_dir) / VALIDATION_CSV, pd.DataFrame([r.to_row() for r in results]))
+    return results
+
+
+def _as_item(x) -> ValidationItem:
+    if isinstance(x, ValidationItem):
+        return x
+    if isinstance(x, tuple):
+        seq, learned = x
+        return ValidationItem(name=seq.name, load=lambda s=seq, l=learned: (s, l))
+    return ValidationItem(name=x.name, load=lambda s=x: (s, None))
+
+
+def _safe_name(name: str) -> str:
+    return "".join(c if c.isalnum() or c in "-_." else "_" for c in str(name)).strip(".") or "sequence"
+
+
+def _unique(name: str, used: set[str]) -> str:
+    out, k = name, 1
+    while out in used:
+        k += 1
+        out = f"{name}_{k}"
+    used.add(out)
+    return out
+
+
+# -------------------------------------------------------------------- inputs
+
+
+def load_inputs(path: str | Path, *, hand_model: str = "") -> list[ValidationItem]:
+    """What to validate for an ``hpr validate`` INPUT.
+
+    Parameters
+    ----------
+    path : str or Path
+        A sequence file (``.npz``); a refinement-result folder (``result.npz``
+        inside: its refined sequence with the learned forces and contact); a
+        ContactPose-layout data set or grasp folder; or a folder of ``.npz``
+        sequence files.
+    hand_model : str
+        Hand model for ContactPose grasps (empty: as the data set says).
+
+    Raises
+    ------
+    HprError
+        The path does not exist or is none of these.
+    """
+    path = Path(path)
+    if not path.exists():
+        raise HprError(f"input {path} does not exist")
+    loading = _loading_module()
+    if path.is_file():
+        if path.suffix != ".npz":
+            raise HprError(f"input {path} is not a .npz sequence file, a refinement-result folder or a data-set folder")
+        # A single named file: errors are the user's to fix now, not a failed row.
+        seq = _load_file(loading, path)
+        return [ValidationItem(name=seq.name, load=lambda s=seq: (s, None))]
+    if (path / "result.npz").is_file():
+        return [_result_item(path)]
+    if loading is not None and (path / "annotations.json").is_file():
+        return [_grasp_item(loading, path, hand_model)]
+    npz = sorted(p for p in path.glob("*.npz"))
+    if npz:
+        return [ValidationItem(name=p.stem, load=lambda p=p: (_load_file(loading, p), None)) for p in npz]
+    results = sorted(p for p in path.iterdir() if (p / "result.npz").is_file())
+    if results:
+        return [_result_item(p) for p in results]
+    if loading is not None:
+        refs = loading.iter_dataset(path)
+        if refs:
+            return [_grasp_item(loading, ref, hand_model, name=ref.name) for ref in refs]
+    raise HprError(f"input {path} holds no sequence files, refinement results or ContactPose grasps")
+
+
+def _loading_module():
+    try:
+        from hpr.data import loading
+    except ImportError:
+        return None
+    return loading
+
+
+def _load_file(loading, path: Path):
+    """A sequence file, with every way a damaged file can fail turned into HprError."""
+    import zipfile
+
+    from hpr.data.sequence import Sequence
+
+    try:
+        return loading.load_sequence(path) if loading is not None else Sequence.load(path)
+    except (zipfile.BadZipFile, EOFError, OSError) as exc:
+        # np.load lets a truncated zip's BadZipFile through Sequence.load's handler.
+        raise HprError(f"sequence file {path} is not a readable .npz sequence ({exc})") from None
+
+
+def _result_item(folder: Path) -> ValidationItem:
+    def load():
+        from hpr.refine.result import RefinementResult
+
+        res = RefinementResult.load(folder)
+        return res.sequence, res
+
+    return ValidationItem(name=folder.name, load=load)
+
+
+def _grasp_item(loading, ref, hand_model: str, name: str | None = None) -> ValidationItem:
+    def load():
+        model = None
+        if hand_model:
+            from hpr.hand.model import load_hand_model
+
+            model = load_hand_model(hand_model)
+        return loading.load_grasp(ref, hand_model=model), None
+
+    return ValidationItem(name=name or Path(ref).name, load=load)
