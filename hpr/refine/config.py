@@ -1,0 +1,234 @@
+"""Configuration of the refiner: every choice, with the paper's values as defaults.
+
+The paper (Kumar, Vaidya, Huth, "Physically Plausible Pose Refinement using Fully
+Differentiable Forces", CVPR 2021 workshop; ``shared/paper/``) fixes the energy
+weights, F_max, the z schedule, the batch size, the number of sampled vertices and
+the epoch count. Everything it leaves open is a field here with a documented default
+(``paper`` marks the paper's values, ``hpr`` marks our choices). Load with
+:func:`hpr.config.load_config`::
+
+    cfg = load_config(RefineConfig, "refine.toml", ["schedule.epochs=50"])
+
+TOML tables mirror the nested dataclasses (``[physics]``, ``[weights]``, ...).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Literal
+
+
+@dataclass
+class PhysicsConfig:
+    """The physical model: contact probability, force decomposition, Newton's law.
+
+    Attributes
+    ----------
+    f_max : float
+        Upper bound of one vertex's normal force, newtons (paper: 5 N). Used with
+        ``aggregate="mean"``.
+    mu_s : float
+        Static friction coefficient of skin on the object (hpr: 0.8; measured skin
+        friction on dry plastics, wood and metal lies between about 0.5 and 1.0).
+    p0 : float
+        Contact probability at zero signed distance (hpr: 0.5, which makes the
+        sigmoid symmetric about the surface).
+    d_pen : float
+        Penetration allowed before the hinge starts, metres (paper: 2 mm, the soft
+        tissue deformation quoted from ContactOpt).
+    units : {"si", "literal"}
+        Finite-difference acceleration of the physics (and torque) term.
+        ``"literal"`` is the paper's formula, x_t - 2 x_{t-1} + x_{t-2} with no time
+        step (m x_ddot is then ~0 and the term asks the contact forces to cancel
+        gravity); ``"si"`` divides by dt^2 so m x_ddot is in newtons and real
+        accelerations count. Chosen from measurements (``reports/refine_speed.md``).
+        The smoothness term always uses the per-frame form, which the paper's weight
+        1e5 was tuned for.
+    accel_point : {"com", "origin"}
+        Which point's acceleration Newton's law uses: the object's centre of mass
+        (hpr; physically right for a rotating object) or the origin of its frame (the
+        paper's "translation vector").
+    aggregate : {"mean", "area_sum"}
+        Net contact force as the paper's mean over the sampled vertices, or as an
+        area-weighted sum (each vertex's bound is ``max_pressure`` times its Voronoi
+        area; the sampled sum is scaled by N / N_sampled).
+    max_pressure : float
+        Pascals; the per-vertex bound with ``aggregate="area_sum"`` (hpr: 1e5 Pa,
+        about a firm fingertip press).
+    torque : bool
+        Add the torque analogue of the physics term (the paper tried it and dropped
+        it). Its weight is ``weights.torque``.
+    mass : float or None
+        Object mass in kg; None takes the sequence's object mass.
+    """
+
+    f_max: float = 5.0
+    mu_s: float = 0.8
+    p0: float = 0.5
+    d_pen: float = 0.002
+    units: Literal["si", "literal"] = "si"
+    accel_point: Literal["com", "origin"] = "com"
+    aggregate: Literal["mean", "area_sum"] = "mean"
+    max_pressure: float = 1.0e5
+    torque: bool = False
+    mass: float | None = None
+
+
+@dataclass
+class WeightsConfig:
+    """Energy weights (paper: 5e2, 3e-1, 50e6, 2e6, 1e5).
+
+    The paper adds "analogous" hand terms for penetration, deviation and smoothness
+    without weights of their own; hpr gives them the object's weights by default.
+    ``torque`` is used only when ``physics.torque`` is on (hpr: the physics weight).
+    ``rotation_smoothness`` penalises the per-frame angular acceleration (rad/frame^2)
+    of object and hand; the paper has no such term (hpr default 0).
+    """
+
+    physics: float = 5.0e2
+    force_reg: float = 3.0e-1
+    penetration: float = 50.0e6
+    deviation: float = 2.0e6
+    smoothness: float = 1.0e5
+    hand_penetration: float = 50.0e6
+    hand_deviation: float = 2.0e6
+    hand_smoothness: float = 1.0e5
+    torque: float = 5.0e2
+    rotation_smoothness: float = 0.0
+
+
+@dataclass
+class ForceNetConfig:
+    """The force field: a 6-layer ELU MLP over (position, time).
+
+    Inputs (hpr's encoding): the vertex position in the object frame, centred on the
+    bounding-box centre and divided by the bounding radius (so in [-1, 1]); and the
+    frame time scaled to [-1, 1] over the sequence. Outputs: the normal activation
+    f_na (1) and the friction parameter f_sa (3, a vector in the world frame, so a
+    constant upward friction is a constant output).
+
+    Attributes
+    ----------
+    layers : int
+        Linear layers (paper: 6), ELU between them.
+    width : int
+        Hidden width (hpr: 16). The MLP dominates the arithmetic (about 0.25 us per
+        point forward + backward at 16 on 2 CPU cores, 0.5 us at 32); 16 is ample for
+        a field that mostly saturates.
+    """
+
+    layers: int = 6
+    width: int = 16
+
+
+@dataclass
+class ScheduleConfig:
+    """Batches, sampling, annealing.
+
+    Attributes
+    ----------
+    epochs : int
+        Passes over the whole video (paper: 300).
+    batch_frames : int
+        Frames per optimisation step (paper: 40).
+    object_samples : int
+        Object vertices sampled per batch and used at every frame of it (paper:
+        5000; all vertices if the mesh has fewer).
+    hand_samples : int
+        Hand vertices per batch for the hand's penetration and deviation terms; 0
+        uses all (hpr; MANO has only 778).
+    z_start, z_end : float
+        Contact width z in metres, annealed logarithmically once per epoch (paper:
+        30 mm to 2 mm).
+    shuffle_batches : bool
+        Visit the batches of an epoch in a random (seeded) order (hpr).
+    """
+
+    epochs: int = 300
+    batch_frames: int = 40
+    object_samples: int = 5000
+    hand_samples: int = 0
+    z_start: float = 0.030
+    z_end: float = 0.002
+    shuffle_batches: bool = True
+
+
+@dataclass
+class OptimConfig:
+    """Adam learning rates per variable group (the paper gives none; hpr's choices).
+
+    Object and hand poses are optimised as per-frame corrections of the initial
+    ones: a translation (metres) and a rotation vector (radians) applied in the world
+    frame. Finger pose is in the sequence's pose space (PCA coefficients or
+    axis-angle radians).
+    """
+
+    lr_object_transl: float = 2.0e-4
+    lr_object_rot: float = 2.0e-3
+    lr_hand_transl: float = 2.0e-4
+    lr_hand_rot: float = 2.0e-3
+    lr_finger: float = 5.0e-3
+    lr_force: float = 3.0e-3
+    beta1: float = 0.9
+    beta2: float = 0.999
+
+
+@dataclass
+class FastConfig:
+    """Shortcuts of the fast path (ignored by ``reference`` mode).
+
+    Attributes
+    ----------
+    p_tol : float
+        Object vertices whose contact probability provably stays below this are
+        skipped (no distance, no MLP). With p0 = 0.5 the cut-off distance is
+        z * logit(1 / p_tol - 1) / 6 (1.15 z at 1e-3); one skipped vertex changes the
+        net force by at most F_max * p_tol * sqrt(1 + mu_s^2) / N_sampled.
+    margin : float
+        Metres of relative hand-object motion (and hand deformation) tolerated before
+        the cached near-vertex lists and candidate triangles of a batch are rebuilt.
+    candidate_vertices : int
+        Nearest hand vertices per object vertex at a rebuild; their incident
+        triangles are the candidates for the exact distance.
+    inside_radius : float
+        Object vertices within this distance of a hand vertex always get an exact
+        signed distance at a rebuild, so one deep inside the hand is never taken for
+        a far one (a human hand is nowhere thicker than about 4 cm).
+    sdf_cell, sdf_band : float
+        Cell size and narrow band (metres) of the object's signed distance grid used
+        for hand-to-object distances.
+    """
+
+    p_tol: float = 1.0e-3
+    margin: float = 0.003
+    candidate_vertices: int = 3
+    inside_radius: float = 0.02
+    sdf_cell: float = 0.0015
+    sdf_band: float = 0.02
+
+
+@dataclass
+class RefineConfig:
+    """Everything :func:`hpr.refine.refine` needs besides the sequence and the seed.
+
+    Attributes
+    ----------
+    per_frame_finger_pose : bool
+        Optimise a finger pose per frame (dynamic grasps) instead of one shared by
+        all frames (the paper, for ContactPose's static grasps).
+    dtype : {"float32", "float64"}
+        Arithmetic precision.
+    reference : bool
+        Faithful reference mode: exact brute-force distances (hand-to-object too)
+        and the force MLP on every sampled vertex. For checking the fast path.
+    """
+
+    physics: PhysicsConfig = field(default_factory=PhysicsConfig)
+    weights: WeightsConfig = field(default_factory=WeightsConfig)
+    force: ForceNetConfig = field(default_factory=ForceNetConfig)
+    schedule: ScheduleConfig = field(default_factory=ScheduleConfig)
+    optim: OptimConfig = field(default_factory=OptimConfig)
+    fast: FastConfig = field(default_factory=FastConfig)
+    per_frame_finger_pose: bool = False
+    dtype: Literal["float32", "float64"] = "float32"
+    reference: bool = False

@@ -1,0 +1,134 @@
+"""The energy terms of the refinement (paper, section 3.3), as plain functions.
+
+Each function returns a scalar tensor: the term's sum over vertices and frames,
+unweighted. :data:`TERM_NAMES` lists the terms in the order results report them.
+"""
+
+from __future__ import annotations
+
+import torch
+
+#: Energy terms, in reporting order (the hand's analogues carry a ``hand_`` prefix).
+TERM_NAMES = (
+    "physics",
+    "torque",
+    "force_reg",
+    "penetration",
+    "hand_penetration",
+    "deviation",
+    "hand_deviation",
+    "smoothness",
+    "hand_smoothness",
+    "rotation_smoothness",
+)
+
+
+def second_difference(x: torch.Tensor) -> torch.Tensor:
+    """Central second difference along the first axis: (T, ...) -> (T - 2, ...).
+
+    ``out[k] = x[k + 2] - 2 x[k + 1] + x[k]``, the acceleration at frame ``k + 1``
+    in units of x per frame^2 (the paper's x_t - 2 x_{t-1} + x_{t-2}, centred).
+    """
+    return x[2:] - 2.0 * x[1:-1] + x[:-2]
+
+
+def physics_term(mass: float, accel: torch.Tensor, f_net: torch.Tensor) -> torch.Tensor:
+    """Sum over frames of ``|m a - f_net|^2``; accel (T, 3), f_net (T, 3)."""
+    return ((mass * accel - f_net) ** 2).sum()
+
+
+def force_reg_term(f_n: torch.Tensor, f_s: torch.Tensor) -> torch.Tensor:
+    """Sum over vertices and frames of ``|f_n|^2 + |f_s|^2``; (..., 3) each."""
+    return (f_n * f_n).sum() + (f_s * f_s).sum()
+
+
+def penetration_term(distance: torch.Tensor, d_pen: float) -> torch.Tensor:
+    """Sum of the hinge ``max(0, -(d + d_pen))`` over signed distances ``distance`` (...)."""
+    return torch.relu(-(distance + d_pen)).sum()
+
+
+def deviation_term(vertices: torch.Tensor, initial: torch.Tensor) -> torch.Tensor:
+    """Sum over vertices and frames of ``|v - v_o|^2``; both (..., 3)."""
+    return ((vertices - initial) ** 2).sum()
+
+
+def rigid_deviation_term(
+    rotation: torch.Tensor,
+    translation: torch.Tensor,
+    rotation0: torch.Tensor,
+    translation0: torch.Tensor,
+    count: float,
+    first_moment: torch.Tensor,
+    second_moment: torch.Tensor,
+) -> torch.Tensor:
+    """:func:`deviation_term` of a rigid body in closed form, from its point moments.
+
+    For points ``v_i`` moved by ``(R, x)`` instead of ``(R0, x0)``:
+    ``sum_i |D v_i + e|^2 = tr(D S D^T) + 2 e . (D s) + n |e|^2`` with ``D = R - R0``,
+    ``e = x - x0``, ``s = sum_i v_i`` and ``S = sum_i v_i v_i^T``. Exact, and
+    independent of the number of points.
+
+    Parameters
+    ----------
+    rotation, rotation0 : (T, 3, 3) tensors
+    translation, translation0 : (T, 3) tensors
+    count : float
+        Number of points n.
+    first_moment : (3,) tensor
+        ``s``.
+    second_moment : (3, 3) tensor
+        ``S``.
+    """
+    d = rotation - rotation0
+    e = translation - translation0
+    quad = torch.einsum("tij,jk,tik->", d, second_moment, d)
+    cross = 2.0 * torch.einsum("ti,tij,j->", e, d, first_moment)
+    return quad + cross + count * (e * e).sum()
+
+
+def smoothness_term(x: torch.Tensor) -> torch.Tensor:
+    """Sum over frames of ``|x_ddot|^2`` (per-frame units); x (T, ...) with T >= 3."""
+    return (second_difference(x) ** 2).sum()
+
+
+def relative_rotvec(rot_a: torch.Tensor, rot_b: torch.Tensor) -> torch.Tensor:
+    """Axis-angle of ``rot_a @ rot_b^T`` for small relative rotations (below 90 degrees).
+
+    (..., 3, 3) twice -> (..., 3). Differentiable everywhere in that range, including
+    at the identity (where the general matrix logarithm's gradient is singular).
+    """
+    rel = rot_a @ rot_b.transpose(-1, -2)
+    skew_part = torch.stack(
+        [rel[..., 2, 1] - rel[..., 1, 2], rel[..., 0, 2] - rel[..., 2, 0], rel[..., 1, 0] - rel[..., 0, 1]], dim=-1
+    ) * 0.5  # = sin(theta) * axis
+    s_sq = (skew_part * skew_part).sum(-1, keepdim=True)
+    small = s_sq < 1e-10
+    s = torch.sqrt(torch.where(small, torch.ones_like(s_sq), s_sq)).clamp(max=1.0)
+    factor = torch.where(small, 1.0 + s_sq / 6.0, torch.asin(s) / s)
+    return skew_part * factor
+
+
+def angular_kinematics(rotations: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """Per-frame angular velocity and acceleration from (T, 3, 3) world rotations.
+
+    Returns
+    -------
+    omega, alpha : (T - 2, 3) tensors
+        At frames 1..T-2, world frame, rad/frame and rad/frame^2 (central
+        differences: omega the mean of the two neighbouring increments, alpha their
+        difference).
+    """
+    steps = relative_rotvec(rotations[1:], rotations[:-1])  # (T-1, 3)
+    return 0.5 * (steps[1:] + steps[:-1]), steps[1:] - steps[:-1]
+
+
+def torque_term(
+    inertia_world: torch.Tensor, omega: torch.Tensor, alpha: torch.Tensor, torque_net: torch.Tensor
+) -> torch.Tensor:
+    """Sum over frames of ``|I alpha + omega x I omega - tau_net|^2`` (Euler's equation).
+
+    inertia_world (T, 3, 3) about the centre of mass; omega, alpha, torque_net (T, 3).
+    """
+    i_omega = torch.einsum("tij,tj->ti", inertia_world, omega)
+    fd = torch.einsum("tij,tj->ti", inertia_world, alpha) + torch.cross(omega, i_omega, dim=-1)
+    return ((fd - torque_net) ** 2).sum()

@@ -1,0 +1,688 @@
+"""The refinement: energy minimisation over poses and force-field weights (paper, sec. 3).
+
+Variables (paper, sec. 3.1): per frame, the object's pose and the hand's global pose,
+optimised as corrections of the initial ones (a world-frame rotation vector and a
+translation, ``R = exp(dr) R_0``, ``x = x_0 + dx``); the finger pose, shared by all
+frames (or one per frame with ``per_frame_finger_pose``); the force network's weights.
+
+One optimisation step takes a batch of consecutive frames, samples object vertices
+(the same ones at every frame of the batch), computes the paper's five energy terms
+with the hand's analogues, and takes an Adam step. Batch parameters are separate
+tensors, so Adam moves only the frames of the current batch; the frames just before
+and after a batch enter its finite differences as constants. An epoch visits every
+batch once; z is annealed once per epoch.
+"""
+
+from __future__ import annotations
+
+import copy
+import dataclasses
+import time
+from dataclasses import dataclass
+from typing import Callable
+
+import numpy as np
+import torch
+
+from hpr.config import to_dict
+from hpr.data.sequence import Sequence
+from hpr.errors import HprError
+from hpr.geometry.distances import MeshTopology, find_candidates, signed_distance, signed_distance_bruteforce
+from hpr.geometry.rotations import axis_angle_to_matrix, matrix_to_axis_angle_np
+from hpr.hand.layer import HandLayer
+from hpr.hand.model import HandModel, load_hand_model
+from hpr.refine import energy as E
+from hpr.refine.config import RefineConfig
+from hpr.refine.contact import HandSurface, NearVertexCache, motion_bound, object_in_hand_frame, reference_distances
+from hpr.refine.force_field import ForceField, contact_probability, cutoff_distance, decompose_forces, z_schedule
+from hpr.refine.result import RefinementResult
+
+#: Short names for the progress bar.
+_SHORT = {"physics": "phy", "force_reg": "fr", "penetration": "pen", "hand_penetration": "hpen", "deviation": "dev",
+          "hand_deviation": "hdev", "smoothness": "sm", "hand_smoothness": "hsm", "torque": "tq", "rotation_smoothness": "rsm"}  # fmt: skip
+
+
+@dataclass
+class _Batch:
+    index: int
+    frames: np.ndarray  # (b,) global frame numbers
+    before: int | None  # frame entering the finite differences as a constant
+    after: int | None
+
+
+def make_batches(num_frames: int, batch_frames: int) -> list[_Batch]:
+    """Consecutive batches of ``batch_frames`` frames (the last may be shorter)."""
+    if batch_frames < 1:
+        raise HprError(f"schedule.batch_frames must be at least 1, not {batch_frames}")
+    out = []
+    for i, start in enumerate(range(0, num_frames, batch_frames)):
+        stop = min(start + batch_frames, num_frames)
+        out.append(_Batch(i, np.arange(start, stop), start - 1 if start > 0 else None, stop if stop < num_frames else None))
+    return out
+
+
+def _vertex_areas(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """(N,) one third of the incident triangles' areas (a barycentric Voronoi area)."""
+    tri = vertices[faces]
+    area = 0.5 * np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1)
+    out = np.zeros(len(vertices))
+    for k in range(3):
+        np.add.at(out, faces[:, k], area / 3.0)
+    return out
+
+
+class _HandToObject:
+    """Signed distances of hand points (object frame) to the object: grid or exact."""
+
+    def __init__(self, obj, cfg: RefineConfig, dtype, device) -> None:
+        self.reference = cfg.reference
+        self.vertices = torch.as_tensor(obj.vertices, dtype=dtype, device=device)
+        self.topology = MeshTopology(obj.faces, num_vertices=obj.num_vertices)
+        self.sdf = None
+        if not cfg.reference:
+            try:
+                from hpr.geometry.sdf import ObjectSDF
+            except ImportError:  # pragma: no cover - until the grid module exists
+                ObjectSDF = None
+            if ObjectSDF is not None:
+                self.sdf = ObjectSDF.from_mesh(obj.vertices, obj.faces, cell=cfg.fast.sdf_cell, band=cfg.fast.sdf_band)
+                if hasattr(self.sdf, "to"):
+                    self.sdf = self.sdf.to(device=device, dtype=dtype)
+
+    def __call__(self, points: torch.Tensor) -> torch.Tensor:
+        """(b, V, 3) object-frame points -> (b, V) signed distances, positive outside."""
+        if self.reference:
+            return signed_distance_bruteforce(points, self.vertices, self.topology).distance
+        if self.sdf is not None:
+            return self.sdf.sdf(points)
+        return signed_distance(points, self.vertices, self.topology, k=8).distance
+
+
+class Refiner:
+    """One refinement run; :func:`refine` is the usual entry point.
+
+    Parameters
+    ----------
+    sequence : Sequence
+        The initial (noisy) estimate.
+    config : RefineConfig
+    seed : int
+        Seeds the force network's initial weights, the vertex sampling and the batch
+        order.
+    device : str
+        ``"cpu"`` or ``"cuda"`` (or any torch device string).
+    hand_model : HandModel, optional
+        Instead of loading ``sequence.hand_model``.
+    """
+
+    def __init__(
+        self,
+        sequence: Sequence,
+        config: RefineConfig | None = None,
+        *,
+        seed: int = 0,
+        device: str | torch.device = "cpu",
+        hand_model: HandModel | None = None,
+    ) -> None:
+        t0 = time.perf_counter()
+        self.cfg = cfg = config if config is not None else RefineConfig()
+        self._check_config()
+        self.sequence = sequence
+        self.seed = int(seed)
+        self.device = torch.device(device)
+        if self.device.type == "cuda" and not torch.cuda.is_available():
+            raise HprError("--device cuda was asked for, but torch sees no CUDA device here")
+        self.dtype = torch.float64 if cfg.dtype == "float64" else torch.float32
+        dt_, dev = self.dtype, self.device
+
+        def tens(x, dtype=None):
+            return torch.as_tensor(np.array(x), dtype=dtype or dt_, device=dev)
+
+        model = hand_model if hand_model is not None else load_hand_model(sequence.hand_model, sequence.side)
+        self.layer = HandLayer(
+            model, ncomps=sequence.ncomps, flat_hand_mean=sequence.flat_hand_mean, pose_space=sequence.pose_space, dtype=dt_, device=dev
+        )
+        self.surface = HandSurface(model.f, model.num_vertices)
+        self.betas = tens(sequence.betas)
+        with torch.no_grad():
+            probe = self.layer(hand_pose=tens(sequence.finger_pose_per_frame()[:1]), betas=self.betas)
+        self.wrist = probe.joints16[0, 0].clone()  # rest wrist joint: the global rotation's centre
+
+        obj = sequence.object
+        self.num_frames = T = sequence.num_frames
+        self.obj_vertices = tens(obj.vertices)
+        self.obj_normals = tens(obj.vertex_normals)
+        self.obj_area = tens(_vertex_areas(np.asarray(obj.vertices, float), np.asarray(obj.faces)))
+        self.com = tens(obj.center_of_mass)
+        self.inertia = tens(obj.inertia)
+        self.mass = float(cfg.physics.mass if cfg.physics.mass is not None else obj.mass)
+        if not (np.isfinite(self.mass) and self.mass > 0):
+            raise HprError(f"sequence '{sequence.name}': object mass must be positive, not {self.mass}")
+        self.gravity = tens(sequence.gravity)
+        lo, hi = obj.vertices.min(axis=0), obj.vertices.max(axis=0)
+        self.obj_center = tens(0.5 * (lo + hi))
+        self.obj_radius = float(np.linalg.norm(obj.vertices - 0.5 * (lo + hi), axis=1).max())
+
+        self.r0_obj = axis_angle_to_matrix(tens(sequence.object_rotvec))
+        self.x0_obj = tens(sequence.object_transl)
+        self.r0_hand = axis_angle_to_matrix(tens(sequence.hand_global_orient))
+        self.t0_hand = tens(sequence.hand_transl)
+
+        self.batches = make_batches(T, cfg.schedule.batch_frames)
+        self.frame_batch = np.concatenate([np.full(len(b.frames), b.index) for b in self.batches])
+        self.frame_pos = np.concatenate([np.arange(len(b.frames)) for b in self.batches])
+        self.z = z_schedule(cfg.schedule.epochs, cfg.schedule.z_start, cfg.schedule.z_end) if cfg.schedule.epochs > 0 else np.zeros(0)
+
+        # Variables: corrections per batch, the finger pose, the network.
+        def zeros(n):
+            return torch.zeros(n, 3, dtype=dt_, device=dev, requires_grad=True)
+
+        self.obj_dr = [zeros(len(b.frames)) for b in self.batches]
+        self.obj_dx = [zeros(len(b.frames)) for b in self.batches]
+        self.hand_dr = [zeros(len(b.frames)) for b in self.batches]
+        self.hand_dx = [zeros(len(b.frames)) for b in self.batches]
+        pose = sequence.finger_pose_per_frame()
+        if cfg.per_frame_finger_pose:
+            self.finger = [tens(pose[b.frames]).requires_grad_(True) for b in self.batches]
+        else:
+            shared = sequence.hand_pose if not sequence.per_frame_pose else pose.mean(axis=0)
+            self.finger = [tens(shared).requires_grad_(True)]
+        with torch.random.fork_rng(devices=[]):
+            torch.manual_seed(self.seed)
+            self.net = ForceField(
+                layers=cfg.force.layers, width=cfg.force.width, center=0.5 * (lo + hi),
+                radius=self.obj_radius, num_frames=T,
+            ).to(device=dev, dtype=dt_)  # fmt: skip
+        self.times = self.net.encode_time(torch.arange(T, device=dev))
+        o = cfg.optim
+        groups = [
+            {"params": self.obj_dx, "lr": o.lr_object_transl},
+            {"params": self.obj_dr, "lr": o.lr_object_rot},
+            {"params": self.hand_dx, "lr": o.lr_hand_transl},
+            {"params": self.hand_dr, "lr": o.lr_hand_rot},
+            {"params": self.finger, "lr": o.lr_finger},
+            {"params": list(self.net.parameters()), "lr": o.lr_force},
+        ]
+        self.optimizer = torch.optim.Adam(groups, betas=(o.beta1, o.beta2))
+        self.generator = torch.Generator(device="cpu").manual_seed(self.seed)
+        self.rng = np.random.default_rng(self.seed)
+
+        # Constants of the deviation terms.
+        with torch.no_grad():
+            self.hand0_world = torch.cat([self._hand_world(b, detach=True)[0] for b in self.batches])  # (T, V, 3)
+        self.hand_to_object = _HandToObject(obj, cfg, dt_, dev)
+        self.cache = None
+        if not cfg.reference:
+            self.cache = NearVertexCache(
+                self.surface, self.obj_vertices, self.obj_center, margin=cfg.fast.margin,
+                candidates=cfg.fast.candidate_vertices, inside_radius=cfg.fast.inside_radius,
+            )  # fmt: skip
+        self.scale_mean = cfg.physics.aggregate == "mean"
+        self.setup_s = time.perf_counter() - t0
+
+    # ----------------------------------------------------------------- checks
+    def _check_config(self) -> None:
+        cfg = self.cfg
+        p, s = cfg.physics, cfg.schedule
+        problems = []
+        if not 0.0 < p.p0 < 1.0:
+            problems.append(f"physics.p0 must be in (0, 1), not {p.p0}")
+        if not 0.0 < cfg.fast.p_tol < p.p0:
+            problems.append(f"fast.p_tol must be in (0, physics.p0), not {cfg.fast.p_tol}")
+        if s.epochs < 0:
+            problems.append(f"schedule.epochs must be >= 0, not {s.epochs}")
+        if not (s.z_start > 0 and s.z_end > 0):
+            problems.append("schedule.z_start and schedule.z_end must be positive")
+        if s.object_samples < 1:
+            problems.append(f"schedule.object_samples must be >= 1, not {s.object_samples}")
+        if p.f_max < 0 or p.mu_s < 0 or p.max_pressure < 0:
+            problems.append("physics.f_max, physics.mu_s and physics.max_pressure must be >= 0")
+        if cfg.force.width < 1 or cfg.force.layers < 2:
+            problems.append("force.width must be >= 1 and force.layers >= 2")
+        if problems:
+            raise HprError("refine config: " + "; ".join(problems))
+
+    # ------------------------------------------------------------ kinematics
+    def _rows(self, params: list[torch.Tensor], frames, detach: bool) -> torch.Tensor:
+        """Rows of the per-batch tensors ``params`` for global ``frames`` (list of int)."""
+        rows = []
+        for f in frames:
+            t = params[self.frame_batch[f]][self.frame_pos[f]]
+            rows.append(t.detach() if detach else t)
+        return torch.stack(rows)
+
+    def _pose_ext(self, batch: _Batch, detach: bool = False):
+        """Object and hand poses of the batch with its context frames (constants).
+
+        Returns
+        -------
+        ext : (e,) long array of frames; r_obj, x_obj, r_hand, t_hand over them; off (int)
+        position of the batch's first frame in ``ext``.
+        """
+        i = batch.index
+        parts_dr, parts_dx, parts_hr, parts_hx, frames = [], [], [], [], []
+        if batch.before is not None:
+            f = [batch.before]
+            parts_dr.append(self._rows(self.obj_dr, f, True))
+            parts_dx.append(self._rows(self.obj_dx, f, True))
+            parts_hr.append(self._rows(self.hand_dr, f, True))
+            parts_hx.append(self._rows(self.hand_dx, f, True))
+            frames += f
+        g = (lambda t: t.detach()) if detach else (lambda t: t)
+        parts_dr.append(g(self.obj_dr[i]))
+        parts_dx.append(g(self.obj_dx[i]))
+        parts_hr.append(g(self.hand_dr[i]))
+        parts_hx.append(g(self.hand_dx[i]))
+        frames += list(batch.frames)
+        if batch.after is not None:
+            f = [batch.after]
+            parts_dr.append(self._rows(self.obj_dr, f, True))
+            parts_dx.append(self._rows(self.obj_dx, f, True))
+            parts_hr.append(self._rows(self.hand_dr, f, True))
+            parts_hx.append(self._rows(self.hand_dx, f, True))
+            frames += f
+        ext = np.asarray(frames)
+        r_obj = axis_angle_to_matrix(torch.cat(parts_dr)) @ self.r0_obj[ext]
+        x_obj = self.x0_obj[ext] + torch.cat(parts_dx)
+        r_hand = axis_angle_to_matrix(torch.cat(parts_hr)) @ self.r0_hand[ext]
+        t_hand = self.t0_hand[ext] + torch.cat(parts_hx)
+        return ext, r_obj, x_obj, r_hand, t_hand, (1 if batch.before is not None else 0)
+
+    def _finger(self, batch: _Batch, detach: bool = False) -> torch.Tensor:
+        """(1, P) shared or (b, P) per-frame finger pose of the batch."""
+        if self.cfg.per_frame_finger_pose:
+            f = self.finger[batch.index]
+        else:
+            f = self.finger[0][None]
+        return f.detach() if detach else f
+
+    def _hand_local(self, batch: _Batch, detach: bool = False):
+        """Local hand (global pose zero): layer output for (1 or b) finger poses."""
+        return self.layer(hand_pose=self._finger(batch, detach), betas=self.betas)
+
+    def _hand_world(self, batch: _Batch, detach: bool = False):
+        """(b, V, 3) world hand vertices of the batch, and the local layer output."""
+        out = self._hand_local(batch, detach)
+        _, _, _, r_hand, t_hand, off = self._pose_ext(batch, detach)
+        b = len(batch.frames)
+        r, t = r_hand[off : off + b], t_hand[off : off + b]
+        return self._to_world(out.vertices, r, t), out
+
+    def _to_world(self, local: torch.Tensor, r: torch.Tensor, t: torch.Tensor) -> torch.Tensor:
+        """Local hand points (1 or b, V, 3) -> world (b, V, 3)."""
+        return torch.einsum("bij,bvj->bvi", r, local - self.wrist) + (self.wrist + t)[:, None]
+
+    def _accel_point(self, r_obj: torch.Tensor, x_obj: torch.Tensor) -> torch.Tensor:
+        if self.cfg.physics.accel_point == "com":
+            return torch.einsum("bij,j->bi", r_obj, self.com) + x_obj
+        return x_obj
+
+    # ------------------------------------------------------------------ step
+    def _sample(self) -> torch.Tensor:
+        n = self.obj_vertices.shape[0]
+        k = min(self.cfg.schedule.object_samples, n)
+        ids = torch.randperm(n, generator=self.generator)[:k] if k < n else torch.arange(n)
+        return ids.sort().values.to(self.device)
+
+    def _hand_sample(self) -> torch.Tensor | None:
+        v = self.layer.num_vertices
+        k = self.cfg.schedule.hand_samples
+        if k <= 0 or k >= v:
+            return None
+        return torch.randperm(v, generator=self.generator)[:k].sort().values.to(self.device)
+
+    def energy(self, batch: _Batch, z: float) -> dict[str, torch.Tensor]:
+        """Weighted energy terms of one batch at contact width ``z`` (differentiable)."""
+        cfg, p, w = self.cfg, self.cfg.physics, self.cfg.weights
+        b = len(batch.frames)
+        frames_t = torch.as_tensor(batch.frames, device=self.device)
+        ext, r_obj_e, x_obj_e, r_hand_e, t_hand_e, off = self._pose_ext(batch)
+        sl = slice(off, off + b)
+        r_obj, x_obj, r_hand, t_hand = r_obj_e[sl], x_obj_e[sl], r_hand_e[sl], t_hand_e[sl]
+        local = self._hand_local(batch)
+        terms: dict[str, torch.Tensor] = {}
+
+        # Hand-to-object: the hand's analogue of the penetration term.
+        hand_world = self._to_world(local.vertices, r_hand, t_hand)
+        hsel = self._hand_sample()
+        hw = hand_world if hsel is None else hand_world[:, hsel]
+        h_obj = torch.einsum("bji,bvj->bvi", r_obj, hw - x_obj[:, None])  # R^T (h - x)
+        terms["hand_penetration"] = w.hand_penetration * E.penetration_term(self.hand_to_object(h_obj), p.d_pen)
+        h0 = self.hand0_world[frames_t] if hsel is None else self.hand0_world[frames_t][:, hsel]
+        terms["hand_deviation"] = w.hand_deviation * E.deviation_term(hw, h0)
+
+        # Object-to-hand distances, contact probability, forces.
+        ids = self._sample()
+        n_s = ids.numel()
+        c, e = object_in_hand_frame(r_obj, x_obj, r_hand, t_hand, self.wrist)
+        hand_closed = self.surface.closed(local.vertices)
+        hand_closed = hand_closed[0] if hand_closed.shape[0] == 1 else hand_closed
+        if cfg.reference:
+            d = reference_distances(self.surface, hand_closed, c, e, self.obj_vertices[ids])
+            chunks = [(torch.arange(b, device=self.device), ids, d)]
+        else:
+            cut = cutoff_distance(z, p.p0, cfg.fast.p_tol)
+            chunks = [(ch.frames, ch.vertex_ids, ch.distance) for ch in self.cache.distances(batch.index, c, e, hand_closed, ids, cut)]
+        contact_force = torch.zeros(b, 3, dtype=self.dtype, device=self.device)
+        torque = torch.zeros(b, 3, dtype=self.dtype, device=self.device)
+        force_reg = contact_force.new_zeros(())
+        pen = contact_force.new_zeros(())
+        scale = 1.0 / n_s if self.scale_mean else self.obj_vertices.shape[0] / n_s
+        for fr, vid, d in chunks:
+            f_n, f_s = self._forces(d, fr, vid, frames_t, r_obj, z)
+            f = f_n + f_s
+            contact_force = contact_force.index_add(0, fr, scale * f.sum(1))
+            if p.torque:
+                arm = torch.einsum("bij,mj->bmi", r_obj[fr], self.obj_vertices[vid] - self.com)
+                torque = torque.index_add(0, fr, scale * torch.cross(arm, f, dim=-1).sum(1))
+            force_reg = force_reg + E.force_reg_term(f_n, f_s)
+            pen = pen + E.penetration_term(d, p.d_pen)
+        terms["force_reg"] = w.force_reg * force_reg
+        terms["penetration"] = w.penetration * pen
+
+        # Deviation of the object's sampled vertices from their initial positions.
+        v_s = self.obj_vertices[ids]
+        if cfg.reference:
+            now = torch.einsum("bij,mj->bmi", r_obj, v_s) + x_obj[:, None]
+            init = torch.einsum("bij,mj->bmi", self.r0_obj[frames_t], v_s) + self.x0_obj[frames_t][:, None]
+            terms["deviation"] = w.deviation * E.deviation_term(now, init)
+        else:
+            terms["deviation"] = w.deviation * E.rigid_deviation_term(
+                r_obj, x_obj, self.r0_obj[frames_t], self.x0_obj[frames_t], float(n_s), v_s.sum(0), v_s.T @ v_s
+            )
+
+        # Newton: m a = m g + contact force, at frames with both neighbours.
+        point = self._accel_point(r_obj_e, x_obj_e)
+        acc = E.second_difference(point)  # at ext[1:-1]
+        pos = torch.arange(1 - off, len(ext) - 1 - off, device=self.device)
+        unit = (self.sequence.fps**2) if p.units == "si" else 1.0
+        f_net = self.mass * self.gravity + contact_force
+        terms["physics"] = w.physics * E.physics_term(self.mass, acc * unit, f_net[pos]) if pos.numel() else f_net.new_zeros(())
+        if p.torque and pos.numel():
+            omega, alpha = E.angular_kinematics(r_obj_e)
+            rate = self.sequence.fps if p.units == "si" else 1.0
+            inertia_w = r_obj_e[1:-1] @ self.inertia @ r_obj_e[1:-1].transpose(-1, -2)
+            terms["torque"] = w.torque * E.torque_term(inertia_w, omega * rate, alpha * rate**2, torque[pos])
+        else:
+            terms["torque"] = f_net.new_zeros(())
+        terms["smoothness"] = w.smoothness * E.smoothness_term(point)
+        terms["hand_smoothness"] = w.hand_smoothness * E.smoothness_term(t_hand_e)
+        if w.rotation_smoothness > 0:
+            _, a_o = E.angular_kinematics(r_obj_e)
+            _, a_h = E.angular_kinematics(r_hand_e)
+            terms["rotation_smoothness"] = w.rotation_smoothness * ((a_o**2).sum() + (a_h**2).sum())
+        else:
+            terms["rotation_smoothness"] = f_net.new_zeros(())
+        return {k: terms[k] for k in E.TERM_NAMES}
+
+    def _forces(self, d, fr, vid, frames_t, r_obj, z):
+        """Normal and friction forces (world) for chunk distances d (b_g, M)."""
+        p = self.cfg.physics
+        p_c = contact_probability(d, z, p.p0)
+        normals = torch.einsum("bij,mj->bmi", r_obj[fr], self.obj_normals[vid])
+        f_na, f_sa = self.net(self.obj_vertices[vid][None], self.times[frames_t[fr]][:, None])
+        bound = p.f_max if self.scale_mean else p.max_pressure * self.obj_area[vid]
+        return decompose_forces(p_c, normals, f_na, f_sa, bound, p.mu_s)
+
+    # ------------------------------------------------------------------- run
+    def _snapshot(self):
+        return {
+            "vars": [[t.detach().clone() for t in group] for group in (self.obj_dr, self.obj_dx, self.hand_dr, self.hand_dx, self.finger)],
+            "net": copy.deepcopy(self.net.state_dict()),
+        }
+
+    def _restore(self, snap) -> None:
+        with torch.no_grad():
+            for group, saved in zip((self.obj_dr, self.obj_dx, self.hand_dr, self.hand_dx, self.finger), snap["vars"]):
+                for t, s in zip(group, saved):
+                    t.copy_(s)
+        self.net.load_state_dict(snap["net"])
+
+    def run(
+        self,
+        *,
+        progress: bool = False,
+        on_epoch: Callable[[int, dict[str, float]], None] | None = None,
+    ) -> RefinementResult:
+        """Optimise for ``schedule.epochs`` epochs and return the result.
+
+        Parameters
+        ----------
+        progress : bool
+            Show a tqdm bar with the epoch and the energy terms.
+        on_epoch : callable, optional
+            Called as ``on_epoch(epoch, terms)`` after each epoch (terms summed over
+            its batches).
+
+        Notes
+        -----
+        Ctrl-C (KeyboardInterrupt) stops the run cleanly: the result is the state after
+        the last complete epoch (``interrupted=True``). The energy is not comparable
+        across epochs, because z changes, so that state, the most refined one, is the
+        best available.
+        """
+        cfg = self.cfg
+        history = {k: [] for k in (*E.TERM_NAMES, "total")}
+        epoch_s: list[float] = []
+        snapshot = self._snapshot()
+        interrupted = False
+        done = 0
+        t_start = time.perf_counter()
+        bar = None
+        if progress:
+            from tqdm import tqdm
+
+            bar = tqdm(total=cfg.schedule.epochs, desc="refine", unit="epoch", dynamic_ncols=True)
+        try:
+            for epoch in range(cfg.schedule.epochs):
+                te = time.perf_counter()
+                z = float(self.z[epoch])
+                order = self.rng.permutation(len(self.batches)) if cfg.schedule.shuffle_batches else np.arange(len(self.batches))
+                sums = dict.fromkeys(history, 0.0)
+                for bi in order:
+                    terms = self.energy(self.batches[bi], z)
+                    total = sum(terms.values())
+                    self.optimizer.zero_grad(set_to_none=True)
+                    total.backward()
+                    self.optimizer.step()
+                    for k, v in terms.items():
+                        sums[k] += float(v.detach())
+                    sums["total"] += float(total.detach())
+                for k, v in sums.items():
+                    history[k].append(v)
+                epoch_s.append(time.perf_counter() - te)
+                done = epoch + 1
+                snapshot = self._snapshot()
+                if bar is not None:
+                    bar.set_postfix_str(f"z={z * 1e3:.1f}mm " + " ".join(f"{_SHORT[k]}={sums[k]:.3g}" for k in E.TERM_NAMES if sums[k]) + f" tot={sums['total']:.3g}")
+                    bar.update(1)
+                if on_epoch is not None:
+                    on_epoch(epoch, sums)
+        except KeyboardInterrupt:
+            interrupted = True
+            self._restore(snapshot)
+            for k in history:
+                del history[k][done:]
+        finally:
+            if bar is not None:
+                bar.close()
+        optimise_s = time.perf_counter() - t_start
+        tf = time.perf_counter()
+        result = self.finalise(history, done, interrupted)
+        result.timings = {
+            "setup_s": self.setup_s,
+            "optimise_s": optimise_s,
+            "finalise_s": time.perf_counter() - tf,
+            "total_s": self.setup_s + optimise_s + (time.perf_counter() - tf),
+            "epoch_s": epoch_s,
+            "cache_rebuilds": self.cache.rebuilds if self.cache is not None else 0,
+        }
+        return result
+
+    # -------------------------------------------------------------- outputs
+    @torch.no_grad()
+    def finalise(self, history: dict[str, list[float]], epochs_done: int, interrupted: bool) -> RefinementResult:
+        """Refined sequence, hand meshes, per-vertex forces and p_c at the final z."""
+        cfg, p = self.cfg, self.cfg.physics
+        seq = self.sequence
+        T = self.num_frames
+        z = float(cfg.schedule.z_end)
+        parts = [self._pose_ext(b, True) for b in self.batches]
+        r_obj = torch.cat([pe[1][pe[5] : pe[5] + len(b.frames)] for pe, b in zip(parts, self.batches)])
+        x_obj = torch.cat([pe[2][pe[5] : pe[5] + len(b.frames)] for pe, b in zip(parts, self.batches)])
+        r_hand = torch.cat([pe[3][pe[5] : pe[5] + len(b.frames)] for pe, b in zip(parts, self.batches)])
+        t_hand = torch.cat([pe[4][pe[5] : pe[5] + len(b.frames)] for pe, b in zip(parts, self.batches)])
+        if cfg.per_frame_finger_pose:
+            finger = torch.cat([f.detach() for f in self.finger])
+        else:
+            finger = self.finger[0].detach()
+        fingers_t = finger if finger.dim() == 2 else finger[None]
+        local = self.layer(hand_pose=fingers_t, betas=self.betas)
+        hand_vertices = self._to_world(local.vertices, r_hand, t_hand)
+        joints = self._to_world(local.joints21, r_hand, t_hand)
+        distance = contact_distances(self.surface, local.vertices, r_obj, x_obj, r_hand, t_hand, self.wrist, self.obj_vertices)
+        p_c = contact_probability(distance, z, p.p0)
+        normal_force = torch.zeros(T, self.obj_vertices.shape[0], 3, dtype=self.dtype, device=self.device)
+        friction = torch.zeros_like(normal_force)
+        all_ids = torch.arange(self.obj_vertices.shape[0], device=self.device)
+        for b in self.batches:
+            fr = torch.as_tensor(b.frames, device=self.device)
+            f_n, f_s = self._forces(distance[fr], torch.arange(len(fr), device=self.device), all_ids, fr, r_obj[fr], z)
+            normal_force[fr], friction[fr] = f_n, f_s
+        per_vertex = normal_force + friction
+        if self.scale_mean:
+            contact = per_vertex.mean(dim=1)
+        else:
+            contact = per_vertex.sum(dim=1)
+        net = self.mass * self.gravity + contact
+        point = self._accel_point(r_obj, x_obj)
+        fd = torch.zeros(T, 3, dtype=self.dtype, device=self.device)
+        fd[1:-1] = self.mass * E.second_difference(point) * seq.fps**2
+
+        np64 = lambda t: t.detach().cpu().numpy().astype(np.float64)  # noqa: E731
+        changes = {
+            "object_rotvec": matrix_to_axis_angle_np(np64(r_obj)),
+            "object_transl": np64(x_obj),
+            "hand_global_orient": matrix_to_axis_angle_np(np64(r_hand)),
+            "hand_transl": np64(t_hand),
+            "hand_pose": np64(finger),
+            "meta": {**seq.meta, "refined": {"seed": self.seed, "epochs": epochs_done, "reference": cfg.reference}},
+        }
+        refined = seq.replace(**changes)
+        f32 = lambda t: t.detach().cpu().numpy().astype(np.float32)  # noqa: E731
+        return RefinementResult(
+            sequence=refined,
+            initial=seq,
+            hand_vertices=f32(hand_vertices),
+            hand_joints=np64(joints),
+            normal_force=f32(normal_force),
+            friction_force=f32(friction),
+            contact_prob=f32(p_c),
+            contact_distance=f32(distance),
+            contact_z=z,
+            net_force=np64(net),
+            hand_force=np64(contact),
+            fd_force=np64(fd),
+            energy_history={k: np.asarray(v, dtype=np.float64) for k, v in history.items()},
+            z_per_epoch=np.asarray(self.z[:epochs_done], dtype=np.float64),
+            config=to_dict(cfg),
+            seed=self.seed,
+            epochs_completed=epochs_done,
+            interrupted=interrupted,
+        )
+
+
+@torch.no_grad()
+def contact_distances(
+    surface: HandSurface,
+    hand_local: torch.Tensor,
+    r_obj: torch.Tensor,
+    x_obj: torch.Tensor,
+    r_hand: torch.Tensor,
+    t_hand: torch.Tensor,
+    wrist: torch.Tensor,
+    vertices: torch.Tensor,
+    *,
+    reuse_tolerance: float = 1e-4,
+    candidates: int = 8,
+) -> torch.Tensor:
+    """Signed distance of every object vertex to the hand at every frame.
+
+    A candidate search (:func:`~hpr.geometry.distances.find_candidates`, exact) is
+    reused for the following frames while the object has moved relative to the hand by
+    at most ``reuse_tolerance`` metres (:func:`~hpr.refine.contact.motion_bound`), so a
+    static grasp needs few searches; the distance of each frame is then the exact
+    distance to the best of the reused candidates (exact unless the closest triangle
+    changed within that motion, and then off by at most twice the tolerance).
+
+    Parameters
+    ----------
+    surface : HandSurface
+    hand_local : (1 or T, V, 3) tensor
+        Local hand vertices (shared or per frame).
+    r_obj, x_obj, r_hand, t_hand : (T, 3, 3), (T, 3), (T, 3, 3), (T, 3) tensors
+    wrist : (3,) tensor
+    vertices : (N, 3) tensor
+        Object-frame vertices.
+
+    Returns
+    -------
+    (T, N) tensor
+    """
+    c, e = object_in_hand_frame(r_obj, x_obj, r_hand, t_hand, wrist)
+    closed = surface.closed(hand_local)
+    closed = closed.expand(c.shape[0], -1, -1) if closed.shape[0] == 1 else closed
+    lo, hi = vertices.min(0).values, vertices.max(0).values
+    center = 0.5 * (lo + hi)
+    radius = float((vertices - center).norm(dim=-1).max())
+    bound = None
+    ref = 0
+    cand = None
+    out = torch.empty(c.shape[0], vertices.shape[0], dtype=vertices.dtype, device=vertices.device)
+    for t in range(c.shape[0]):
+        if cand is not None:
+            bound = float(motion_bound(c[t : t + 1], e[t : t + 1], closed[t : t + 1], c[ref], e[ref], closed[ref], center, radius)[0])
+        q = vertices @ c[t].T + e[t]
+        if cand is None or bound > reuse_tolerance:
+            cand = find_candidates(q, closed[t], surface.topology, k=candidates)
+            ref = t
+        out[t] = signed_distance(q, closed[t], surface.topology, candidates=cand).distance
+    return out
+
+
+def refine(
+    sequence: Sequence,
+    config: RefineConfig | None = None,
+    *,
+    seed: int = 0,
+    device: str = "cpu",
+    hand_model: HandModel | None = None,
+    progress: bool = False,
+    on_epoch: Callable[[int, dict[str, float]], None] | None = None,
+) -> RefinementResult:
+    """Refine a hand-object sequence with learned differentiable contact forces.
+
+    Parameters
+    ----------
+    sequence : Sequence
+        Initial (noisy) poses.
+    config : RefineConfig, optional
+        Defaults to the paper's settings (:class:`~hpr.refine.config.RefineConfig`).
+    seed : int
+        Seeds the network initialisation, vertex sampling and batch order; on the CPU
+        the same seed gives the same numbers.
+    device : str
+        ``"cpu"`` or ``"cuda"``.
+    hand_model : HandModel, optional
+        Instead of loading ``sequence.hand_model``.
+    progress : bool
+        Show a progress bar.
+    on_epoch : callable, optional
+        ``on_epoch(epoch, terms)`` after each epoch.
+
+    Returns
+    -------
+    RefinementResult
+    """
+    refiner = Refiner(sequence, config, seed=seed, device=device, hand_model=hand_model)
+    return refiner.run(progress=progress, on_epoch=on_epoch)
