@@ -19,6 +19,7 @@ from hpr.errors import HprError
 #: Subcommand modules, in the order ``hpr --help`` lists them.
 COMMAND_MODULES = (
     "hpr.commands.demo",
+    "hpr.commands.hand",
     "hpr.commands.data",
     "hpr.commands.validate",
     "hpr.commands.run",

@@ -96,7 +96,7 @@ def _perp(v: np.ndarray, d: np.ndarray) -> np.ndarray:
 
 #: Tilt of the thumb's CMC flexion direction out of the palm plane: tan of the angle
 #: between the ulnar (across the palm) direction and the flexion direction.
-THUMB_CMC_FLEXION_PALMAR = 1.0
+THUMB_CMC_FLEXION_PALMAR = 1.3
 
 
 def estimate_joint_axes(joints: np.ndarray, side: str = "right", tips: np.ndarray | None = None) -> np.ndarray:
@@ -238,9 +238,9 @@ NAMED_POSES_DEG = {
         (10.0, 50.0, 25.0, 15.0, 15.0),
     ),
     "tripod": _pose_deg(
-        {"index": (46.0, 0.0, 39.0, 38.0), "middle": (44.0, 0.0, 39.0, 57.0), "ring": (60.0, 0.0, 70.0),
+        {"index": (46.0, 0.0, 38.0, 38.0), "middle": (43.0, 0.0, 39.0, 57.0), "ring": (60.0, 0.0, 70.0),
          "pinky": (65.0, 0.0, 70.0)},
-        (20.0, 0.0, 17.0, 37.0, -7.0),
+        (20.0, -1.0, 12.0, 38.0, -10.0),
     ),
     "pinch": _pose_deg(
         {"index": (28.0, 0.0, 48.0, 59.0), "middle": (35.0, 0.0, 40.0), "ring": (35.0, 0.0, 40.0),
@@ -248,9 +248,9 @@ NAMED_POSES_DEG = {
         (2.0, -6.0, 13.0, 50.0, -9.0),
     ),
     "pinch_middle": _pose_deg(
-        {"index": (20.0, 0.0, 20.0), "middle": (40.0, 0.0, 56.0, 34.0), "ring": (35.0, 0.0, 40.0),
+        {"index": (20.0, 0.0, 20.0), "middle": (40.0, 0.0, 55.0, 42.0), "ring": (35.0, 0.0, 40.0),
          "pinky": (35.0, 0.0, 40.0)},
-        (23.0, 2.0, 6.0, 15.0, 49.0),
+        (25.0, 2.0, 2.0, 15.0, 47.0),
     ),
     "lateral": _pose_deg(
         {"index": (60.0, 0.0, 80.0), "middle": (75.0, 0.0, 90.0), "ring": (80.0, 0.0, 90.0),
