@@ -149,6 +149,42 @@ def test_resume_after_kill_runs_every_grasp_once(tmp_path):
     assert len(_done_log(run)) == 5
 
 
+def sleepy_job(ref, grasp_dir, config):
+    time.sleep(1.5)
+    return counting_job(ref, grasp_dir, config)
+
+
+@pytest.mark.slow
+def test_ctrl_c_stops_a_pool_run_and_it_resumes(tmp_path):
+    from hpr.pipeline.runner import run_dataset
+
+    ds, run = fake_dataset(tmp_path / "ds", names=("a", "b", "c", "d", "e", "f")), tmp_path / "run"
+    script = (
+        "import sys; sys.path.insert(0, sys.argv[1]);"
+        "from test_pipeline import sleepy_job, _config;"
+        "from hpr.pipeline.runner import run_dataset;"
+        "run_dataset(sys.argv[2], sys.argv[3], _config(workers=2), job=sleepy_job)"
+    )
+    proc = subprocess.Popen(
+        [sys.executable, "-c", script, str(TESTS_DIR), str(ds), str(run)],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, start_new_session=True,
+    )  # fmt: skip
+    deadline = time.monotonic() + 90
+    while not list(run.glob("*/done.json")) and time.monotonic() < deadline and proc.poll() is None:
+        time.sleep(0.1)
+    os.killpg(proc.pid, signal.SIGINT)  # what Ctrl-C in a terminal does
+    try:
+        _, err = proc.communicate(timeout=30)
+    except subprocess.TimeoutExpired:
+        os.killpg(proc.pid, signal.SIGKILL)
+        pytest.fail("the run did not stop within 30 s of Ctrl-C")
+    assert proc.returncode != 0 and b"KeyboardInterrupt" in err
+    first = _done_log(run)
+    assert 1 <= len(first) < 6
+    run_dataset(ds, run, _config(), job=counting_job)
+    assert sorted(_done_log(run)) == [f"full1_use_{x}" for x in "abcdef"]
+
+
 def test_failing_grasp_is_recorded_and_the_run_continues(tmp_path, monkeypatch):
     from hpr.pipeline.runner import run_dataset
 

@@ -107,6 +107,19 @@ def _pool(workers: int, threads: int):
     return ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn"), initializer=_init_worker, initargs=(threads,))
 
 
+def _abandon(pool) -> None:
+    """Stop a pool now (Ctrl-C): cancel queued grasps and end the running ones.
+
+    A pool worker survives a KeyboardInterrupt in its task and would take the next
+    one, and the interpreter waits for workers at exit; ending them is safe because a
+    grasp counts as done only once its worker has written ``done.json``.
+    """
+    pool.shutdown(wait=False, cancel_futures=True)
+    for proc in list((getattr(pool, "_processes", None) or {}).values()):
+        if proc.is_alive():
+            proc.terminate()
+
+
 def _run_pool(config, job, refs, run_dir, callback) -> None:
     from concurrent.futures import as_completed
     from concurrent.futures.process import BrokenProcessPool
@@ -129,7 +142,7 @@ def _run_pool(config, job, refs, run_dir, callback) -> None:
                 row = record_failure(ref, run_dir, f"{type(exc).__name__}: {exc}")
             callback(ref, row)
     except KeyboardInterrupt:
-        pool.shutdown(wait=False, cancel_futures=True)
+        _abandon(pool)
         raise
     pool.shutdown(wait=True)
     # The pool broke: rerun those grasps alone, so only the one that crashes fails.
@@ -140,7 +153,7 @@ def _run_pool(config, job, refs, run_dir, callback) -> None:
         except BrokenProcessPool:
             row = record_failure(ref, run_dir, "the worker process died while processing this grasp (crash or out of memory)")
         except KeyboardInterrupt:
-            single.shutdown(wait=False, cancel_futures=True)
+            _abandon(single)
             raise
         finally:
             single.shutdown(wait=True)

@@ -5,7 +5,8 @@ Each shows the object, coloured by its contact probability p_c (grey 0 to red 1)
 and the hand mesh; the refined panel adds the per-vertex normal (red) and friction
 (blue) force arrows, ``force_scale`` metres per newton. The frame drawn is, by
 default, the one with the largest summed contact force of the refined result. The
-world's up axis (opposite to gravity) is drawn vertical.
+world's up axis (opposite to gravity) is drawn vertical, and the camera looks at the
+side of the object where the refined contact is (the hand is drawn translucent).
 """
 
 from __future__ import annotations
@@ -46,6 +47,26 @@ def _draw_mesh(ax, vertices: np.ndarray, faces: np.ndarray, colours: np.ndarray 
     else:
         face_rgba = np.tile(np.append(np.asarray(base, dtype=float), alpha), (len(faces), 1))
     ax.add_collection3d(Poly3DCollection(tris, facecolors=face_rgba, edgecolors="none", linewidths=0))
+
+
+def _view(obj_plot: np.ndarray, prob: np.ndarray) -> tuple[float, float]:
+    """Camera (elevation, azimuth in degrees) looking at the contact side of the object.
+
+    The camera sits on the ray from the object's centre through the p_c-weighted
+    centroid of its vertices, so the contact region (and its arrows) faces the viewer;
+    without contact, a default three-quarter view.
+    """
+    w = np.clip(np.nan_to_num(np.asarray(prob, dtype=np.float64)), 0.0, 1.0)
+    if w.max() < 0.1:
+        return 20.0, -60.0
+    centre = 0.5 * (obj_plot.min(axis=0) + obj_plot.max(axis=0))
+    d = (w[:, None] * obj_plot).sum(axis=0) / w.sum() - centre
+    n = np.linalg.norm(d)
+    if n < 1e-9:
+        return 20.0, -60.0
+    d /= n
+    elev = float(np.clip(np.degrees(np.arcsin(np.clip(d[2], -1.0, 1.0))), -70.0, 70.0))
+    return elev, float(np.degrees(np.arctan2(d[1], d[0])))
 
 
 def _pick_frame(refinement) -> int:
@@ -106,11 +127,12 @@ def before_after_figure(
     pp = _to_plot(points, up)
     centre = 0.5 * (pp.min(axis=0) + pp.max(axis=0))
     half = 0.5 * float((pp.max(axis=0) - pp.min(axis=0)).max()) * 1.05 + 1e-3
+    elev, azim = _view(_to_plot(panels[1][1], up), refinement.contact_prob[f])
     for i, (title, obj, hand, prob, forces) in enumerate(panels):
         ax = fig.add_subplot(1, 2, i + 1, projection="3d")
         colours = contact_colours(prob) if prob is not None else None
         _draw_mesh(ax, _to_plot(obj, up), faces_o, colours, (0.7, 0.7, 0.7), 0.85)
-        _draw_mesh(ax, _to_plot(hand, up), faces_h, None, (0.95, 0.78, 0.65), 0.55)
+        _draw_mesh(ax, _to_plot(hand, up), faces_h, None, (0.95, 0.78, 0.65), 0.35)
         if forces is not None:
             for kind, colour in (("normal_force", "#e02020"), ("friction_force", "#2050e0")):
                 vec = np.asarray(getattr(forces, kind)[f], dtype=np.float64)
@@ -124,7 +146,7 @@ def before_after_figure(
         ax.set_ylim(centre[1] - half, centre[1] + half)
         ax.set_zlim(centre[2] - half, centre[2] + half)
         ax.set_box_aspect((1, 1, 1))
-        ax.view_init(elev=20, azim=-60)
+        ax.view_init(elev=elev, azim=azim)
         ax.set_axis_off()
         label = title
         m = metrics.get(title.lower(), {}) if isinstance(metrics, dict) else {}

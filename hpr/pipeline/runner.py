@@ -308,16 +308,22 @@ def pose_metrics(result, sequence) -> dict[str, float]:
     return out
 
 
-def initial_state(sequence, config: RunConfig, *, seed: int, hand_model, device: str = "cpu"):
-    """The refiner's outputs at the initial poses (zero epochs): joints, p_c, meshes.
+def refine_with_initial(sequence, config: RunConfig, *, seed: int, hand_model, device: str = "cpu", progress: bool = False):
+    """Refine a sequence; also return the refiner's outputs at the initial poses.
 
-    The Initial row of the paper's table scores the input the same way as the refined
-    output (p_c at the final z), so it goes through the same code.
+    The initial state (``Refiner.finalise`` before any epoch: joints, p_c at the
+    final z, meshes) scores the input the same way as the refined output, as the
+    paper's Initial row does; it shares the refiner's set-up.
+
+    Returns
+    -------
+    initial, refined : RefinementResult
     """
-    from hpr.refine import refine
+    from hpr.refine import Refiner
 
-    cfg = dataclasses.replace(config.refine, schedule=dataclasses.replace(config.refine.schedule, epochs=0))
-    return refine(sequence, cfg, seed=seed, device=device, hand_model=hand_model)
+    refiner = Refiner(sequence, config.refine, seed=seed, device=device, hand_model=hand_model)
+    initial = refiner.finalise({}, 0, False)
+    return initial, refiner.run(progress=progress)
 
 
 def _validate(sequence, hand, config: RunConfig, learned, out_dir: Path):
@@ -346,7 +352,6 @@ def process_grasp(ref, out_dir: str | Path, config: RunConfig) -> dict[str, Any]
         The grasp's report row (without the identity and status columns the runner
         adds): metrics initial and refined, validation of both, timings.
     """
-    from hpr.refine import refine
     from validation.validate import write_csv
 
     out_dir = Path(out_dir)
@@ -354,9 +359,8 @@ def process_grasp(ref, out_dir: str | Path, config: RunConfig) -> dict[str, Any]
     seed = grasp_seed(config.seed, ref.name)
     device = _device(config.device)
     seq, hand = load_run_sequence(ref, config)
-    init = initial_state(seq, config, seed=seed, hand_model=hand, device=device)
     in_process = config.engine == "local" and config.workers <= 1
-    result = refine(seq, config.refine, seed=seed, device=device, hand_model=hand, progress=config.progress and in_process)
+    init, result = refine_with_initial(seq, config, seed=seed, hand_model=hand, device=device, progress=config.progress and in_process)
     if result.interrupted:
         # Ctrl-C inside the refiner: stop the run, and do not mark a half-refined grasp done.
         raise KeyboardInterrupt
