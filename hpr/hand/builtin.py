@@ -148,7 +148,12 @@ class BuiltinHandConfig:
     min_edge, max_edge : float
         Bounds on the target edge length, metres.
     remesh_iterations : int
-        Rounds of split / collapse / flip / smooth.
+        Rounds of split / collapse / flip / smooth (8).
+    weight_smoothing_steps : int
+        Diffusion steps of the skinning weights over the surface graph (4), each
+        moving a vertex's weights halfway to its neighbours' mean.
+    max_influences : int
+        Joints kept per vertex (4).
     """
 
     hand_length: float = REFERENCE_HAND_LENGTH
@@ -159,7 +164,6 @@ class BuiltinHandConfig:
     remesh_iterations: int = 8
     weight_smoothing_steps: int = 4
     max_influences: int = 4
-    seed: int = 0
 
 
 # --------------------------------------------------------------------------- skeleton
@@ -178,6 +182,9 @@ class Skeleton:
     radii : dict of str -> (4,) float
         Skin radius at each joint of the chain and at the tip.
     flatten : dict of str -> float
+        Dorsal-palmar over sideways thickness of each digit.
+    scale : float
+        Hand length over the reference 185 mm (every length is scaled by it).
     """
 
     joints: np.ndarray
@@ -228,10 +235,23 @@ def _smin(a: np.ndarray, b: np.ndarray, k: float) -> np.ndarray:
     return b + (a - b) * h - k * h * (1.0 - h)
 
 
+def _rowdot(p: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """(n,) float: dot product of each row of p (n, k) with v (k,).
+
+    Written out elementwise rather than as a matrix product: BLAS kernels may round
+    differently on other CPUs or thread counts, and the remesher's decisions (and so
+    the shipped model) must not depend on that.
+    """
+    out = p[:, 0] * v[0]
+    for k in range(1, p.shape[1]):
+        out = out + p[:, k] * v[k]
+    return out
+
+
 def _segment_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Distance from points (n, 3) to segment ab and the clamped parameter t (n,)."""
     ab = b - a
-    t = np.clip(((p - a) @ ab) / (ab @ ab), 0.0, 1.0)
+    t = np.clip(_rowdot(p - a, ab) / float(np.dot(ab, ab)), 0.0, 1.0)
     return np.linalg.norm(p - (a + t[:, None] * ab), axis=1), t
 
 
@@ -246,7 +266,8 @@ def _segment_frame(d: np.ndarray) -> np.ndarray:
 def _tapered_capsule(p, a, b, ra, rb, flatten):
     """Approximate distance to a capsule from a (radius ra) to b (radius rb), flattened."""
     frame = _segment_frame(b - a)
-    local = (p - a) @ frame.T
+    rel = p - a
+    local = np.stack([_rowdot(rel, frame[k]) for k in range(3)], axis=1)
     local[:, 1] /= flatten
     la = np.linalg.norm(b - a)
     dist, t = _segment_distance(local, np.zeros(3), np.array([0.0, 0.0, la]))
@@ -260,7 +281,7 @@ def _polygon_distance_2d(q: np.ndarray, poly: np.ndarray) -> np.ndarray:
     for i in range(len(poly)):
         a, b = poly[i], poly[(i + 1) % len(poly)]
         ab = b - a
-        t = np.clip(((q - a) @ ab) / (ab @ ab), 0.0, 1.0)
+        t = np.clip(_rowdot(q - a, ab) / float(np.dot(ab, ab)), 0.0, 1.0)
         best = np.minimum(best, np.linalg.norm(q - (a + t[:, None] * ab), axis=1))
         # Crossing-number parity for the inside test.
         crosses = (a[1] > q[:, 1]) != (b[1] > q[:, 1])
@@ -708,7 +729,7 @@ def _chain_coordinates(p: np.ndarray, pts: np.ndarray) -> tuple[np.ndarray, np.n
         best = np.where(closer, dist, best)
         seg = np.where(closer, k, seg)
     a, b = pts[seg], pts[seg + 1]
-    t = np.einsum("ij,ij->i", p - a, b - a) / lengths[seg] ** 2
+    t = _rowdot(p - a, (b - a).T) / lengths[seg] ** 2
     lower = np.where(seg == 0, -np.inf, 0.0)
     upper = np.where(seg == 2, np.inf, 1.0)
     t = np.clip(t, lower, upper)
@@ -744,7 +765,7 @@ def _line_distance(p: np.ndarray, ab: np.ndarray) -> np.ndarray:
     """(n,) float: distance from points to the infinite line through ab[0] and ab[1]."""
     d = (ab[1] - ab[0]) / np.linalg.norm(ab[1] - ab[0])
     rel = p - ab[0]
-    return np.linalg.norm(rel - np.outer(rel @ d, d), axis=1)
+    return np.linalg.norm(rel - _rowdot(rel, d)[:, None] * d, axis=1)
 
 
 def _chain_weights(verts: np.ndarray, fld: HandField, digit: str) -> np.ndarray:
@@ -842,7 +863,7 @@ def tip_vertex_ids(verts: np.ndarray, fld: HandField) -> np.ndarray:
     for k, digit in enumerate(TIP_ORDER, start=1):
         pts = fld.sk.chain_points(digit)
         d = pts[3] - pts[2]
-        score = (verts - pts[2]) @ (d / np.linalg.norm(d))
+        score = _rowdot(verts - pts[2], d / np.linalg.norm(d))
         score[np.argmax(q, axis=1) != k] = -np.inf
         ids.append(int(np.argmax(score)))
     return np.asarray(ids, dtype=np.int64)
