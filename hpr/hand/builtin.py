@@ -956,15 +956,18 @@ def generate_builtin_hand(seed: int = 0, config: BuiltinHandConfig | None = None
         joint_limits,
         pose_pca,
     )
-    from hpr.hand.quality import surface_report
+    from hpr.hand.quality import self_intersections, surface_report
 
     cfg = config or BuiltinHandConfig()
     sk = build_skeleton(cfg.hand_length)
     fld = HandField(sk)
     verts, faces = mesh_hand_surface(fld, cfg)
+    # Generator bugs, not user errors: the parameters are the code's own.
     report = surface_report(verts, faces)
     if not report.closed_sphere or report.volume <= 0:
         raise RuntimeError(f"built-in hand surface is not a closed outward sphere: {report}")
+    if len(self_intersections(verts, faces)):
+        raise RuntimeError("built-in hand surface intersects itself")
     weights = skinning_weights(verts, faces, fld, cfg)
     regressor = joint_regressor(verts, sk.joints)
     tips = tip_vertex_ids(verts, fld)
