@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -198,7 +199,7 @@ class Sequence:
             with np.load(path, allow_pickle=False) as data:
                 header = json.loads(str(data["header"]))
                 arrays = {k: data[k] for k in data.files if k != "header"}
-        except (OSError, ValueError, KeyError, EOFError) as exc:
+        except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile) as exc:
             raise HprError(f"sequence file {path} is not a readable .npz sequence ({exc})") from None
         except json.JSONDecodeError as exc:
             raise HprError(f"sequence file {path} has a malformed JSON header ({exc})") from None

@@ -34,6 +34,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -163,7 +164,7 @@ class HandModel:
             with np.load(path, allow_pickle=False) as data:
                 header = json.loads(str(data["header"]))
                 arrays = {k: data[k] for k in data.files if k != "header"}
-        except (OSError, ValueError, KeyError, EOFError) as exc:
+        except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile) as exc:
             raise HprError(f"hand model file {path} is not an hpr .npz model ({exc})") from None
         if header.get("format") != NPZ_FORMAT:
             raise HprError(f"hand model file {path} has format {header.get('format')!r}, expected {NPZ_FORMAT!r}")
