@@ -2,38 +2,32 @@
 
 :func:`record_grasp` writes an ``.rrd`` file offline (no viewer needed; it works
 headless) and :func:`show_recording` opens one in rerun's viewer, native or in the
-browser (``hpr show``). The entity tree:
+browser (``hpr show``); :func:`read_recording` indexes one with rerun's own reader.
 
-==============================  =========  ==============================================
-entity                          timeline   content
-==============================  =========  ==============================================
-``world``                       static     view coordinates (y up when gravity is -y)
-``world/object/initial``        static     object mesh in its own frame (grey)
-                                ``frame``  object-to-world transform (initial pose)
-``world/object/refined``        static     object mesh in its own frame
-                                ``frame``  transform (refined pose); vertex colours =
-                                           contact probability p_c (grey 0 to red 1)
-``world/object/simulated``      static     object mesh (blue)
-                                ``frame``  transform: the refined pose moved by the
-                                           simulated centre-of-mass drift (see below)
-``world/hand/initial``          static     triangle indices; ``frame``: vertices
-``world/hand/refined``          static     triangle indices; ``frame``: vertices
-``world/joints/{initial,refined,gt}``  ``frame``  21 joints (points)
-``world/com/{reference,simulated}``    ``frame``  centre of mass (points)
-``world/forces/normal``         ``frame``  per-vertex normal force arrows at the refined
-                                           object vertices (``force_scale`` m/N)
-``world/forces/friction``       ``frame``  per-vertex friction arrows (same scale)
-``world/forces/net_learned``    ``frame``  learned net hand force at the refined centre of
-                                           mass (``net_force_scale`` m/N)
-``world/forces/net_simulated``  ``frame``  simulated net hand force at the simulated
-                                           centre of mass (same scale)
-``world/forces/net_gt``         ``frame``  ground-truth hand force, if the sequence has one
-``plots/energy/<term>``         ``epoch``  each weighted energy term per epoch (+ total)
-``plots/z_mm``                  ``epoch``  contact width z
-``plots/drift/translation_mm``  ``frame``  simulated centre-of-mass drift
-``plots/drift/rotation_deg``    ``frame``  simulated orientation drift
-``plots/force/{learned,simulated,gt}_N``  ``frame``  net hand force magnitudes
-==============================  =========  ==============================================
+Entities (timeline in brackets; "static" is logged once):
+
+- ``world`` (static): view coordinates, y up when gravity is along -y;
+- ``world/object/initial`` (static mesh in the object's own frame, grey;
+  ``frame``: object-to-world transform of the initial pose);
+- ``world/object/refined`` (static mesh; ``frame``: refined transform, and vertex
+  colours = contact probability p_c, grey 0 to red 1);
+- ``world/object/simulated`` (static mesh, blue; ``frame``: the refined pose moved
+  by the simulated centre-of-mass drift, see below);
+- ``world/hand/initial``, ``world/hand/refined`` (static triangle indices;
+  ``frame``: vertices, world frame);
+- ``world/joints/{initial,refined,gt}`` (``frame``): the 21 joints as points;
+- ``world/com/{reference,simulated}`` (``frame``): centre of mass as points;
+- ``world/forces/normal``, ``world/forces/friction`` (``frame``): per-vertex force
+  arrows at the refined object vertices, ``RecordConfig.force_scale`` m/N;
+- ``world/forces/net_learned`` (at the refined centre of mass),
+  ``world/forces/net_simulated`` (at the simulated one), ``world/forces/net_gt``
+  (``frame``): net hand force on the object, ``RecordConfig.net_force_scale`` m/N;
+- ``plots/energy/<term>`` (``epoch``): each weighted energy term and the total;
+  ``plots/z_mm`` (``epoch``): the contact width z;
+- ``plots/drift/translation_mm``, ``plots/drift/rotation_deg`` (``frame``):
+  simulated drift; ``plots/force/{learned,simulated,gt}_N`` (``frame``): net hand
+  force magnitudes;
+- ``info`` (static): a short text about the grasp.
 
 Static data (faces, the object mesh in its own frame) is logged once; per-frame data
 only every ``RecordConfig.every``-th frame, in float32, to keep files small. Long

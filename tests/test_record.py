@@ -256,3 +256,33 @@ def test_show_command_errors_are_one_line(tmp_path, capsys):
     assert main(["show", str(tmp_path / "missing")]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "does not exist" in err[0]
+
+
+def test_simulated_orientation_from_quaternion_columns(tmp_path):
+    """With sim_quat_* columns the simulated object turns; without, it keeps the refined turn."""
+    from rerun.chunk import RrdReader
+    from scipy.spatial.transform import Rotation
+
+    from hpr.record import record_grasp
+
+    hand = make_tiny_hand_model()
+    seq = _sequence(num_frames=3)
+    ref = _refinement(seq, hand)
+
+    def simulated_quats(validation):
+        path = record_grasp(tmp_path / "q.rrd", sequence_initial=seq, refinement=ref, validation=validation, hand_model=hand)
+        out = []
+        for chunk in RrdReader(path).stream():
+            if chunk.entity_path.lstrip("/") == "world/object/simulated" and not chunk.is_static:
+                out += chunk.to_record_batch().to_pydict()["Transform3D:quaternion"]
+        return np.asarray([q[0] for q in out])
+
+    plain = _validation(seq)
+    np.testing.assert_allclose(simulated_quats(plain), Rotation.from_rotvec(ref.sequence.object_rotvec).as_quat(), atol=1e-6)
+    turned = _validation(seq)
+    q = Rotation.from_euler("z", [[0.0], [0.5], [1.0]]).as_quat()  # xyzw
+    for k, a in enumerate("xyz"):
+        turned.per_frame[f"sim_quat_{a}"] = q[:, k]
+    turned.per_frame["sim_quat_w"] = q[:, 3]
+    got = simulated_quats(turned)
+    assert np.allclose(np.abs(np.einsum("ij,ij->i", got, q)), 1.0, atol=1e-6)  # same rotation (up to sign)
