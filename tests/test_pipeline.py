@@ -317,32 +317,56 @@ def tiny_dataset(root: Path, names=("boxa", "boxb")) -> tuple[Path, Path]:
 FAST = ["refine.schedule.epochs=2", "refine.schedule.batch_frames=3", "refine.schedule.object_samples=100", "validate.replay.static_duration=0.1"]
 
 
-def test_hpr_run_end_to_end(tmp_path, capsys):
-    import mujoco
+@pytest.fixture(scope="module")
+def cli_run(tmp_path_factory):
+    """One `hpr run` of the tiny data set through the CLI: (run folder, stdout, exit code)."""
+    import contextlib
+    import io
 
     from hpr.cli import main
+
+    tmp = tmp_path_factory.mktemp("cli_run")
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setenv("HOME", str(tmp / "home"))
+        mp.setenv("RERUN_ANALYTICS", "0")
+        mp.setenv("HPR_CACHE_DIR", str(tmp / "cache"))
+        ds, npz = tiny_dataset(tmp / "ds")
+        broken = ds / "contactpose_data" / "full2_use" / "boxc"
+        broken.mkdir(parents=True)
+        (broken / "annotations.json").write_text("{ truncated")
+        run = tmp / "run"
+        args = ["run", str(ds), "--out", str(run), "--hand-model", str(npz), "--record", "--no-progress", "--device", "cpu"]
+        for item in FAST:
+            args += ["--set", item]
+        out = io.StringIO()
+        with contextlib.redirect_stdout(out):
+            code = main(args)
+    return run, out.getvalue(), code
+
+
+def test_hpr_run_end_to_end(cli_run):
+    import mujoco
+
     from hpr.record import read_recording
     from hpr.refine.result import RefinementResult
 
-    ds, npz = tiny_dataset(tmp_path / "ds")
-    run = tmp_path / "run"
-    args = ["run", str(ds), "--out", str(run), "--hand-model", str(npz), "--record", "--no-progress", "--device", "cpu"]
-    for item in FAST:
-        args += ["--set", item]
-    assert main(args) == 0
-    out = capsys.readouterr().out
+    run, out, code = cli_run
+    assert code == 1  # one grasp failed
     assert "MPJPE (mm)" in out and "Initial" in out and "Refined" in out
+    assert "full2_use_boxc: FAILED" in out
 
-    report = pd.read_csv(run / "report.csv")
-    assert list(report["grasp"]) == ["full1_use_boxa", "full1_use_boxb"]
-    assert (report["status"] == "ok").all()
+    report = pd.read_csv(run / "report.csv", keep_default_na=False, na_values=["nan", "NaN", ""])
+    assert list(report["grasp"]) == ["full1_use_boxa", "full1_use_boxb", "full2_use_boxc"]
+    assert list(report["status"]) == ["ok", "ok", "failed"]
+    assert "annotations.json" in report.loc[2, "error"] and pd.isna(report.loc[0, "error"])
     for col in ("mpjpe_initial_mm", "mpjpe_refined_mm", "pr_auc_initial_pct", "roc_auc_refined_pct",
                 "initial_held", "refined_held", "refined_max_drift_mm", "refined_force_cosine_median",
                 "initial_gt_force_cosine_median", "refined_static_displacement_cm"):  # fmt: skip
         assert col in report.columns, col
-    assert (report["epochs"] == 2).all()
+    assert list(report["epochs"][:2]) == [2, 2]
     table = pd.read_csv(run / "summary.csv")
     assert list(table["Poses"]) == ["Initial", "Refined"]
+    assert list(table["Grasps"]) == [2, 2] and list(table["Failed"]) == [1, 1]
     assert {"MPJPE (mm)", "PR-AUC (%)", "ROC-AUC (%)", "Held (%)", "Force cosine sim/learned"} <= set(table.columns)
     assert sorted(p.name for p in (run / "plots").iterdir()) == ["force_agreement.png", "held_rate.png", "histogram.png"]
 
@@ -358,14 +382,23 @@ def test_hpr_run_end_to_end(tmp_path, capsys):
     val = pd.read_csv(grasp / "validation.csv")
     assert list(val["poses"]) == ["initial", "refined"]
     assert val.set_index("poses").loc["refined", "max_drift_mm"] == pytest.approx(report.loc[0, "refined_max_drift_mm"])
-
-    # The row's metrics are those of the saved result against the ground truth.
     res = RefinementResult.load(grasp / "refinement")
+    assert res.epochs_completed == 2
     assert res.metrics["refined"]["mpjpe_mm"] == pytest.approx(report.loc[0, "mpjpe_refined_mm"], nan_ok=True)
-    metrics = pytest.importorskip("hpr.metrics")
-    assert hasattr(metrics, "mpjpe")
+
+
+def test_hpr_run_metrics_match_the_saved_result(cli_run):
+    """MPJPE in report.csv is that of the saved refined joints against the ground truth."""
+    from hpr.refine.result import RefinementResult
+
+    pytest.importorskip("hpr.metrics")
+    run, _, _ = cli_run
+    report = pd.read_csv(run / "report.csv")
+    res = RefinementResult.load(run / "full1_use_boxa" / "refinement")
     err = 1e3 * np.linalg.norm(res.hand_joints - res.sequence.gt_joints, axis=-1).mean()
     assert report.loc[0, "mpjpe_refined_mm"] == pytest.approx(err, rel=1e-6)
+    first = 1e3 * np.linalg.norm(res.initial.gt_joints - res.initial.gt_joints, axis=-1).mean()
+    assert first == 0.0 and report.loc[0, "mpjpe_initial_mm"] > 0.0  # the noise moved the joints
 
 
 def test_run_counts_and_noise_seed(tmp_path):

@@ -2,7 +2,8 @@
 
 A thin layer over :func:`hpr.pipeline.runner.run_dataset`; the options map onto
 :class:`hpr.pipeline.runner.RunConfig` fields (TOML ``--config`` first, then the
-options, then ``--set`` overrides).
+options, then ``--set`` overrides). Exit status 0 when every grasp is done, 1 when some
+failed (their errors are in ``report.csv``), 2 for a user error.
 """
 
 from __future__ import annotations
@@ -79,7 +80,8 @@ def _run(args: argparse.Namespace) -> int:
         f"{len(summary.processed)} grasp(s) processed, {len(summary.skipped)} already done, "
         f"{len(summary.failed)} failed; {summary.files['report']} and {summary.files['summary']} in {summary.wall_s:.0f} s"
     )
-    for row in summary.rows:
-        if row.get("status") != "ok":
-            print(f"  {row['grasp']}: FAILED: {row.get('error', '')}")
-    return 0
+    failed = [row for row in summary.rows if row.get("status") != "ok"]
+    for row in failed:
+        print(f"  {row['grasp']}: FAILED: {row.get('error', '')}")
+    # Failed grasps do not stop a run, but scripts should notice them.
+    return 1 if failed else 0

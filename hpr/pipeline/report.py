@@ -4,7 +4,7 @@
 
 - identity and outcome: ``grasp``, ``participant``, ``intent``, ``object``,
   ``status`` ("ok" or "failed"), ``error`` (one line, empty when ok);
-- the grasp: ``object_name``, ``object_mass_g``, ``num_frames``, ``noise``,
+- the grasp: ``object_name``, ``object_mass_kg``, ``num_frames``, ``noise``,
   ``refine_seed``, ``epochs``, ``device``;
 - pose and contact metrics (:mod:`hpr.metrics`): ``mpjpe_{initial,refined}_mm``,
   ``pr_auc_{initial,refined}_pct``, ``roc_auc_{initial,refined}_pct``;

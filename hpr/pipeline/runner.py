@@ -32,7 +32,6 @@ uses a different number of threads).
 
 from __future__ import annotations
 
-import dataclasses
 import json
 import math
 import os
@@ -390,7 +389,7 @@ def process_grasp(ref, out_dir: str | Path, config: RunConfig) -> dict[str, Any]
 
     row: dict[str, Any] = {
         "object_name": seq.object.name,
-        "object_mass_g": 1e3 * float(seq.object.mass),
+        "object_mass_kg": float(seq.object.mass),
         "num_frames": seq.num_frames,
         "noise": config.noise,
         "refine_seed": seed,
