@@ -187,9 +187,19 @@ class FastConfig:
     margin : float
         Metres of relative hand-object motion (and hand deformation) tolerated before
         the cached near-vertex lists and candidate triangles of a batch are rebuilt.
-    candidate_vertices : int
-        Nearest hand vertices per object vertex at a rebuild; their incident
-        triangles are the candidates for the exact distance.
+    candidates : int
+        Candidate triangles per near object vertex kept from a rebuild (the nearest
+        ones by exact distance; the closest triangle is provably among them then).
+    linear_tolerance : float
+        Metres. Frames of a batch whose object-in-hand poses agree to this share one
+        exact distance evaluation, transferred to the other frames to first order (a
+        static grasp is then one evaluation per vertex per batch). The transfer error
+        is at most about tolerance^2 / (2 rho) for a vertex rho away from the hand
+        (and never above twice the tolerance).
+    exact_band : float
+        Metres. Vertices this close to the hand get an exact evaluation at every
+        frame instead (with the defaults the transfer error elsewhere is then below
+        about 0.01 mm).
     inside_radius : float
         Object vertices within this distance of a hand vertex always get an exact
         signed distance at a rebuild, so one deep inside the hand is never taken for
@@ -201,7 +211,9 @@ class FastConfig:
 
     p_tol: float = 1.0e-3
     margin: float = 0.003
-    candidate_vertices: int = 3
+    candidates: int = 8
+    linear_tolerance: float = 2.0e-4
+    exact_band: float = 0.002
     inside_radius: float = 0.02
     sdf_cell: float = 0.0015
     sdf_band: float = 0.02

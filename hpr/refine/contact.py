@@ -1,23 +1,35 @@
-"""Object-to-hand signed distances for the refiner: the cached fast path and the reference.
+"""Hand-object signed distances for the refiner: the cached fast path and the reference.
 
-Distances between the object's vertices and the hand are taken in the hand's *local*
-frame (the hand layer's output before its global rotation and translation): with a
-finger pose shared by all frames the hand is then one mesh for the whole batch, and
-the object's vertices move rigidly, ``q = C_t v + e_t``.
+Object-to-hand distances are taken in the hand's *local* frame (the hand layer's
+output before its global rotation and translation): with a finger pose shared by all
+frames the hand is then one mesh for the whole batch, and the object's vertices move
+rigidly, ``q = C_t v + e_t`` (:func:`object_in_hand_frame`).
 
-Fast path (:class:`NearVertexCache`). Per batch it keeps, from a *rebuild*, which
-object vertices lie within ``r_q`` of the hand and, for those, candidate triangles that
-provably contain the closest one (:func:`hpr.geometry.distances.find_candidates`),
-along with their exact signed distance. A rebuild is valid while the relative motion of
-the object in the hand frame plus the hand's deformation since then, bounded per frame
-by ``|dC|_F * radius + |de| + max_j |dv_j|``, stays below ``fast.margin``; every
-distance then moves by at most that bound (the signed distance is 1-Lipschitz), so
-a vertex whose cached distance minus the bound exceeds the current cut-off (where
-p_c < ``fast.p_tol``) is skipped with a proof, and the rest get exact differentiable
-distances to the best of their candidates. Frames of a batch whose relative poses differ
-by more than half the margin get separate groups (dynamic grasps, jitter).
+Fast path, object to hand (:class:`NearVertexCache`), three levels:
 
-Reference (:func:`reference_distances`): every sampled vertex against every triangle.
+1. *Rebuild* (rare). For a group of frames of a batch, which object vertices lie
+   within ``r_q`` of the hand and, for those, candidate triangles that provably
+   contain the closest one (:func:`hpr.geometry.distances.find_candidates`), with the
+   exact signed distance at that moment. Valid while the motion bound of
+   :func:`motion_bound` (object vertices relative to the hand, plus the hand's
+   deformation) stays below ``fast.margin``: the signed distance is 1-Lipschitz, so a
+   vertex whose cached distance minus the bound exceeds the current cut-off (where
+   p_c < ``fast.p_tol``) is skipped with a proof.
+2. *Exact distances* (every step) of the remaining vertices, differentiably, to the best
+   of their candidates, at one representative frame per set of frames whose relative
+   poses agree to ``fast.linear_tolerance``.
+3. *First-order transfer* to the other frames of such a set: ``d_t = d_s + n . (q_t -
+   q_s)`` with ``n`` the distance gradient at the representative point. Exact to
+   first order, and never off by more than twice the tolerance (both sides are
+   1-Lipschitz in the point); its gradient is the distance gradient. A static grasp
+   is one set per batch, so the exact work is per vertex, not per vertex and frame.
+
+Fast path, hand to object (:class:`HandPenetrationCache`): the object's signed distance
+grid at the hand's vertices, only for vertices that can be deeper than ``d_pen`` (the
+hinge is exactly zero for the others), found the same way from a cached evaluation.
+
+Reference (:func:`reference_distances`): every sampled vertex, every frame, against
+every triangle; the hand's vertices against every object triangle.
 """
 
 from __future__ import annotations
@@ -83,6 +95,7 @@ def object_in_hand_frame(
     The hand's world vertices are ``R_h (u - j0) + j0 + t_h`` for local vertices ``u``
     (rotation about the wrist joint ``j0``, then translation), and object vertices are
     ``R_o v + x_o``; hence ``C = R_h^T R_o`` and ``e = R_h^T (x_o - j0 - t_h) + j0``.
+    The inverse, hand-local points to the object frame, is ``u -> C^T (u - e)``.
 
     Parameters
     ----------
@@ -98,31 +111,6 @@ def object_in_hand_frame(
     c = rt @ r_obj
     e = torch.einsum("bij,bj->bi", rt, x_obj - wrist - t_hand) + wrist
     return c, e
-
-
-def reference_distances(
-    surface: HandSurface, hand_local: torch.Tensor, c: torch.Tensor, e: torch.Tensor, vertices: torch.Tensor
-) -> torch.Tensor:
-    """Exact signed distances of object vertices to the hand against every triangle.
-
-    Parameters
-    ----------
-    surface : HandSurface
-    hand_local : (V', 3) or (b, V', 3) tensor
-        Closed local hand mesh (shared or per frame).
-    c, e : (b, 3, 3), (b, 3) tensors
-        :func:`object_in_hand_frame`.
-    vertices : (M, 3) tensor
-        Object-frame vertices.
-
-    Returns
-    -------
-    (b, M) tensor
-    """
-    q = torch.einsum("bij,mj->bmi", c, vertices) + e[:, None]
-    if hand_local.dim() == 2:
-        hand_local = hand_local.expand(q.shape[0], -1, -1)
-    return signed_distance_bruteforce(q, hand_local, surface.topology).distance
 
 
 def motion_bound(
@@ -157,13 +145,55 @@ def motion_bound(
     return rigid + (hand - hand_ref).norm(dim=-1).amax(dim=-1)
 
 
+def reference_distances(
+    surface: HandSurface, hand_local: torch.Tensor, c: torch.Tensor, e: torch.Tensor, vertices: torch.Tensor
+) -> torch.Tensor:
+    """Exact signed distances of object vertices to the hand against every triangle.
+
+    Parameters
+    ----------
+    surface : HandSurface
+    hand_local : (V', 3) or (b, V', 3) tensor
+        Closed local hand mesh (shared or per frame).
+    c, e : (b, 3, 3), (b, 3) tensors
+        :func:`object_in_hand_frame`.
+    vertices : (M, 3) tensor
+        Object-frame vertices.
+
+    Returns
+    -------
+    (b, M) tensor
+    """
+    q = torch.einsum("bij,mj->bmi", c, vertices) + e[:, None]
+    if hand_local.dim() == 2:
+        hand_local = hand_local.expand(q.shape[0], -1, -1)
+    return signed_distance_bruteforce(q, hand_local, surface.topology).distance
+
+
+def _partition(c, e, hand, center, radius, tolerance) -> list[tuple[int, torch.Tensor]]:
+    """Split frames into sets whose relative poses are within ``tolerance`` of a representative.
+
+    c (b, 3, 3), e (b, 3), hand (b, V', 3), all without gradients. Returns
+    ``[(rep position, member positions), ...]``; a static grasp gives one set.
+    """
+    remaining = torch.arange(c.shape[0], device=c.device)
+    out = []
+    while remaining.numel():
+        rep = int(remaining[remaining.numel() // 2])
+        bound = motion_bound(c[remaining], e[remaining], hand[remaining], c[rep], e[rep], hand[rep], center, radius)
+        inside = bound <= tolerance
+        inside[remaining == rep] = True
+        out.append((rep, remaining[inside]))
+        remaining = remaining[~inside]
+    return out
+
+
 @dataclass
 class _Group:
     frames: torch.Tensor  # (b_g,) positions in the batch
-    rep: int  # position of the representative frame
-    c: torch.Tensor  # (3, 3) at the rebuild
+    c: torch.Tensor  # (3, 3) of the representative frame at the rebuild
     e: torch.Tensor  # (3,)
-    hand: torch.Tensor  # (V', 3) rep frame's local hand at the rebuild
+    hand: torch.Tensor  # (V', 3)
     row_of: torch.Tensor  # (N,) long: row in cand/dist, -1 if farther than r_q
     cand: torch.Tensor  # (M, K) long candidate faces
     dist: torch.Tensor  # (M,) signed distance at the rebuild
@@ -171,7 +201,7 @@ class _Group:
 
 
 class NearVertexCache:
-    """Cached near-vertex lists and candidate triangles per batch (the fast path).
+    """Object-to-hand distances of the fast path (see the module docstring).
 
     Parameters
     ----------
@@ -186,6 +216,10 @@ class NearVertexCache:
         Candidate triangles kept per near vertex.
     inside_radius : float
         Minimum radius of the near set (see :class:`~hpr.refine.config.FastConfig`).
+    linear_tolerance : float
+        Frames whose relative poses agree to this (metres) share one exact evaluation.
+    exact_band : float
+        Vertices this close to the hand (metres) are evaluated exactly at every frame.
     """
 
     def __init__(
@@ -197,6 +231,8 @@ class NearVertexCache:
         margin: float,
         candidates: int,
         inside_radius: float,
+        linear_tolerance: float,
+        exact_band: float,
     ) -> None:
         self.surface = surface
         self.vertices = vertices
@@ -205,35 +241,30 @@ class NearVertexCache:
         self.margin = float(margin)
         self.k = int(candidates)
         self.inside_radius = float(inside_radius)
+        self.linear_tolerance = float(linear_tolerance)
+        self.exact_band = float(exact_band)
         self._groups: dict[int, list[_Group]] = {}
         self.rebuilds = 0
+        self.exact_evaluations = 0
 
     def _bound(self, c, e, hand, group: _Group) -> torch.Tensor:
-        """(b,) bound on the motion of any object vertex relative to the hand since the rebuild."""
         return motion_bound(c, e, hand, group.c, group.e, group.hand, self.center, self.radius)
 
     def _rebuild(self, c, e, hand, cutoff: float) -> list[_Group]:
         """New groups for a batch: c (b, 3, 3), e (b, 3), hand (b, V', 3) closed local meshes."""
         self.rebuilds += 1
-        b = c.shape[0]
-        remaining = torch.arange(b, device=c.device)
-        groups = []
         r_q = max(cutoff + self.margin, self.inside_radius)
-        while remaining.numel():
-            rep = int(remaining[remaining.numel() // 2])
-            probe = _Group(remaining, rep, c[rep], e[rep], hand[rep], None, None, None, r_q)  # type: ignore[arg-type]
-            bound = self._bound(c[remaining], e[remaining], hand[remaining], probe)
-            members = remaining[bound <= 0.5 * self.margin]
+        groups = []
+        for rep, members in _partition(c, e, hand, self.center, self.radius, 0.5 * self.margin):
             q = self.vertices @ c[rep].T + e[rep]
             cand = find_candidates(q, hand[rep], self.surface.topology, k=self.k, max_distance=r_q)
             dist = signed_distance_to_faces(q, hand[rep], self.surface.topology, cand[:, 0]).distance
-            near = dist < r_q
+            # Beyond r_q the search stops early and the sign is unproven, so test |d|; a
+            # vertex deeper than r_q inside the hand would need a hand over 2 r_q thick.
+            near = dist.abs() < r_q
             row_of = torch.full((q.shape[0],), -1, dtype=torch.long, device=q.device)
             row_of[near] = torch.arange(int(near.sum()), device=q.device)
-            groups.append(_Group(members, rep, c[rep].clone(), e[rep].clone(), hand[rep].clone(), row_of, cand[near], dist[near], r_q))
-            keep = torch.ones(remaining.numel(), dtype=torch.bool, device=c.device)
-            keep[bound <= 0.5 * self.margin] = False
-            remaining = remaining[keep]
+            groups.append(_Group(members, c[rep].clone(), e[rep].clone(), hand[rep].clone(), row_of, cand[near], dist[near], r_q))
         return groups
 
     def distances(
@@ -245,7 +276,7 @@ class NearVertexCache:
         sample_ids: torch.Tensor,
         cutoff: float,
     ) -> list[DistanceChunk]:
-        """Exact signed distances of the sampled vertices that can be within ``cutoff``.
+        """Signed distances of the sampled vertices that can be within ``cutoff`` of the hand.
 
         Parameters
         ----------
@@ -263,7 +294,7 @@ class NearVertexCache:
         Returns
         -------
         list of DistanceChunk
-            One per group of frames; skipped vertices are outside every chunk.
+            Skipped vertices are in no chunk.
         """
         b = c.shape[0]
         with torch.no_grad():
@@ -272,7 +303,7 @@ class NearVertexCache:
             c_d, e_d = c.detach(), e.detach()
             groups = self._groups.get(batch_id)
             bounds = None
-            if groups is not None and sum(g.frames.numel() for g in groups) == b and all(g.r_q >= cutoff + self.margin for g in groups):
+            if groups is not None and all(g.r_q >= cutoff + self.margin for g in groups):
                 bounds = [self._bound(c_d[g.frames], e_d[g.frames], hand_b[g.frames], g) for g in groups]
                 if any(float(bd.max()) > self.margin for bd in bounds):
                     bounds = None
@@ -290,11 +321,170 @@ class NearVertexCache:
                 cand = g.cand[rows[ok]]
             if ids.numel() == 0:
                 continue
-            cg, eg = c[g.frames], e[g.frames]
-            q = torch.einsum("bij,mj->bmi", cg, self.vertices[ids]) + eg[:, None]
-            if hand_local.dim() == 2:
-                sd = signed_distance(q, hand_local, self.surface.topology, candidates=cand.expand(q.shape[0], -1, -1))
-            else:
-                sd = signed_distance(q, hand_local[g.frames], self.surface.topology, candidates=cand.expand(q.shape[0], -1, -1))
-            chunks.append(DistanceChunk(g.frames, ids, sd.distance))
+            q = torch.einsum("bij,mj->bmi", c[g.frames], self.vertices[ids]) + e[g.frames][:, None]  # (b_g, M, 3)
+            chunks.append(DistanceChunk(g.frames, ids, self._group_distances(q, c_d[g.frames], e_d[g.frames], hand_local, hand_b, g.frames, cand)))
         return chunks
+
+    def _group_distances(self, q, c_d, e_d, hand_local, hand_b, frames, cand) -> torch.Tensor:
+        """(b_g, M) distances of points q (b_g, M, 3) with candidates cand (M, K).
+
+        One exact evaluation per set of frames agreeing to ``linear_tolerance`` and a
+        first-order transfer to the set's other frames; points within ``exact_band``
+        of the hand get an exact evaluation at every frame instead.
+        """
+        topo = self.surface.topology
+        shared = hand_local.dim() == 2
+        with torch.no_grad():
+            sets = _partition(c_d, e_d, hand_b[frames], self.center, self.radius, self.linear_tolerance)
+        reps = torch.tensor([rep for rep, _ in sets], device=q.device)
+        owner = torch.empty(q.shape[0], dtype=torch.long, device=q.device)
+        for k, (_, members) in enumerate(sets):
+            owner[members] = k
+        q_rep = q[reps]  # (S, M, 3)
+        mesh = hand_local if shared else hand_local[frames[reps]]
+        sd = signed_distance(q_rep, mesh, topo, candidates=cand.expand(len(sets), -1, -1))
+        self.exact_evaluations += q_rep.shape[0] * q_rep.shape[1]
+        with torch.no_grad():
+            # Gradient of the signed distance at the representative points:
+            # (q - closest) / d on either side of the surface, the feature normal on it.
+            d_rep = sd.distance
+            off_surface = d_rep.abs() > 1e-9
+            safe = torch.where(off_surface, d_rep, torch.ones_like(d_rep))
+            grad = torch.where(off_surface[..., None], (q_rep - sd.closest) / safe[..., None], sd.normal)
+            close = (d_rep.abs() < self.exact_band).any(0)  # (M,)
+        # First order in the point; a representative frame gets its own exact value.
+        dist = sd.distance[owner] + ((q - q_rep[owner]) * grad[owner]).sum(-1)
+        if len(sets) > 1 or q.shape[0] > 1:
+            idx = torch.nonzero(close).squeeze(1)
+            if idx.numel():
+                mesh_all = hand_local if shared else hand_local[frames]
+                exact = signed_distance(q[:, idx], mesh_all, topo, candidates=cand[idx].expand(q.shape[0], -1, -1)).distance
+                self.exact_evaluations += exact.numel()
+                dist = dist.index_copy(1, idx, exact)
+        return dist
+        return chunks
+
+
+class HandPenetrationCache:
+    """Hand-to-object penetration hinge of the fast path, from the object's SDF grid.
+
+    Only hand vertices that can lie deeper than ``d_pen`` in the object are evaluated;
+    for the others the hinge ``max(0, -(s + d_pen))`` is exactly zero. A cached
+    evaluation of all vertices per batch and a motion bound (as for
+    :class:`NearVertexCache`, with the roles of hand and object swapped) decide which.
+
+    Parameters
+    ----------
+    sdf : callable
+        ``sdf(points (..., 3)) -> (...)`` in the object frame (an ObjectSDF).
+    margin : float
+        Metres of motion before the cached values are refreshed.
+    """
+
+    def __init__(self, sdf, *, margin: float) -> None:
+        self.sdf = sdf
+        self.margin = float(margin)
+        self._cache: dict[int, tuple] = {}
+        self.refreshes = 0
+
+    def hinge_sum(self, batch_id: int, points_obj: torch.Tensor, d_pen: float) -> torch.Tensor:
+        """Sum over frames and vertices of ``max(0, -(s + d_pen))``.
+
+        Parameters
+        ----------
+        batch_id : int
+        points_obj : (b, V, 3) tensor
+            Hand vertices in the object frame (differentiable).
+        d_pen : float
+        """
+        with torch.no_grad():
+            p = points_obj.detach()
+            cached = self._cache.get(batch_id)
+            if cached is not None and cached[0].shape == p.shape:
+                moved = (p - cached[0]).norm(dim=-1)
+                if float(moved.max()) > self.margin:
+                    cached = None
+            else:
+                cached = None
+            if cached is None:
+                self.refreshes += 1
+                cached = (p.clone(), self.sdf(p))
+                self._cache[batch_id] = cached
+                moved = torch.zeros(p.shape[:-1], dtype=p.dtype, device=p.device)
+            # Trilinear interpolation of a 1-Lipschitz field is sqrt(3)-Lipschitz at worst.
+            active = cached[1] - _SQRT3 * moved < -d_pen
+        if not bool(active.any()):
+            return points_obj.new_zeros(())
+        s = self.sdf(points_obj[active])
+        return torch.relu(-(s + d_pen)).sum()
+
+
+_SQRT3 = 3.0**0.5
+
+
+@torch.no_grad()
+def all_distances(
+    surface: HandSurface,
+    hand_local: torch.Tensor,
+    c: torch.Tensor,
+    e: torch.Tensor,
+    vertices: torch.Tensor,
+    *,
+    exact_radius: float = 0.02,
+    margin: float = 0.002,
+    candidates: int = 8,
+    linear_tolerance: float = 2.0e-4,
+    exact_band: float = 0.005,
+) -> torch.Tensor:
+    """Signed distance of every object vertex to the hand at every frame (no gradients).
+
+    Vertices within ``exact_band`` of the hand get exact distances at every frame;
+    up to ``exact_radius``, exact distances at one frame of each set of frames that
+    agree to ``linear_tolerance``, transferred to first order to the others (see the
+    module docstring); farther ones the distance to the best triangle the candidate
+    search found, an upper bound of the exact value (they are beyond any contact).
+
+    Parameters
+    ----------
+    surface : HandSurface
+    hand_local : (1 or T, V', 3) tensor
+        Closed local hand meshes (shared or per frame).
+    c, e : (T, 3, 3), (T, 3) tensors
+        :func:`object_in_hand_frame`.
+    vertices : (N, 3) tensor
+        Object-frame vertices.
+
+    Returns
+    -------
+    (T, N) tensor
+    """
+    lo, hi = vertices.min(0).values, vertices.max(0).values
+    center = 0.5 * (lo + hi)
+    radius = float((vertices - center).norm(dim=-1).max())
+    hands = hand_local.expand(c.shape[0], -1, -1) if hand_local.shape[0] == 1 else hand_local
+    out = torch.empty(c.shape[0], vertices.shape[0], dtype=vertices.dtype, device=vertices.device)
+    reach = exact_radius + margin
+    for rep, members in _partition(c, e, hands, center, radius, 0.5 * margin):
+        q = vertices @ c[rep].T + e[rep]
+        cand = find_candidates(q, hands[rep], surface.topology, k=candidates, max_distance=reach)
+        d0 = signed_distance_to_faces(q, hands[rep], surface.topology, cand[:, 0]).distance
+        near = d0.abs() < reach
+        for sub, subs in _partition(c[members], e[members], hands[members], center, radius, linear_tolerance):
+            s = int(members[sub])
+            frames = members[subs]
+            q_s = vertices @ c[s].T + e[s]
+            sd = signed_distance(q_s, hands[s], surface.topology, candidates=torch.where(near[:, None], cand, cand[:, :1]))
+            # Far vertices: the unproven sign of the best triangle found is dropped (they
+            # are outside: no hand is 2 * exact_radius thick).
+            d_s = torch.where(near, sd.distance, sd.distance.abs())
+            off_surface = d_s.abs() > 1e-9
+            safe = torch.where(off_surface, d_s, torch.ones_like(d_s))
+            grad = torch.where(off_surface[:, None], (q_s - sd.closest) / safe[:, None], sd.normal)
+            q_t = torch.einsum("tij,nj->tni", c[frames], vertices) + e[frames][:, None]
+            d_t = d_s + ((q_t - q_s) * grad).sum(-1)
+            close = torch.nonzero(near & (d_s.abs() < exact_band)).squeeze(1)
+            if close.numel() and frames.numel() > 1:
+                mesh = hands[s] if hand_local.shape[0] == 1 else hands[frames]
+                d_t[:, close] = signed_distance(q_t[:, close], mesh, surface.topology, candidates=cand[close].expand(frames.numel(), -1, -1)).distance
+            out[frames] = d_t
+    return out

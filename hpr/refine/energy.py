@@ -86,6 +86,50 @@ def rigid_deviation_term(
     return quad + cross + count * (e * e).sum()
 
 
+def hand_deviation_closed_form(
+    rotation: torch.Tensor,
+    translation: torch.Tensor,
+    rotation0: torch.Tensor,
+    translation0: torch.Tensor,
+    local: torch.Tensor,
+    local0: torch.Tensor,
+    pivot: torch.Tensor,
+) -> torch.Tensor:
+    """:func:`deviation_term` of a hand whose shape is shared by all frames, in closed form.
+
+    World vertices are ``R_t (u_j - w) + w + t_t`` (hand layer: rotation about the wrist
+    ``w``) now and ``R0_t (u0_j - w) + w + t0_t`` initially. With ``u' = u - w``,
+    ``du = u' - u0'``, ``D = R - R0`` and ``da = t - t0``, the residual of vertex j is
+    ``R du_j + D u0'_j + da``, whose squared norm summed over j is
+    ``S_dd + tr(D S_00 D^T) + n |da|^2 + 2 tr(R^T D M) + 2 da . (R s_d) + 2 da . (D s_0)``
+    with ``S_dd = sum |du|^2``, ``S_00 = sum u0' u0'^T``, ``M = sum u0' du^T``,
+    ``s_d = sum du``, ``s_0 = sum u0'``: exact, with no cancellation between large
+    terms (everything is built from the small ``du``, ``D`` and ``da``).
+
+    Parameters
+    ----------
+    rotation, rotation0 : (T, 3, 3) tensors
+    translation, translation0 : (T, 3) tensors
+    local, local0 : (V, 3) tensors
+        Local hand vertices now and initially.
+    pivot : (3,) tensor
+        The wrist joint ``w``.
+    """
+    u0 = local0 - pivot
+    du = local - local0
+    n = float(local.shape[0])
+    d = rotation - rotation0
+    da = translation - translation0
+    s_00 = u0.T @ u0
+    m = u0.T @ du
+    total = (du * du).sum() * rotation.shape[0]
+    total = total + torch.einsum("tij,jk,tik->", d, s_00, d) + n * (da * da).sum()
+    total = total + 2.0 * torch.einsum("tji,tjk,ki->", rotation, d, m)
+    total = total + 2.0 * torch.einsum("ti,tij,j->", da, rotation, du.sum(0))
+    total = total + 2.0 * torch.einsum("ti,tij,j->", da, d, u0.sum(0))
+    return total
+
+
 def smoothness_term(x: torch.Tensor) -> torch.Tensor:
     """Sum over frames of ``|x_ddot|^2`` (per-frame units); x (T, ...) with T >= 3."""
     return (second_difference(x) ** 2).sum()

@@ -27,13 +27,20 @@ import torch
 from hpr.config import to_dict
 from hpr.data.sequence import Sequence
 from hpr.errors import HprError
-from hpr.geometry.distances import MeshTopology, find_candidates, signed_distance, signed_distance_bruteforce
+from hpr.geometry.distances import MeshTopology, signed_distance, signed_distance_bruteforce
 from hpr.geometry.rotations import axis_angle_to_matrix, matrix_to_axis_angle_np
 from hpr.hand.layer import HandLayer
 from hpr.hand.model import HandModel, load_hand_model
 from hpr.refine import energy as E
 from hpr.refine.config import RefineConfig
-from hpr.refine.contact import HandSurface, NearVertexCache, motion_bound, object_in_hand_frame, reference_distances
+from hpr.refine.contact import (
+    HandPenetrationCache,
+    HandSurface,
+    NearVertexCache,
+    all_distances,
+    object_in_hand_frame,
+    reference_distances,
+)
 from hpr.refine.force_field import ForceField, contact_probability, cutoff_distance, decompose_forces, z_schedule
 from hpr.refine.result import RefinementResult
 
@@ -86,16 +93,16 @@ class _HandToObject:
                 ObjectSDF = None
             if ObjectSDF is not None:
                 self.sdf = ObjectSDF.from_mesh(obj.vertices, obj.faces, cell=cfg.fast.sdf_cell, band=cfg.fast.sdf_band)
-                if hasattr(self.sdf, "to"):
-                    self.sdf = self.sdf.to(device=device, dtype=dtype)
 
     def __call__(self, points: torch.Tensor) -> torch.Tensor:
-        """(b, V, 3) object-frame points -> (b, V) signed distances, positive outside."""
+        """(..., 3) object-frame points -> (...) signed distances, positive outside."""
         if self.reference:
-            return signed_distance_bruteforce(points, self.vertices, self.topology).distance
+            flat = points.reshape(-1, 3)
+            return signed_distance_bruteforce(flat, self.vertices, self.topology).distance.reshape(points.shape[:-1])
         if self.sdf is not None:
-            return self.sdf.sdf(points)
-        return signed_distance(points, self.vertices, self.topology, k=8).distance
+            return self.sdf(points)
+        flat = points.reshape(-1, 3)
+        return signed_distance(flat, self.vertices, self.topology, k=8).distance.reshape(points.shape[:-1])
 
 
 class Refiner:
@@ -210,13 +217,19 @@ class Refiner:
         # Constants of the deviation terms.
         with torch.no_grad():
             self.hand0_world = torch.cat([self._hand_world(b, detach=True)[0] for b in self.batches])  # (T, V, 3)
+        with torch.no_grad():
+            self.hand0_local = self._hand_local(self.batches[0], detach=True).vertices[0].clone()
+        self.closed_form_hand = (not cfg.reference) and (not cfg.per_frame_finger_pose) and (not sequence.per_frame_pose)
         self.hand_to_object = _HandToObject(obj, cfg, dt_, dev)
         self.cache = None
+        self.hand_pen = None
         if not cfg.reference:
             self.cache = NearVertexCache(
                 self.surface, self.obj_vertices, self.obj_center, margin=cfg.fast.margin,
-                candidates=cfg.fast.candidate_vertices, inside_radius=cfg.fast.inside_radius,
+                candidates=cfg.fast.candidates, inside_radius=cfg.fast.inside_radius,
+                linear_tolerance=cfg.fast.linear_tolerance, exact_band=cfg.fast.exact_band,
             )  # fmt: skip
+            self.hand_pen = HandPenetrationCache(self.hand_to_object, margin=cfg.fast.margin)
         self.scale_mean = cfg.physics.aggregate == "mean"
         self.setup_s = time.perf_counter() - t0
 
@@ -342,14 +355,25 @@ class Refiner:
         local = self._hand_local(batch)
         terms: dict[str, torch.Tensor] = {}
 
-        # Hand-to-object: the hand's analogue of the penetration term.
+        # Hand-to-object: the hand's analogues of the penetration and deviation terms.
         hand_world = self._to_world(local.vertices, r_hand, t_hand)
         hsel = self._hand_sample()
         hw = hand_world if hsel is None else hand_world[:, hsel]
         h_obj = torch.einsum("bji,bvj->bvi", r_obj, hw - x_obj[:, None])  # R^T (h - x)
-        terms["hand_penetration"] = w.hand_penetration * E.penetration_term(self.hand_to_object(h_obj), p.d_pen)
-        h0 = self.hand0_world[frames_t] if hsel is None else self.hand0_world[frames_t][:, hsel]
-        terms["hand_deviation"] = w.hand_deviation * E.deviation_term(hw, h0)
+        if self.hand_pen is not None and hsel is None:
+            hand_pen = self.hand_pen.hinge_sum(batch.index, h_obj, p.d_pen)
+        else:
+            hand_pen = E.penetration_term(self.hand_to_object(h_obj), p.d_pen)
+        terms["hand_penetration"] = w.hand_penetration * hand_pen
+        if self.closed_form_hand:
+            lv, l0 = local.vertices[0], self.hand0_local
+            if hsel is not None:
+                lv, l0 = lv[hsel], l0[hsel]
+            dev = E.hand_deviation_closed_form(r_hand, t_hand, self.r0_hand[frames_t], self.t0_hand[frames_t], lv, l0, self.wrist)
+        else:
+            h0 = self.hand0_world[frames_t] if hsel is None else self.hand0_world[frames_t][:, hsel]
+            dev = E.deviation_term(hw, h0)
+        terms["hand_deviation"] = w.hand_deviation * dev
 
         # Object-to-hand distances, contact probability, forces.
         ids = self._sample()
@@ -540,7 +564,11 @@ class Refiner:
         local = self.layer(hand_pose=fingers_t, betas=self.betas)
         hand_vertices = self._to_world(local.vertices, r_hand, t_hand)
         joints = self._to_world(local.joints21, r_hand, t_hand)
-        distance = contact_distances(self.surface, local.vertices, r_obj, x_obj, r_hand, t_hand, self.wrist, self.obj_vertices)
+        c, e = object_in_hand_frame(r_obj, x_obj, r_hand, t_hand, self.wrist)
+        distance = all_distances(
+            self.surface, self.surface.closed(local.vertices), c, e, self.obj_vertices,
+            candidates=cfg.fast.candidates, linear_tolerance=cfg.fast.linear_tolerance,
+        )  # fmt: skip
         p_c = contact_probability(distance, z, p.p0)
         normal_force = torch.zeros(T, self.obj_vertices.shape[0], 3, dtype=self.dtype, device=self.device)
         friction = torch.zeros_like(normal_force)
@@ -590,64 +618,6 @@ class Refiner:
             epochs_completed=epochs_done,
             interrupted=interrupted,
         )
-
-
-@torch.no_grad()
-def contact_distances(
-    surface: HandSurface,
-    hand_local: torch.Tensor,
-    r_obj: torch.Tensor,
-    x_obj: torch.Tensor,
-    r_hand: torch.Tensor,
-    t_hand: torch.Tensor,
-    wrist: torch.Tensor,
-    vertices: torch.Tensor,
-    *,
-    reuse_tolerance: float = 1e-4,
-    candidates: int = 8,
-) -> torch.Tensor:
-    """Signed distance of every object vertex to the hand at every frame.
-
-    A candidate search (:func:`~hpr.geometry.distances.find_candidates`, exact) is
-    reused for the following frames while the object has moved relative to the hand by
-    at most ``reuse_tolerance`` metres (:func:`~hpr.refine.contact.motion_bound`), so a
-    static grasp needs few searches; the distance of each frame is then the exact
-    distance to the best of the reused candidates (exact unless the closest triangle
-    changed within that motion, and then off by at most twice the tolerance).
-
-    Parameters
-    ----------
-    surface : HandSurface
-    hand_local : (1 or T, V, 3) tensor
-        Local hand vertices (shared or per frame).
-    r_obj, x_obj, r_hand, t_hand : (T, 3, 3), (T, 3), (T, 3, 3), (T, 3) tensors
-    wrist : (3,) tensor
-    vertices : (N, 3) tensor
-        Object-frame vertices.
-
-    Returns
-    -------
-    (T, N) tensor
-    """
-    c, e = object_in_hand_frame(r_obj, x_obj, r_hand, t_hand, wrist)
-    closed = surface.closed(hand_local)
-    closed = closed.expand(c.shape[0], -1, -1) if closed.shape[0] == 1 else closed
-    lo, hi = vertices.min(0).values, vertices.max(0).values
-    center = 0.5 * (lo + hi)
-    radius = float((vertices - center).norm(dim=-1).max())
-    bound = None
-    ref = 0
-    cand = None
-    out = torch.empty(c.shape[0], vertices.shape[0], dtype=vertices.dtype, device=vertices.device)
-    for t in range(c.shape[0]):
-        if cand is not None:
-            bound = float(motion_bound(c[t : t + 1], e[t : t + 1], closed[t : t + 1], c[ref], e[ref], closed[ref], center, radius)[0])
-        q = vertices @ c[t].T + e[t]
-        if cand is None or bound > reuse_tolerance:
-            cand = find_candidates(q, closed[t], surface.topology, k=candidates)
-            ref = t
-        out[t] = signed_distance(q, closed[t], surface.topology, candidates=cand).distance
-    return out
 
 
 def refine(

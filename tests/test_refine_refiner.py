@@ -1,0 +1,136 @@
+"""The refinement on small sequences built here: energies, toy recovery, fast vs reference."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+from conftest import make_tiny_hand_model
+
+from hpr.config import load_config
+from hpr.errors import HprError
+from hpr.refine import RefineConfig, Refiner, refine
+from hpr.refine.contact import HandSurface, all_distances, object_in_hand_frame, reference_distances
+from hpr.refine.toy import toy_sequence
+
+MODEL = make_tiny_hand_model()
+
+
+def _cfg(*overrides: str) -> RefineConfig:
+    return load_config(RefineConfig, None, list(overrides))
+
+
+def _mpjpe_mm(joints, gt) -> float:
+    return float(np.linalg.norm(joints - gt, axis=-1).mean() * 1e3)
+
+
+@pytest.fixture(scope="module")
+def toy():
+    return toy_sequence(MODEL, num_frames=8, subdivisions=2)
+
+
+def _hand_into_box(seq, depth: float):
+    """The hand moved along world +y (towards the box resting on it) by ``depth``."""
+    return seq.replace(hand_transl=seq.hand_transl + np.array([0.0, depth, 0.0]))
+
+
+def test_energy_decreases_at_fixed_z(toy):
+    cfg = _cfg("schedule.epochs=12", "schedule.z_start=0.004", "schedule.z_end=0.004", "schedule.batch_frames=4")
+    res = refine(_hand_into_box(toy, 0.004), cfg, seed=0, hand_model=MODEL)
+    total = res.energy_history["total"]
+    assert total[-1] < 0.5 * total[0]
+    assert res.energy_history["hand_penetration"][-1] < res.energy_history["hand_penetration"][0]
+
+
+def test_penetrating_hand_is_pushed_back_towards_the_truth(toy):
+    noisy = _hand_into_box(toy, 0.005)  # 6 mm into the box instead of the true 1 mm
+    cfg = _cfg("schedule.epochs=30", "schedule.batch_frames=4")
+    res = refine(noisy, cfg, seed=0, hand_model=MODEL)
+    before = _mpjpe_mm(Refiner(noisy, _cfg("schedule.epochs=0"), hand_model=MODEL).run().hand_joints, toy.gt_joints)
+    after = _mpjpe_mm(res.hand_joints, toy.gt_joints)
+    assert before == pytest.approx(5.0, abs=0.05)
+    assert after < 0.5 * before
+    # The deepest hand vertex ends near the hinge (2 mm), not 6 mm deep.
+    assert res.contact_distance.min() > -0.0035
+
+
+def test_fast_path_matches_the_reference_on_a_tiny_case(toy):
+    noisy = _hand_into_box(toy, 0.003)
+    common = ["schedule.epochs=8", "schedule.batch_frames=4", "schedule.object_samples=200"]
+    fast = refine(noisy, _cfg(*common), seed=1, hand_model=MODEL)
+    ref = refine(noisy, _cfg(*common, "reference=true"), seed=1, hand_model=MODEL)
+    assert _mpjpe_mm(fast.hand_joints, ref.hand_joints) < 0.2
+    assert abs(_mpjpe_mm(fast.hand_joints, toy.gt_joints) - _mpjpe_mm(ref.hand_joints, toy.gt_joints)) < 0.2
+    assert np.abs(fast.contact_map - ref.contact_map).max() < 0.05
+    np.testing.assert_allclose(fast.energy_history["total"][0], ref.energy_history["total"][0], rtol=0.02)
+
+
+def test_all_distances_match_brute_force(toy):
+    surface = HandSurface(MODEL.f, MODEL.num_vertices)
+    r = Refiner(_hand_into_box(toy, 0.002), _cfg("schedule.epochs=0"), hand_model=MODEL, seed=0)
+    b = r.batches[0]
+    _, ro, xo, rh, th, off = r._pose_ext(b, detach=True)
+    n = len(b.frames)
+    local = r._hand_local(b, detach=True).vertices
+    c, e = object_in_hand_frame(ro[off : off + n], xo[off : off + n], rh[off : off + n], th[off : off + n], r.wrist)
+    closed = surface.closed(local)
+    got = all_distances(surface, closed, c, e, r.obj_vertices)
+    want = reference_distances(surface, closed[0], c, e, r.obj_vertices)
+    near = want.abs() < 0.02
+    np.testing.assert_allclose(got[near].numpy(), want[near].numpy(), atol=1e-6)
+    assert torch.all(got[~near] >= 0.02 - 1e-6)
+
+
+@pytest.mark.parametrize(
+    "overrides",
+    [
+        ["physics.units=literal"],
+        ["physics.torque=true"],
+        ["physics.aggregate=area_sum"],
+        ["per_frame_finger_pose=true"],
+        ["schedule.hand_samples=60", "weights.rotation_smoothness=1e3"],
+        ["physics.accel_point=origin", "schedule.shuffle_batches=false", "dtype=float64"],
+    ],
+)
+def test_options_run_and_keep_shapes(toy, overrides):
+    cfg = _cfg("schedule.epochs=2", "schedule.batch_frames=4", "schedule.object_samples=100", *overrides)
+    res = refine(_hand_into_box(toy, 0.003), cfg, seed=0, hand_model=MODEL)
+    assert res.hand_joints.shape == (8, 21, 3) and np.all(np.isfinite(res.hand_joints))
+    assert np.all(np.isfinite(res.energy_history["total"]))
+    if "per_frame_finger_pose=true" in overrides:
+        assert res.sequence.hand_pose.shape == (8, 15)
+    if "physics.torque=true" in overrides:
+        assert res.energy_history["torque"][0] > 0
+
+
+def test_physics_units_change_the_physics_term(toy):
+    energies = {}
+    for units in ("literal", "si"):
+        r = Refiner(toy, _cfg(f"physics.units={units}"), hand_model=MODEL)
+        with torch.no_grad():
+            energies[units] = float(r.energy(r.batches[0], 0.01)["physics"])
+    # The toy's lift accelerates: in SI the term sees m a (N), in the literal form m a / fps^2.
+    assert energies["literal"] != pytest.approx(energies["si"], rel=1e-3)
+
+
+def test_bad_config_values_are_hpr_errors(toy):
+    with pytest.raises(HprError, match="p0"):
+        Refiner(toy, _cfg("physics.p0=1.5"), hand_model=MODEL)
+    with pytest.raises(HprError, match="batch_frames"):
+        Refiner(toy, _cfg("schedule.batch_frames=0"), hand_model=MODEL)
+
+
+@pytest.mark.skipif(not torch.cuda.is_available(), reason="no CUDA device")
+def test_cuda_matches_cpu(toy):
+    cfg = _cfg("schedule.epochs=3", "schedule.batch_frames=4", "schedule.object_samples=100", "dtype=float64")
+    cpu = refine(toy, cfg, seed=0, hand_model=MODEL, device="cpu")
+    gpu = refine(toy, cfg, seed=0, hand_model=MODEL, device="cuda")
+    np.testing.assert_allclose(gpu.hand_joints, cpu.hand_joints, atol=1e-5)
+    np.testing.assert_allclose(gpu.contact_prob, cpu.contact_prob, atol=1e-4)
+
+
+def test_cuda_request_without_a_device_is_an_hpr_error(toy):
+    if torch.cuda.is_available():
+        pytest.skip("a CUDA device exists here")
+    with pytest.raises(HprError, match="cuda"):
+        Refiner(toy, _cfg(), hand_model=MODEL, device="cuda")
