@@ -21,6 +21,8 @@ COMMAND_MODULES = (
     "hpr.commands.demo",
     "hpr.commands.hand",
     "hpr.commands.data",
+    "hpr.commands.refine",
+    "hpr.commands.evaluate",
     "hpr.commands.validate",
     "hpr.commands.run",
     "hpr.commands.show",

@@ -1,0 +1,96 @@
+"""``hpr refine SEQUENCE --out DIR``: refine one sequence (:func:`hpr.refine.refine`)."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from hpr.errors import HprError
+
+
+def add_refine_options(p: argparse.ArgumentParser) -> None:
+    """Options shared by ``hpr refine`` and ``hpr evaluate``."""
+    p.add_argument("--config", metavar="FILE.toml", help="refiner settings (tables mirror hpr.refine.config)")
+    p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
+                   help="override one setting, e.g. --set schedule.epochs=50 (repeatable)")  # fmt: skip
+    p.add_argument("--noise", choices=("none", "paper", "jitter"), default="none",
+                   help="noise protocol applied to the input after loading (default: none)")  # fmt: skip
+    p.add_argument("--seed", type=int, default=0, help="seed of the noise and of the refinement (default 0)")
+    p.add_argument("--device", default="cpu", help="torch device: cpu (default) or cuda")
+    p.add_argument("--epochs", type=int, default=None, help="epochs (default: the config's, 300)")
+    p.add_argument("--reference", action="store_true",
+                   help="faithful reference mode: brute-force distances, MLP on every vertex (slow)")  # fmt: skip
+    p.add_argument("--hand-model", default=None, metavar="SPEC",
+                   help="hand model instead of the sequence's: builtin, a MANO .pkl or folder, or an .npz")  # fmt: skip
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    p = subparsers.add_parser(
+        "refine",
+        help="refine one sequence with learned contact forces",
+        description="Refine the hand and object poses of SEQUENCE (a .npz sequence file or a "
+        "ContactPose grasp folder) and write DIR/result.npz and DIR/summary.json. Ctrl-C stops "
+        "cleanly and saves the state after the last complete epoch.",
+    )
+    p.add_argument("sequence", metavar="SEQUENCE")
+    p.add_argument("--out", required=True, metavar="DIR", help="output folder")
+    add_refine_options(p)
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=_run)
+
+
+def build_config(args: argparse.Namespace):
+    """The RefineConfig from ``--config``, ``--set``, ``--epochs`` and ``--reference``."""
+    import dataclasses
+
+    from hpr.config import load_config
+    from hpr.refine.config import RefineConfig
+
+    if args.config is not None and not Path(args.config).is_file():
+        raise HprError(f"config file {args.config} does not exist")
+    cfg = load_config(RefineConfig, args.config, args.overrides)
+    if args.epochs is not None:
+        if args.epochs < 0:
+            raise HprError(f"--epochs must be >= 0, not {args.epochs}")
+        cfg = dataclasses.replace(cfg, schedule=dataclasses.replace(cfg.schedule, epochs=args.epochs))
+    if args.reference:
+        cfg = dataclasses.replace(cfg, reference=True)
+    return cfg
+
+
+def resolve_hand_model(spec: str | None, side: str = "right"):
+    if spec is None:
+        return None
+    from hpr.hand.model import load_hand_model
+
+    return load_hand_model(spec, side)
+
+
+def _run(args: argparse.Namespace) -> int:
+    from hpr.data.loading import load_sequence
+    from hpr.refine import Refiner
+
+    cfg = build_config(args)
+    hand_model = resolve_hand_model(args.hand_model)
+    sequence = load_sequence(args.sequence, hand_model=hand_model, noise=args.noise, seed=args.seed)
+    refiner = Refiner(sequence, cfg, seed=args.seed, device=args.device, hand_model=hand_model)
+    result = refiner.run(progress=not args.quiet)
+    result.metrics = sequence_metrics(result)
+    out = result.save(args.out)
+    t = result.timings
+    line = f"refined '{sequence.name}' ({sequence.num_frames} frames, {result.epochs_completed} epochs) in {t['total_s']:.1f} s -> {out}"
+    if result.metrics:
+        line += "  " + "  ".join(f"{k}={v:.2f}" for k, v in result.metrics.items() if isinstance(v, float))
+    print(line)
+    if result.interrupted:
+        print(f"hpr: interrupted; saved the state after epoch {result.epochs_completed} to {out}", file=sys.stderr)
+        return 130
+    return 0
+
+
+def sequence_metrics(result) -> dict:
+    """Refined metrics against the sequence's ground truth, when it has some."""
+    from hpr.evaluate import result_metrics
+
+    return result_metrics(result, which="refined")

@@ -1,0 +1,340 @@
+"""The paper's evaluation (sec. 4): refine every one-handed grasp of a data set.
+
+For each grasp: load it with a noise protocol (``paper`` by default: finger PCA
+coefficients times N(1, 0.1)), refine, and measure initial and refined poses against
+the ground truth with :mod:`hpr.metrics`:
+
+- MPJPE over the 21 joints, mm;
+- PR-AUC and ROC-AUC, %, of the predicted contact map (p_c per object vertex at the
+  final z, averaged over frames) against the ground-truth map thresholded at 0.4;
+  the *initial* map is p_c of the initial poses at the same z, as in the paper;
+- max penetration depth (mm) and intersection volume (cm^3) of the hand and object.
+
+Outputs (all written atomically) in the output folder: ``per_sequence.csv`` (one row
+per grasp, initial and refined value of each metric, units in the column names),
+``summary.csv`` (the paper's Table 1: rows Initial and Refined, columns MPJPE (mm),
+PR-AUC (%), ROC-AUC (%), plus penetration and the share of sequences improved) and
+``histogram.png`` (the paper's Fig. 3: distributions of the change in MPJPE and in
+PR-AUC).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+import traceback
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from hpr.errors import HprError
+
+#: Metrics per sequence: (key, column stem with unit).
+METRICS = (
+    ("mpjpe", "mpjpe_mm"),
+    ("pr_auc", "pr_auc_pct"),
+    ("roc_auc", "roc_auc_pct"),
+    ("max_penetration", "max_penetration_mm"),
+    ("intersection_volume", "intersection_volume_cm3"),
+)
+
+SUMMARY_COLUMNS = ("MPJPE (mm)", "PR-AUC (%)", "ROC-AUC (%)")
+
+
+def pose_metrics(
+    *,
+    joints: np.ndarray | None,
+    gt_joints: np.ndarray | None,
+    contact_map: np.ndarray | None,
+    gt_contact: np.ndarray | None,
+    hand_vertices: np.ndarray | None = None,
+    hand_faces: np.ndarray | None = None,
+    sequence=None,
+    max_frames: int = 30,
+) -> dict[str, float]:
+    """The evaluation metrics of one pose estimate (NaN where an input is missing).
+
+    Parameters
+    ----------
+    joints, gt_joints : (T, 21, 3) float, metres
+    contact_map, gt_contact : (N,) float
+        Predicted map (any monotone score) and ground truth in [0, 1].
+    hand_vertices : (T, V, 3) float, optional
+        World frame, metres; with ``hand_faces`` and ``sequence`` (for the object's
+        mesh and poses), for penetration and intersection volume.
+    hand_faces : (F, 3) int, optional
+    sequence : Sequence, optional
+        Whose object poses go with ``hand_vertices``.
+    max_frames : int
+        Penetration and intersection volume are evaluated on at most this many
+        evenly spaced frames (they are slow, and grasps are static).
+
+    Returns
+    -------
+    dict with ``mpjpe`` (mm), ``pr_auc``, ``roc_auc`` (%), ``max_penetration`` (mm,
+    deepest over the evaluated frames), ``intersection_volume`` (cm^3, mean over them).
+    """
+    from hpr import metrics
+
+    out = dict.fromkeys((k for k, _ in METRICS), math.nan)
+    if joints is not None and gt_joints is not None:
+        out["mpjpe"] = 1e3 * metrics.mpjpe(joints, gt_joints)
+    if contact_map is not None and gt_contact is not None:
+        auc = metrics.contact_auc(contact_map, gt_contact, threshold=0.4)
+        out["pr_auc"], out["roc_auc"] = 100.0 * auc.pr_auc, 100.0 * auc.roc_auc
+    if hand_vertices is not None and hand_faces is not None and sequence is not None:
+        t = hand_vertices.shape[0]
+        frames = np.unique(np.linspace(0, t - 1, min(max_frames, t)).round().astype(int))
+        kwargs = dict(object_rotvec=sequence.object_rotvec, object_transl=sequence.object_transl, frames=frames)
+        out["max_penetration"] = 1e3 * metrics.max_penetration_depth(hand_vertices, hand_faces, sequence.object, **kwargs)
+        out["intersection_volume"] = 1e6 * metrics.intersection_volume(hand_vertices, hand_faces, sequence.object, **kwargs)
+    return out
+
+
+def result_metrics(result, which: str = "refined", *, hand_faces: np.ndarray | None = None) -> dict[str, float]:
+    """Metrics of a :class:`~hpr.refine.result.RefinementResult` against its ground truth.
+
+    Parameters
+    ----------
+    result : RefinementResult
+    which : str
+        Suffix of the keys (``mpjpe_mm_refined``, ...).
+    hand_faces : (F, 3) int, optional
+        Adds max penetration and intersection volume (slower).
+
+    Returns
+    -------
+    dict of str -> float, without the metrics whose ground truth is missing.
+    """
+    seq = result.sequence
+    got = pose_metrics(
+        joints=result.hand_joints,
+        gt_joints=seq.gt_joints,
+        contact_map=result.contact_map if seq.gt_contact is not None else None,
+        gt_contact=seq.gt_contact,
+        hand_vertices=result.hand_vertices if hand_faces is not None else None,
+        hand_faces=hand_faces,
+        sequence=seq,
+    )
+    return {f"{stem}_{which}": got[key] for key, stem in METRICS if not math.isnan(got[key])}
+
+
+@dataclass
+class SequenceEvaluation:
+    """Initial and refined metrics of one grasp (a row of ``per_sequence.csv``)."""
+
+    row: dict[str, Any]
+    result: Any | None = None
+
+
+def evaluate_sequence(
+    sequence,
+    config=None,
+    *,
+    seed: int = 0,
+    device: str = "cpu",
+    hand_model=None,
+    progress: bool = False,
+) -> SequenceEvaluation:
+    """Refine one (noisy) sequence and measure initial and refined metrics.
+
+    Parameters
+    ----------
+    sequence : Sequence
+        With ground truth (``gt_joints``, ``gt_contact``).
+    config : RefineConfig, optional
+    seed : int
+    device : str
+    hand_model : HandModel, optional
+    progress : bool
+
+    Returns
+    -------
+    SequenceEvaluation
+    """
+    from hpr.refine import Refiner
+
+    refiner = Refiner(sequence, config, seed=seed, device=device, hand_model=hand_model)
+    initial = refiner.finalise({}, 0, False)
+    result = refiner.run(progress=progress)
+    faces = refiner.layer.model.f
+    row: dict[str, Any] = {"sequence": sequence.name, "object": sequence.object.name, "frames": sequence.num_frames}
+    for which, res in (("initial", initial), ("refined", result)):
+        got = pose_metrics(
+            joints=res.hand_joints,
+            gt_joints=sequence.gt_joints,
+            contact_map=res.contact_map if sequence.gt_contact is not None else None,
+            gt_contact=sequence.gt_contact,
+            hand_vertices=res.hand_vertices,
+            hand_faces=faces,
+            sequence=res.sequence,
+        )
+        for key, stem in METRICS:
+            row[f"{stem}_{which}"] = got[key]
+    row["epochs"] = result.epochs_completed
+    row["refine_s"] = result.timings.get("total_s", math.nan)
+    row["error"] = ""
+    result.metrics = {k: v for k, v in row.items() if k.endswith("_initial") or k.endswith("_refined")}
+    return SequenceEvaluation(row, result)
+
+
+@dataclass
+class DatasetEvaluation:
+    """What :func:`evaluate_dataset` wrote."""
+
+    per_sequence: Any  # pandas.DataFrame
+    summary: Any  # pandas.DataFrame
+    out_dir: Path
+
+
+def summarise(per_sequence) -> Any:
+    """The paper's Table 1 from the per-sequence table (rows Initial, Refined).
+
+    Extra columns: max penetration (mm), the number of sequences, and for the Refined
+    row the share of sequences whose MPJPE, PR-AUC and ROC-AUC improved (%).
+    """
+    import pandas as pd
+
+    ok = per_sequence[per_sequence["error"] == ""] if "error" in per_sequence else per_sequence
+    rows = []
+    for which in ("initial", "refined"):
+        rows.append(
+            {
+                "": which.capitalize(),
+                "MPJPE (mm)": ok[f"mpjpe_mm_{which}"].mean(),
+                "PR-AUC (%)": ok[f"pr_auc_pct_{which}"].mean(),
+                "ROC-AUC (%)": ok[f"roc_auc_pct_{which}"].mean(),
+                "Max penetration (mm)": ok[f"max_penetration_mm_{which}"].mean(),
+                "Sequences": len(ok),
+            }
+        )
+    n = max(len(ok), 1)
+    rows[1]["MPJPE improved (%)"] = 100.0 * float((ok["mpjpe_mm_refined"] < ok["mpjpe_mm_initial"]).sum()) / n
+    rows[1]["PR-AUC improved (%)"] = 100.0 * float((ok["pr_auc_pct_refined"] > ok["pr_auc_pct_initial"]).sum()) / n
+    rows[1]["ROC-AUC improved (%)"] = 100.0 * float((ok["roc_auc_pct_refined"] > ok["roc_auc_pct_initial"]).sum()) / n
+    return pd.DataFrame(rows)
+
+
+def plot_histograms(per_sequence, path: str | Path) -> Path:
+    """The paper's Fig. 3: histograms of the change in MPJPE (mm) and in PR-AUC (points)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from hpr.io import atomic_path
+
+    ok = per_sequence[per_sequence["error"] == ""] if "error" in per_sequence else per_sequence
+    d_mpjpe = (ok["mpjpe_mm_refined"] - ok["mpjpe_mm_initial"]).to_numpy()
+    d_pr = (ok["pr_auc_pct_refined"] - ok["pr_auc_pct_initial"]).to_numpy()
+    fig, axes = plt.subplots(1, 2, figsize=(9, 3.4))
+    for ax, values, label, good in (
+        (axes[0], d_mpjpe, "change in MPJPE (mm)", "negative is better"),
+        (axes[1], d_pr, "change in PR-AUC (points)", "positive is better"),
+    ):
+        finite = values[np.isfinite(values)]
+        ax.hist(finite, bins=max(5, min(30, len(finite))), color="#4477aa", edgecolor="white")
+        ax.axvline(0.0, color="k", lw=0.8)
+        ax.set_xlabel(label)
+        ax.set_ylabel("sequences")
+        ax.set_title(f"mean {np.mean(finite):+.2f} ({good})" if len(finite) else "no data", fontsize=9)
+    fig.tight_layout()
+    path = Path(path)
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=120, format="png")
+    plt.close(fig)
+    return path
+
+
+def evaluate_dataset(
+    root: str | Path,
+    out_dir: str | Path,
+    *,
+    noise: str = "paper",
+    seed: int = 0,
+    config=None,
+    device: str = "cpu",
+    hand_model=None,
+    mano_dir: str | Path | None = None,
+    save_results: bool = False,
+    limit: int | None = None,
+    progress: bool = True,
+) -> DatasetEvaluation:
+    """Refine every one-handed grasp of a data set and write the paper's tables.
+
+    Parameters
+    ----------
+    root : str or Path
+        A ContactPose-layout data set (real ContactPose or ``hpr bench make``).
+    out_dir : str or Path
+    noise : {"paper", "jitter", "none"}
+    seed : int
+        Noise and refinement seed.
+    config : RefineConfig, optional
+    device : str
+    hand_model : HandModel, optional
+    mano_dir : str or Path, optional
+        MANO files for real ContactPose.
+    save_results : bool
+        Also save each grasp's refinement result in ``out_dir/results/<grasp>/``.
+    limit : int, optional
+        Only the first ``limit`` grasps (for a quick look).
+    progress : bool
+        Progress bar over grasps.
+
+    Returns
+    -------
+    DatasetEvaluation
+    """
+    import pandas as pd
+
+    from hpr.data.loading import iter_dataset, load_grasp
+    from hpr.io import atomic_path
+
+    refs = iter_dataset(root)
+    if limit is not None:
+        refs = refs[:limit]
+    if not refs:
+        raise HprError(f"data set {root} has no one-handed grasp")
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    rows = []
+    bar = None
+    if progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=len(refs), desc="evaluate", unit="grasp", dynamic_ncols=True)
+    try:
+        for ref in refs:
+            t0 = time.perf_counter()
+            try:
+                seq = load_grasp(ref, mano_dir=mano_dir, hand_model=hand_model, noise=noise, seed=seed)
+                ev = evaluate_sequence(seq, config, seed=seed, device=device, hand_model=hand_model)
+                if save_results:
+                    ev.result.save(out_dir / "results" / ref.name)
+                rows.append(ev.row)
+            except HprError as exc:
+                rows.append({"sequence": ref.name, "object": ref.object_name, "error": str(exc), "refine_s": time.perf_counter() - t0})
+            except Exception as exc:  # noqa: BLE001 - one failing grasp must not stop the run
+                last = traceback.format_exception_only(type(exc), exc)[-1].strip()
+                rows.append({"sequence": ref.name, "object": ref.object_name, "error": last, "refine_s": time.perf_counter() - t0})
+            if bar is not None:
+                bar.update(1)
+    finally:
+        if bar is not None:
+            bar.close()
+    per_sequence = pd.DataFrame(rows)
+    for _, stem in METRICS:
+        for which in ("initial", "refined"):
+            if f"{stem}_{which}" not in per_sequence:
+                per_sequence[f"{stem}_{which}"] = math.nan
+    per_sequence["error"] = per_sequence.get("error", "").fillna("")
+    summary = summarise(per_sequence)
+    with atomic_path(out_dir / "per_sequence.csv") as tmp:
+        per_sequence.to_csv(tmp, index=False, float_format="%.4f")
+    with atomic_path(out_dir / "summary.csv") as tmp:
+        summary.to_csv(tmp, index=False, float_format="%.4f")
+    plot_histograms(per_sequence, out_dir / "histogram.png")
+    return DatasetEvaluation(per_sequence, summary, out_dir)
