@@ -1,0 +1,491 @@
+"""Evaluation metrics shared by refine, evaluate and validate; SI units in, SI units out.
+
+Every function is pure: numpy arrays or torch tensors in, Python floats (or numpy arrays)
+out. Reports convert units themselves (mm = 1e3 x m, cm^3 = 1e6 x m^3) and say so in the
+column names.
+
+Definitions
+-----------
+- **MPJPE**: mean over frames and the 21 joints of the Euclidean joint error, without any
+  alignment (as ContactOpt, Grady et al. 2021, whose protocol the paper follows).
+- **Contact AUC**: the predicted per-vertex contact probability (a score; any monotone
+  transform gives the same value) against the ground-truth map binarised at
+  ``gt >= threshold`` (0.4, ContactPose's convention), over all object vertices.
+  PR-AUC is scikit-learn's ``average_precision_score``: the step-wise area under the
+  precision-recall curve, which unlike trapezoidal integration does not credit the
+  optimistic linear interpolation between operating points. ROC-AUC is ``roc_auc_score``.
+- **Penetration depth**: per frame, the deeper of (a) the deepest hand vertex inside the
+  object and (b) the deepest object vertex inside the hand: vertices found inside the
+  other closed mesh by ray parity, their depth the exact distance to its surface
+  (:mod:`hpr.geometry.distances`); 0 without penetration. Vertex
+  based, as ContactOpt and GraspTTA report it; a triangle-triangle crossing with no vertex
+  inside counts 0 (at most about half an edge of depth, ~2 mm on MANO).
+- **Intersection volume**: the volume of the voxels (cubes of side ``voxel``, default
+  2 mm, centred on a grid in the object frame) whose centre is inside both closed meshes,
+  decided by ray parity along z (so the hand surface must not intersect itself).
+  ContactOpt and GraspTTA use 5 mm voxels (0.125 cm^3 each); 2 mm voxels (0.008 cm^3)
+  resolve the small overlaps of refined grasps. Pass ``voxel=0.005`` to compare.
+- **Force residual**: root mean square over frames of the norm of (learned net force -
+  observed net force), newtons.
+
+The hand mesh may be open at the wrist (real MANO): openings are closed with a fan
+(:func:`hpr.geometry.distances.fill_holes`) before inside/outside tests.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+
+from hpr.errors import HprError, require_finite
+
+@dataclass(frozen=True)
+class ContactAUC:
+    """Areas under the precision-recall and ROC curves, fractions in [0, 1].
+
+    Unpacks as ``pr_auc, roc_auc = contact_auc(...)``.
+
+    Attributes
+    ----------
+    pr_auc : float
+        Average precision; NaN when undefined (see ``reason``).
+    roc_auc : float
+    reason : str
+        Why the values are NaN ("" when they are not).
+    """
+
+    pr_auc: float
+    roc_auc: float
+    reason: str = ""
+
+    def __iter__(self):
+        return iter((self.pr_auc, self.roc_auc))
+
+
+@dataclass(frozen=True)
+class PenetrationDepths:
+    """Per-frame penetration depths, metres (0 where none).
+
+    Attributes
+    ----------
+    hand_in_object : (T,) float
+        Depth of the deepest hand vertex inside the object.
+    object_in_hand : (T,) float
+        Depth of the deepest object vertex inside the hand.
+    """
+
+    hand_in_object: np.ndarray
+    object_in_hand: np.ndarray
+
+    @property
+    def per_frame(self) -> np.ndarray:
+        """(T,) the deeper of the two per frame."""
+        return np.maximum(self.hand_in_object, self.object_in_hand)
+
+
+def mpjpe(pred_joints, gt_joints) -> float:
+    """Mean per-joint position error, metres (unaligned).
+
+    Parameters
+    ----------
+    pred_joints, gt_joints : (T, J, 3) or (J, 3) float
+        Metres; J = 21 in hpr (OpenPose order), any J is accepted.
+
+    Returns
+    -------
+    float
+    """
+    pred = _as_array(pred_joints, "predicted joints")
+    gt = _as_array(gt_joints, "ground-truth joints")
+    if pred.shape != gt.shape or pred.shape[-1] != 3:
+        raise ValueError(f"joint arrays must have equal (..., J, 3) shapes, got {pred.shape} and {gt.shape}")
+    return float(np.linalg.norm(pred - gt, axis=-1).mean())
+
+
+def contact_auc(pred, gt, threshold: float = 0.4, *, frames: str = "mean") -> ContactAUC:
+    """PR-AUC and ROC-AUC of predicted contact against a thresholded ground-truth map.
+
+    Parameters
+    ----------
+    pred : (N,) or (T, N) float
+        Predicted contact score per object vertex (e.g. p_c), per frame or not.
+    gt : (N,) or (T, N) float
+        Ground-truth contact map in [0, 1]; vertices with ``gt >= threshold`` are contact.
+    threshold : float
+        0.4 as in ContactPose and the paper.
+    frames : {"mean", "all"}
+        With a (T, N) prediction and an (N,) ground truth: ``"mean"`` scores the
+        frame-averaged prediction (one map per grasp, the ContactPose protocol for static
+        grasps); ``"all"`` pools every (frame, vertex) pair.
+
+    Returns
+    -------
+    ContactAUC
+        NaN values, with ``reason`` set, when the ground truth has a single class.
+    """
+    from sklearn.metrics import average_precision_score, roc_auc_score
+
+    score = _as_array(pred, "predicted contact")
+    truth = _as_array(gt, "ground-truth contact")
+    if score.ndim == 2 and truth.ndim == 1:
+        if score.shape[1] != truth.shape[0]:
+            raise ValueError(f"prediction has {score.shape[1]} vertices, ground truth {truth.shape[0]}")
+        if frames == "mean":
+            score = score.mean(axis=0)
+        elif frames == "all":
+            truth = np.broadcast_to(truth, score.shape)
+        else:
+            raise ValueError(f"frames must be 'mean' or 'all', got {frames!r}")
+    if score.shape != truth.shape:
+        raise ValueError(f"prediction shape {score.shape} does not match ground truth {truth.shape}")
+    labels = (truth >= threshold).reshape(-1)
+    score = score.reshape(-1)
+    n_pos = int(labels.sum())
+    if n_pos == 0 or n_pos == labels.size:
+        kind = "no" if n_pos == 0 else "every"
+        return ContactAUC(math.nan, math.nan, f"{kind} vertex is in contact at threshold {threshold}: AUC is undefined")
+    return ContactAUC(float(average_precision_score(labels, score)), float(roc_auc_score(labels, score)))
+
+
+def penetration_depths(
+    hand_vertices,
+    hand_faces,
+    object_vertices,
+    object_faces=None,
+    *,
+    object_rotvec=None,
+    object_transl=None,
+    frames=None,
+) -> PenetrationDepths:
+    """Per-frame penetration depths of a hand and an object (see the module docstring).
+
+    Parameters
+    ----------
+    hand_vertices : (T, V, 3) float
+        World frame, metres.
+    hand_faces : (F, 3) int
+    object_vertices : ObjectMesh, (N, 3) float or (T, N, 3) float
+        The object: its mesh (faces taken from it), its object-frame vertices, or its
+        world vertices per frame (rigid motions of one mesh, as a Sequence produces).
+    object_faces : (F', 3) int, optional
+        Needed unless ``object_vertices`` is an ObjectMesh.
+    object_rotvec, object_transl : (T, 3) float, optional
+        Object-to-world pose per frame, with object-frame vertices. Omitted with (N, 3)
+        vertices: the object is at the world origin.
+    frames : slice or int array, optional
+        Evaluate only these frames (all by default).
+
+    Returns
+    -------
+    PenetrationDepths
+    """
+    from hpr.geometry.distances import MeshTopology, fill_holes, signed_distance
+
+    obj_v, obj_f, rot, transl = _object_frames(object_vertices, object_faces, object_rotvec, object_transl)
+    hand = _as_array(hand_vertices, "hand vertices")
+    if hand.ndim == 2:
+        hand = hand[None]
+    rot, transl, hand = _select_frames(frames, rot, transl, hand)
+    n_frames = hand.shape[0]
+    hand_local = np.einsum("tji,tvj->tvi", rot, hand - transl[:, None])  # into the object frame
+    obj_topo = MeshTopology(obj_f, num_vertices=obj_v.shape[0])
+    fill = fill_holes(np.asarray(hand_faces), num_vertices=hand.shape[1])
+    hand_topo = fill.topology()
+    hand_faces_closed = fill.faces.numpy()
+    obj_index = _ColumnIndex(obj_v, obj_f)
+
+    # Exact distances only for the vertices a ray-parity test finds inside the other
+    # mesh: those are few, and their depth is their exact distance to the surface.
+    hand_in = np.zeros(n_frames)
+    inside = obj_index.inside(hand_local.reshape(-1, 3)).reshape(n_frames, -1)
+    if inside.any():
+        with torch.no_grad():
+            d = signed_distance(torch.from_numpy(hand_local[inside]), torch.from_numpy(obj_v), obj_topo, k=1).distance.numpy()
+        np.maximum.at(hand_in, np.nonzero(inside)[0], np.maximum(-d, 0.0))
+
+    obj_in = np.zeros(n_frames)
+    for t in range(n_frames):
+        hv = fill.vertices(torch.from_numpy(hand_local[t]))
+        inside = _ColumnIndex(hv.numpy(), hand_faces_closed).inside(obj_v)
+        if not inside.any():
+            continue
+        with torch.no_grad():
+            d = signed_distance(torch.from_numpy(obj_v[inside]), hv, hand_topo, k=1).distance.numpy()
+        obj_in[t] = float(np.maximum(-d, 0.0).max())
+    return PenetrationDepths(hand_in, obj_in)
+
+
+def max_penetration_depth(
+    hand_vertices,
+    hand_faces,
+    object_vertices,
+    object_faces=None,
+    *,
+    object_rotvec=None,
+    object_transl=None,
+    frames=None,
+    reduce: str = "max",
+) -> float:
+    """Penetration depth of a sequence, metres.
+
+    Same inputs as :func:`penetration_depths`. ``reduce="max"`` (default) gives the
+    deepest over all frames; ``"mean"`` the mean over frames of each frame's depth.
+    """
+    per_frame = penetration_depths(
+        hand_vertices, hand_faces, object_vertices, object_faces,
+        object_rotvec=object_rotvec, object_transl=object_transl, frames=frames,
+    ).per_frame  # fmt: skip
+    return _reduce(per_frame, reduce)
+
+
+def intersection_volume(
+    hand_vertices,
+    hand_faces,
+    object_vertices,
+    object_faces=None,
+    *,
+    object_rotvec=None,
+    object_transl=None,
+    frames=None,
+    voxel: float = 0.002,
+    reduce: str = "mean",
+):
+    """Volume inside both the hand and the object, m^3 (see the module docstring).
+
+    Parameters
+    ----------
+    hand_vertices, hand_faces, object_vertices, object_faces, object_rotvec, object_transl, frames
+        As in :func:`penetration_depths`.
+    voxel : float
+        Voxel side, metres (default 2 mm; 5 mm is ContactOpt's and GraspTTA's).
+    reduce : {"mean", "max", "none"}
+        Mean or max over frames (floats), or the (T,) per-frame volumes.
+
+    Returns
+    -------
+    float or (T,) ndarray
+    """
+    from hpr.geometry.distances import fill_holes
+
+    if not voxel > 0:
+        raise ValueError("voxel must be positive")
+    obj_v, obj_f, rot, transl = _object_frames(object_vertices, object_faces, object_rotvec, object_transl)
+    hand = _as_array(hand_vertices, "hand vertices")
+    if hand.ndim == 2:
+        hand = hand[None]
+    rot, transl, hand = _select_frames(frames, rot, transl, hand)
+    hand_local = np.einsum("tji,tvj->tvi", rot, hand - transl[:, None])
+    fill = fill_holes(np.asarray(hand_faces), num_vertices=hand.shape[1])
+    hand_faces_closed = fill.faces.numpy()
+    # One grid in the object frame for every frame; the object's occupancy is computed once.
+    origin = obj_v.min(axis=0) + 0.5 * voxel
+    shape = tuple(int(n) for n in np.floor((obj_v.max(axis=0) - origin) / voxel).astype(int) + 1)
+    inside_obj = _inside_by_parity(obj_v, obj_f, origin, shape, voxel)
+    volumes = np.zeros(hand.shape[0])
+    for t in range(hand.shape[0]):
+        hv = fill.vertices(torch.from_numpy(hand_local[t])).numpy()
+        lo = np.maximum(np.floor((hv.min(axis=0) - origin) / voxel).astype(int), 0)
+        hi = np.minimum(np.ceil((hv.max(axis=0) - origin) / voxel).astype(int), np.array(shape) - 1)
+        if np.any(hi < lo):
+            continue
+        sub_shape = tuple(int(n) for n in hi - lo + 1)
+        sub_origin = origin + lo * voxel
+        inside_hand = _inside_by_parity(hv, hand_faces_closed, sub_origin, sub_shape, voxel)
+        both = inside_hand & inside_obj[lo[0] : hi[0] + 1, lo[1] : hi[1] + 1, lo[2] : hi[2] + 1]
+        volumes[t] = float(both.sum()) * voxel**3
+    if reduce == "none":
+        return volumes
+    return _reduce(volumes, reduce)
+
+
+def force_residual(learned_net, observed_net) -> float:
+    """Root mean square over frames of ``|learned - observed|``, newtons.
+
+    Parameters
+    ----------
+    learned_net, observed_net : (T, 3) float
+        Net force on the object per frame, newtons (e.g. the refiner's learned net force
+        and the one measured in simulation or from finite differences).
+
+    Returns
+    -------
+    float
+    """
+    a = _as_array(learned_net, "learned net force")
+    b = _as_array(observed_net, "observed net force")
+    if a.shape != b.shape or a.shape[-1] != 3:
+        raise ValueError(f"force arrays must have equal (T, 3) shapes, got {a.shape} and {b.shape}")
+    return float(np.sqrt(np.mean(np.sum((a - b) ** 2, axis=-1))))
+
+
+# ----------------------------------------------------------------------------- internals
+
+
+def _as_array(x, name: str) -> np.ndarray:
+    if isinstance(x, torch.Tensor):
+        x = x.detach().cpu().numpy()
+    arr = np.asarray(x, dtype=np.float64)
+    require_finite(name, arr)
+    return arr
+
+
+def _reduce(values: np.ndarray, reduce: str) -> float:
+    if values.size == 0:
+        return math.nan
+    if reduce == "max":
+        return float(values.max())
+    if reduce == "mean":
+        return float(values.mean())
+    raise ValueError(f"reduce must be 'max' or 'mean', got {reduce!r}")
+
+
+def _select_frames(frames, rot, transl, hand):
+    n = hand.shape[0]
+    if rot.shape[0] == 1 and n > 1:
+        rot, transl = np.repeat(rot, n, axis=0), np.repeat(transl, n, axis=0)
+    if rot.shape[0] != n:
+        raise ValueError(f"hand has {n} frames, object {rot.shape[0]}")
+    if frames is not None:
+        rot, transl, hand = rot[frames], transl[frames], hand[frames]
+    return rot, transl, hand
+
+
+def _object_frames(object_vertices, object_faces, rotvec, transl):
+    """Object-frame vertices and faces plus per-frame object-to-world (R, t)."""
+    from hpr.geometry.rotations import axis_angle_to_matrix_np
+    from hpr.objects.mesh import ObjectMesh
+
+    if isinstance(object_vertices, ObjectMesh):
+        if object_faces is None:
+            object_faces = object_vertices.faces
+        object_vertices = object_vertices.vertices
+    if object_faces is None:
+        raise ValueError("object_faces is required unless an ObjectMesh is given")
+    verts = _as_array(object_vertices, "object vertices")
+    faces = np.asarray(object_faces, dtype=np.int64)
+    if verts.ndim == 2:
+        if rotvec is None:
+            return verts, faces, np.eye(3)[None], np.zeros((1, 3))
+        rv = _as_array(rotvec, "object rotation").reshape(-1, 3)
+        tr = _as_array(transl, "object translation").reshape(-1, 3)
+        return verts, faces, axis_angle_to_matrix_np(rv).reshape(-1, 3, 3), tr
+    if verts.ndim != 3:
+        raise ValueError(f"object vertices must be (N, 3) or (T, N, 3), got {verts.shape}")
+    # World vertices per frame: recover each frame's rigid motion from frame 0 (Kabsch),
+    # so the object's search structure is built once, in frame 0's pose.
+    ref = verts[0]
+    centre = ref.mean(axis=0)
+    rots, trs = [], []
+    for frame in verts:
+        c = frame.mean(axis=0)
+        u, _, vt = np.linalg.svd((ref - centre).T @ (frame - c))
+        d = np.sign(np.linalg.det(vt.T @ u.T))
+        r = vt.T @ np.diag([1.0, 1.0, d]) @ u.T
+        residual = np.abs((ref - centre) @ r.T + c - frame).max()
+        if residual > 1e-6 + 1e-6 * np.abs(frame).max():
+            raise HprError(f"object vertices are not a rigid motion of frame 0 (residual {residual:.2e} m)")
+        rots.append(r)
+        trs.append(c - r @ centre)
+    return ref, faces, np.stack(rots), np.stack(trs)
+
+
+def _inside_by_parity(vertices: np.ndarray, faces: np.ndarray, origin, shape, h: float) -> np.ndarray:
+    """Which grid points ``origin + h * (i, j, k)`` lie inside a closed mesh, (nx, ny, nz) bool.
+
+    Each column (i, j) is a ray along +z; a point is inside when an odd number of
+    triangle crossings lie below it. Columns are shifted by a tiny irrational fraction of
+    a voxel so that no ray meets an edge or vertex exactly (which would count twice).
+    """
+    nx, ny, nz = shape
+    count = np.zeros((nx, ny, nz + 1), dtype=np.int32)
+    jitter = h * 1e-6 * np.array([np.sqrt(2.0), np.sqrt(3.0)])
+    tri = vertices[faces]  # (F, 3, 3)
+    xy = tri[:, :, :2]
+    i_lo = np.ceil((xy[:, :, 0].min(axis=1) - origin[0] - jitter[0]) / h).astype(int)
+    i_hi = np.floor((xy[:, :, 0].max(axis=1) - origin[0] - jitter[0]) / h).astype(int)
+    j_lo = np.ceil((xy[:, :, 1].min(axis=1) - origin[1] - jitter[1]) / h).astype(int)
+    j_hi = np.floor((xy[:, :, 1].max(axis=1) - origin[1] - jitter[1]) / h).astype(int)
+    i_lo, j_lo = np.maximum(i_lo, 0), np.maximum(j_lo, 0)
+    i_hi, j_hi = np.minimum(i_hi, nx - 1), np.minimum(j_hi, ny - 1)
+    ni = np.maximum(i_hi - i_lo + 1, 0)
+    nj = np.maximum(j_hi - j_lo + 1, 0)
+    cnt = ni * nj
+    if cnt.sum() == 0:
+        return np.zeros(shape, dtype=bool)
+    face = np.repeat(np.arange(len(faces)), cnt)
+    offset = np.arange(cnt.sum()) - np.repeat(np.cumsum(cnt) - cnt, cnt)
+    ci = i_lo[face] + offset // nj[face]
+    cj = j_lo[face] + offset % nj[face]
+    px = origin[0] + jitter[0] + ci * h
+    py = origin[1] + jitter[1] + cj * h
+    a, b, c = tri[face, 0], tri[face, 1], tri[face, 2]
+    # Edge functions of the projected triangle; inside when all share the area's sign.
+    w0 = (b[:, 0] - px) * (c[:, 1] - py) - (c[:, 0] - px) * (b[:, 1] - py)
+    w1 = (c[:, 0] - px) * (a[:, 1] - py) - (a[:, 0] - px) * (c[:, 1] - py)
+    w2 = (a[:, 0] - px) * (b[:, 1] - py) - (b[:, 0] - px) * (a[:, 1] - py)
+    area = w0 + w1 + w2
+    hit = (area != 0) & (((w0 > 0) & (w1 > 0) & (w2 > 0)) | ((w0 < 0) & (w1 < 0) & (w2 < 0)))
+    z = (w0 * a[:, 2] + w1 * b[:, 2] + w2 * c[:, 2])[hit] / area[hit]
+    k = np.clip(np.ceil((z - origin[2]) / h).astype(int), 0, nz)  # first point above the crossing
+    np.add.at(count, (ci[hit], cj[hit], k), 1)
+    return (np.cumsum(count, axis=2)[:, :, :nz] % 2) == 1
+
+
+class _ColumnIndex:
+    """Exact point-in-closed-mesh tests by ray parity along +z, with triangles binned by xy.
+
+    A point is inside when an odd number of triangles cross the vertical ray above it.
+    The ray is moved by a tiny irrational offset (1e-9 m scale) so that it never meets an
+    edge or a vertex exactly (which would count a crossing twice or not at all); only
+    points within that offset of the surface can be misjudged, and their depth is ~0.
+    """
+
+    def __init__(self, vertices: np.ndarray, faces: np.ndarray):
+        self.tri = np.asarray(vertices, dtype=np.float64)[np.asarray(faces)]
+        lo = self.tri[:, :, :2].min(axis=1)
+        hi = self.tri[:, :, :2].max(axis=1)
+        self.offset = 1e-9 * np.array([np.sqrt(2.0), np.sqrt(3.0)])
+        self.origin = lo.min(axis=0)
+        size = np.median(np.max(hi - lo, axis=1))
+        self.bin = float(max(size, 1e-6))
+        self.nbins = np.floor((hi.max(axis=0) - self.origin) / self.bin).astype(int) + 1
+        b_lo = np.floor((lo - self.origin) / self.bin).astype(int)
+        b_hi = np.floor((hi - self.origin) / self.bin).astype(int)
+        ni, nj = b_hi[:, 0] - b_lo[:, 0] + 1, b_hi[:, 1] - b_lo[:, 1] + 1
+        cnt = ni * nj
+        face = np.repeat(np.arange(len(self.tri)), cnt)
+        off = np.arange(cnt.sum()) - np.repeat(np.cumsum(cnt) - cnt, cnt)
+        bins = (b_lo[face, 0] + off // nj[face]) * self.nbins[1] + (b_lo[face, 1] + off % nj[face])
+        order = np.argsort(bins, kind="stable")
+        self.faces_by_bin = face[order]
+        self.bin_start = np.searchsorted(bins[order], np.arange(self.nbins.prod() + 1))
+
+    def inside(self, points: np.ndarray) -> np.ndarray:
+        """(n, 3) points -> (n,) bool."""
+        pts = np.asarray(points, dtype=np.float64)
+        out = np.zeros(len(pts), dtype=bool)
+        xy = pts[:, :2] + self.offset
+        b = np.floor((xy - self.origin) / self.bin).astype(int)
+        ok = np.all((b >= 0) & (b < self.nbins), axis=1)
+        idx = np.nonzero(ok)[0]
+        if idx.size == 0:
+            return out
+        flat = b[idx, 0] * self.nbins[1] + b[idx, 1]
+        start, stop = self.bin_start[flat], self.bin_start[flat + 1]
+        cnt = stop - start
+        point = np.repeat(idx, cnt)
+        face = self.faces_by_bin[np.repeat(start, cnt) + np.arange(cnt.sum()) - np.repeat(np.cumsum(cnt) - cnt, cnt)]
+        px, py = xy[point, 0], xy[point, 1]
+        a, bb, c = self.tri[face, 0], self.tri[face, 1], self.tri[face, 2]
+        w0 = (bb[:, 0] - px) * (c[:, 1] - py) - (c[:, 0] - px) * (bb[:, 1] - py)
+        w1 = (c[:, 0] - px) * (a[:, 1] - py) - (a[:, 0] - px) * (c[:, 1] - py)
+        w2 = (a[:, 0] - px) * (bb[:, 1] - py) - (bb[:, 0] - px) * (a[:, 1] - py)
+        area = w0 + w1 + w2
+        hit = (area != 0) & (((w0 > 0) & (w1 > 0) & (w2 > 0)) | ((w0 < 0) & (w1 < 0) & (w2 < 0)))
+        z = (w0 * a[:, 2] + w1 * bb[:, 2] + w2 * c[:, 2])[hit] / area[hit]
+        above = z > pts[point[hit], 2]
+        crossings = np.bincount(point[hit][above], minlength=len(pts))
+        return (crossings % 2) == 1

@@ -1,0 +1,199 @@
+"""Metrics: known values on hand-made inputs, invariances, input forms, bad input."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+import torch
+import trimesh
+from sklearn.metrics import average_precision_score, roc_auc_score
+
+from hpr.errors import HprError
+from hpr.geometry.rotations import axis_angle_to_matrix_np
+from hpr.metrics import (
+    ContactAUC,
+    contact_auc,
+    force_residual,
+    intersection_volume,
+    max_penetration_depth,
+    mpjpe,
+    penetration_depths,
+)
+from hpr.objects import object_from_arrays
+
+OBJ_HALF = np.array([0.04, 0.03, 0.02])
+HAND_HALF = np.array([0.02, 0.015, 0.01])
+
+
+def _box(half, center=(0.0, 0.0, 0.0)) -> trimesh.Trimesh:
+    box = trimesh.creation.box(extents=2 * np.asarray(half))
+    box.apply_translation(center)
+    return box
+
+
+def _box_sdf(p, half, center):
+    q = np.abs(p - center) - half
+    return np.linalg.norm(np.maximum(q, 0), axis=-1) + np.minimum(q.max(axis=-1), 0)
+
+
+def _rigid(points, rotvec, transl):
+    return points @ axis_angle_to_matrix_np(np.asarray(rotvec)).T + transl
+
+
+def test_mpjpe_known_value_and_checks():
+    rng = np.random.default_rng(0)
+    gt = rng.normal(size=(4, 21, 3))
+    offsets = rng.normal(size=(4, 21, 3))
+    offsets *= (rng.uniform(0.001, 0.02, size=(4, 21)) / np.linalg.norm(offsets, axis=-1))[..., None]
+    expected = np.linalg.norm(offsets, axis=-1).mean()
+    assert mpjpe(gt + offsets, gt) == pytest.approx(expected, rel=1e-12)
+    assert mpjpe(torch.as_tensor(gt + offsets), torch.as_tensor(gt)) == pytest.approx(expected, rel=1e-12)
+    # Unaligned: a global shift counts in full.
+    assert mpjpe(gt + [0.005, 0, 0], gt) == pytest.approx(0.005, rel=1e-12)
+    with pytest.raises(ValueError, match="shapes"):
+        mpjpe(gt[:, :20], gt)
+    bad = gt.copy()
+    bad[0, 0, 0] = np.nan
+    with pytest.raises(HprError, match="non-finite"):
+        mpjpe(bad, gt)
+
+
+def test_contact_auc_matches_sklearn_and_handles_frames():
+    rng = np.random.default_rng(1)
+    gt = rng.uniform(0, 1, size=500)
+    labels = gt >= 0.4
+    pred = np.clip(gt + rng.normal(scale=0.3, size=500), 0, 1)
+    auc = contact_auc(pred, gt)
+    assert isinstance(auc, ContactAUC) and auc.reason == ""
+    assert auc.pr_auc == pytest.approx(average_precision_score(labels, pred))
+    assert auc.roc_auc == pytest.approx(roc_auc_score(labels, pred))
+    pr, roc = auc
+    assert (pr, roc) == (auc.pr_auc, auc.roc_auc)
+    perfect = contact_auc(labels.astype(float), gt)
+    assert perfect.pr_auc == 1.0 and perfect.roc_auc == 1.0
+    assert contact_auc(-gt, gt).roc_auc == 0.0
+    # Any monotone transform of the score gives the same AUCs.
+    assert contact_auc(np.exp(5 * pred), gt).pr_auc == pytest.approx(auc.pr_auc)
+    per_frame = np.stack([pred, np.clip(pred + 0.1, 0, 1), rng.uniform(size=500)])
+    mean = contact_auc(per_frame, gt, frames="mean")
+    assert mean.roc_auc == pytest.approx(roc_auc_score(labels, per_frame.mean(axis=0)))
+    pooled = contact_auc(per_frame, gt, frames="all")
+    assert pooled.roc_auc == pytest.approx(roc_auc_score(np.tile(labels, 3), per_frame.reshape(-1)))
+    with pytest.raises(ValueError, match="frames"):
+        contact_auc(per_frame, gt, frames="max")
+    with pytest.raises(ValueError):
+        contact_auc(pred[:10], gt)
+
+
+def test_contact_auc_single_class_is_nan_with_reason():
+    out = contact_auc(np.linspace(0, 1, 50), np.full(50, 0.1))
+    assert math.isnan(out.pr_auc) and math.isnan(out.roc_auc)
+    assert "no vertex is in contact" in out.reason
+    out = contact_auc(np.linspace(0, 1, 50), np.full(50, 0.9), threshold=0.4)
+    assert "every vertex" in out.reason
+    with pytest.raises(HprError):
+        contact_auc(np.full(50, np.nan), np.linspace(0, 1, 50))
+
+
+def _overlapping_boxes():
+    """A 'hand' box overlapping the object box's +x+y+z corner, with known depths."""
+    obj = _box(OBJ_HALF)
+    hand_center = OBJ_HALF - HAND_HALF * np.array([0.3, 0.5, 0.8])
+    hand = _box(HAND_HALF, hand_center)
+    # Deepest hand vertex inside the object, and object vertex inside the hand.
+    d_hand = _box_sdf(hand.vertices, OBJ_HALF, np.zeros(3))
+    d_obj = _box_sdf(obj.vertices, HAND_HALF, hand_center)
+    return obj, hand, max(0.0, -d_hand.min()), max(0.0, -d_obj.min())
+
+
+def test_penetration_depth_known_boxes():
+    obj, hand, hand_in, obj_in = _overlapping_boxes()
+    assert hand_in > 0.003 and obj_in > 0.0015  # both directions are exercised
+    got = penetration_depths(hand.vertices[None], hand.faces, obj.vertices, obj.faces)
+    assert got.hand_in_object[0] == pytest.approx(hand_in, abs=1e-12)
+    assert got.object_in_hand[0] == pytest.approx(obj_in, abs=1e-12)
+    assert max_penetration_depth(hand.vertices[None], hand.faces, obj.vertices, obj.faces) == pytest.approx(max(hand_in, obj_in))
+    # Separated: zero.
+    apart = hand.vertices + [0.2, 0, 0]
+    assert max_penetration_depth(apart[None], hand.faces, obj.vertices, obj.faces) == 0.0
+
+
+def test_penetration_invariant_to_common_motion_and_input_forms():
+    obj, hand, hand_in, obj_in = _overlapping_boxes()
+    rotvecs = np.array([[0.0, 0.0, 0.0], [0.3, -0.2, 0.5], [1.2, 0.4, -0.7]])
+    transls = np.array([[0.0, 0.0, 0.0], [0.1, 0.2, -0.05], [-0.3, 0.0, 0.4]])
+    hand_world = np.stack([_rigid(hand.vertices, r, t) for r, t in zip(rotvecs, transls)])
+    obj_world = np.stack([_rigid(obj.vertices, r, t) for r, t in zip(rotvecs, transls)])
+    expected = max(hand_in, obj_in)
+    by_pose = penetration_depths(hand_world, hand.faces, obj.vertices, obj.faces, object_rotvec=rotvecs, object_transl=transls)
+    np.testing.assert_allclose(by_pose.per_frame, expected, atol=1e-12)
+    by_world = penetration_depths(hand_world, hand.faces, obj_world, obj.faces)
+    np.testing.assert_allclose(by_world.per_frame, expected, atol=1e-10)
+    mesh = object_from_arrays("box", obj.vertices, obj.faces, mass=1.0)
+    by_mesh = penetration_depths(hand_world, hand.faces, mesh, object_rotvec=rotvecs, object_transl=transls, frames=[2])
+    assert by_mesh.per_frame.shape == (1,)
+    assert by_mesh.per_frame[0] == pytest.approx(expected, abs=1e-12)
+    # Frame-dependent depth and the reductions.
+    deeper = hand_world.copy()
+    deeper[1] = _rigid(hand.vertices - [0.002, 0.0, 0.0], rotvecs[1], transls[1])
+    per = penetration_depths(deeper, hand.faces, obj.vertices, obj.faces, object_rotvec=rotvecs, object_transl=transls).per_frame
+    assert per[1] > per[0]
+    assert max_penetration_depth(deeper, hand.faces, obj.vertices, obj.faces, object_rotvec=rotvecs, object_transl=transls) == pytest.approx(per.max())
+    assert max_penetration_depth(
+        deeper, hand.faces, obj.vertices, obj.faces, object_rotvec=rotvecs, object_transl=transls, reduce="mean"
+    ) == pytest.approx(per.mean())
+    bent = obj_world.copy()
+    bent[1, 0] += 0.01
+    with pytest.raises(HprError, match="not a rigid motion"):
+        penetration_depths(hand_world, hand.faces, bent, obj.faces)
+
+
+def test_open_hand_mesh_is_closed_before_testing():
+    obj, hand, hand_in, obj_in = _overlapping_boxes()
+    # Remove the two triangles of the hand box's -x face (away from the overlap): open
+    # like MANO's wrist. Inside tests must still work.
+    keep = ~np.isclose(hand.triangles_center[:, 0], hand.bounds[0, 0])
+    assert keep.sum() == 10
+    got = penetration_depths(hand.vertices[None], hand.faces[keep], obj.vertices, obj.faces)
+    assert got.object_in_hand[0] == pytest.approx(obj_in, abs=1e-12)
+    vol_open = intersection_volume(hand.vertices[None], hand.faces[keep], obj.vertices, obj.faces, voxel=0.001)
+    vol_closed = intersection_volume(hand.vertices[None], hand.faces, obj.vertices, obj.faces, voxel=0.001)
+    assert vol_open == pytest.approx(vol_closed, rel=1e-12)
+
+
+def test_intersection_volume_of_boxes_and_spheres():
+    obj, hand, _, _ = _overlapping_boxes()
+    lo = np.maximum(hand.bounds[0], obj.bounds[0])
+    hi = np.minimum(hand.bounds[1], obj.bounds[1])
+    exact = float(np.prod(hi - lo))
+    for voxel, tol in ((0.001, 0.08), (0.0005, 0.04)):
+        got = intersection_volume(hand.vertices[None], hand.faces, obj.vertices, obj.faces, voxel=voxel)
+        assert got == pytest.approx(exact, rel=tol)
+    apart = hand.vertices + [0.2, 0, 0]
+    assert intersection_volume(apart[None], hand.faces, obj.vertices, obj.faces) == 0.0
+    # Two spheres of radius r at distance d: lens volume pi (4r + d)(2r - d)^2 / 12.
+    r, d = 0.02, 0.025
+    a = trimesh.creation.icosphere(subdivisions=4, radius=r)
+    b = trimesh.creation.icosphere(subdivisions=4, radius=r)
+    lens = math.pi * (4 * r + d) * (2 * r - d) ** 2 / 12
+    got = intersection_volume((b.vertices + [d, 0, 0])[None], b.faces, a.vertices, a.faces, voxel=0.0005)
+    assert got == pytest.approx(lens, rel=0.05)
+    # Moving both rigidly changes nothing but voxel sampling; frames and reductions.
+    rotvecs = np.array([[0.0, 0.0, 0.0], [0.4, 0.1, -0.3]])
+    transls = np.array([[0.0, 0.0, 0.0], [0.05, -0.1, 0.2]])
+    hv = np.stack([_rigid(b.vertices + [d, 0, 0], rv, t) for rv, t in zip(rotvecs, transls)])
+    per = intersection_volume(hv, b.faces, a.vertices, a.faces, object_rotvec=rotvecs, object_transl=transls, voxel=0.0005, reduce="none")
+    assert per.shape == (2,)
+    np.testing.assert_allclose(per, got, rtol=1e-12)  # same object-frame grid, same voxels
+    assert intersection_volume(hv, b.faces, a.vertices, a.faces, object_rotvec=rotvecs, object_transl=transls, reduce="max") >= 0
+
+
+def test_force_residual():
+    learned = np.array([[1.0, 0.0, 0.0], [0.0, 2.0, 0.0], [0.0, 0.0, 0.0]])
+    observed = np.array([[0.0, 0.0, 0.0], [0.0, 0.0, 0.0], [0.0, 0.0, 3.0]])
+    assert force_residual(learned, observed) == pytest.approx(math.sqrt((1 + 4 + 9) / 3))
+    assert force_residual(torch.ones(5, 3), torch.ones(5, 3)) == 0.0
+    with pytest.raises(ValueError):
+        force_residual(np.zeros((3, 3)), np.zeros((4, 3)))
