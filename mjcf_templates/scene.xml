@@ -7,12 +7,14 @@
   joint, geoms of class "hand"), one mocap target per hand body and a weld of class
   "weld" between each hand body and its target. Gravity is overwritten per sequence.
 
-  Every number below is a starting value that held a 118 g mug, a 68 g apple, a 603 g
-  mustard bottle and an 895 g drill within 5 mm / 5 deg in a probe on this project's
-  machine (shared/notes/design-leads.md, "The hand in MuJoCo"): a box palm and 15
-  capsules welded to mocap targets, 1 mm of grasp penetration, 1 s still, a 20 cm lift
-  in 0.5 s, then 4 s of motion at up to 5 m/s^2 and +-45 deg. With MuJoCo's defaults
-  all four dropped within 0.5 s, and so did every single change below made alone.
+  The contact and weld numbers below are the starting values that held a 118 g mug, a
+  68 g apple, a 603 g mustard bottle and an 895 g drill within 5 mm / 5 deg in a probe
+  on this project's machine (shared/notes/design-leads.md, "The hand in MuJoCo"): a box
+  palm and 15 capsules welded to mocap targets, 1 mm of grasp penetration, 1 s still, a
+  20 cm lift in 0.5 s, then 4 s of motion at up to 5 m/s^2 and +-45 deg. With MuJoCo's
+  defaults all four dropped within 0.5 s, and so did every single change below made
+  alone. The solver options were then re-measured for speed with the built-in hand
+  (reports/replay_speed.md).
 -->
 <mujoco model="hpr_scene">
   <!-- balanceinertia: thin objects (scissors) can have principal moments at the edge of
@@ -23,21 +25,26 @@
     timestep 2 ms: the replay step (ReplayConfig can override it). Stiff welds and
       contacts (solref 5 ms) need timestep <= solref / 2, which 2 ms satisfies.
     gravity: placeholder; build_scene writes the sequence's own (hpr's world is y up).
-    integrator implicitfast: damps the stiff weld springs implicitly, which keeps the
-      welded hand from ringing at 2 ms (Euler is MuJoCo's default).
+    integrator Euler (MuJoCo's default): welds and contacts are constraints, which the
+      solver treats implicitly anyway; the scene has no joint damping or actuators for
+      an implicit integrator to help with. implicitfast held the same grasps but cost
+      about 40 % more time per step here (86 vs 121 us, built-in hand on a YCB apple).
     cone elliptic: the friction cone is the true Coulomb cone, not a pyramid; holding
       an object by friction alone slips less with it.
-    impratio 100: makes friction constraints 100x stiffer than normal ones relative to
-      their impedance. Slip of a held mug over 5 s: 16 mm at impratio 1, 1.1 mm at 10,
-      0.1 mm at 100 (facts.md section 4).
-    noslip_iterations 3: a post-solve that removes residual tangential slip. It costs
-      throughput (41k -> 27k steps/s with 5 iterations) but without it a held drill
-      rotated 6 deg over the probe; 3 held all four objects.
+    impratio 1000: makes friction constraints 1000x stiffer than normal ones relative
+      to their impedance, so a held object does not creep. Slip of a held mug over 5 s:
+      16 mm at impratio 1, 1.1 mm at 10, 0.1 mm at 100 (facts.md section 4). At 100 a
+      held drill still rotated 6 deg without noslip iterations (design-leads.md); at
+      1000 the built-in hand's grasps of an apple and a drill drifted as little
+      without noslip (<= 2 mm, <= 1 deg over 13 s) as with noslip 3 at impratio 100.
+    noslip_iterations 0: the noslip post-solve was the probe's fix for creep at impratio
+      100; at impratio 1000 it is not needed, and it costs about 30 % of a step. Set it
+      to 3 (and impratio 100) to reproduce the probe's configuration.
     multiccd: left on (MuJoCo 4's default): several contact points per convex pair.
       With it off a single-hull bottle rested on one point and dropped.
   -->
-  <option timestep="0.002" gravity="0 -9.8 0" integrator="implicitfast"
-          cone="elliptic" impratio="100" noslip_iterations="3"/>
+  <option timestep="0.002" gravity="0 -9.8 0" integrator="Euler"
+          cone="elliptic" impratio="1000" noslip_iterations="0"/>
 
   <!--
     Weld torquescale (the 11th weld data number in MuJoCo 4; not settable in a default

@@ -148,3 +148,26 @@ def test_signed_distance_matches_analytic_box():
     assert np.allclose(got[outside], exact[outside], atol=1e-9)
     # trimesh's closest point is a little off for a few points inside (<= ~15 um).
     assert np.allclose(got, exact, atol=2e-5)
+
+
+def test_cap_changes_reuse_the_cached_decomposition(tmp_path, monkeypatch):
+    v, f = l_prism()
+    decompose(v, f, cache_dir=tmp_path, max_hull_vertices=0)
+    import coacd
+
+    monkeypatch.setattr(coacd, "run_coacd", lambda *a, **k: (_ for _ in ()).throw(AssertionError("recomputed")))
+    capped = decompose(v, f, cache_dir=tmp_path, max_hull_vertices=6)
+    assert capped.from_cache and all(hv.shape[0] <= 6 for hv, _ in capped.hulls)
+    assert len(list(tmp_path.glob("*.npz"))) == 1
+
+
+def test_undercut_grows_when_hulls_are_capped(tmp_path):
+    import trimesh
+
+    sphere = trimesh.creation.icosphere(subdivisions=3, radius=0.03)
+    full = decompose(sphere.vertices, sphere.faces, max_hull_vertices=0, cache_dir=tmp_path)
+    capped = decompose(sphere.vertices, sphere.faces, max_hull_vertices=12, cache_dir=tmp_path)
+    assert full.undercut_max_m < 1e-9
+    # 12 of 642 sphere points: whole caps of the sphere are cut off, millimetres deep.
+    assert capped.undercut_max_m > 0.002
+    assert capped.fidelity_max_m < 1e-6  # a subset's hull never reaches outside

@@ -36,8 +36,9 @@ def test_scene_structure(mode, cache):
     assert np.allclose(m.geom_solref[scene.hand_geom_ids], [0.005, 1.0])
     assert np.allclose(m.geom_friction[scene.object_geom_ids, 0], 2.0)
     assert m.opt.cone == mujoco.mjtCone.mjCONE_ELLIPTIC
-    assert m.opt.impratio == pytest.approx(100.0)
-    assert m.opt.noslip_iterations == 3
+    assert m.opt.impratio == pytest.approx(1000.0)
+    assert m.opt.integrator == mujoco.mjtIntegrator.mjINT_EULER
+    assert m.opt.noslip_iterations == 0
     assert not m.opt.disableflags & mujoco.mjtDisableBit.mjDSBL_MULTICCD
     assert np.allclose(m.opt.gravity, seq.gravity)
     # Hand bodies start on their targets.

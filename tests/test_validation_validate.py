@@ -59,9 +59,10 @@ def metrics_available():
 
 def test_held_grasp_agrees_with_a_physical_learned_force(tmp_path, cache):
     hand, seq = pinch_grasp(subdivisions=3)
-    # Learned contact: high on the two squeezed faces, low elsewhere.
-    x = seq.object.vertices[:, 0]
-    prob = np.tile(np.where(np.abs(x) > 0.0199, 0.9, 0.05), (seq.num_frames, 1))
+    # Learned contact: high under the two pads (16 x 16 mm on the x faces), low elsewhere.
+    v = seq.object.vertices
+    under_pads = (np.abs(v[:, 0]) > 0.0199) & (np.abs(v[:, 1]) < 0.012) & (np.abs(v[:, 2]) < 0.012)
+    prob = np.tile(np.where(under_pads, 0.9, 0.05), (seq.num_frames, 1))
     learned = Learned(seq, newton_force(seq, 0.1), prob)
     res = validate_sequence(seq, hand, learned=learned, scene_config=SceneConfig(cache_dir=cache), out_dir=tmp_path / "pinch")
     assert res.status == "ok" and res.held
@@ -80,6 +81,13 @@ def test_held_grasp_agrees_with_a_physical_learned_force(tmp_path, cache):
     assert (tmp_path / "pinch" / SCENE_XML).is_file()
     if metrics_available():
         assert res.contact_auc_learned > 0.9
+        # Contact predicted on the free top face instead: worse than chance.
+        top = np.tile(np.where(v[:, 1] > 0.0199, 0.9, 0.05), (seq.num_frames, 1))
+        wrong = validate_sequence(seq, hand, learned=Learned(seq, learned.hand_force, top), scene_config=SceneConfig(cache_dir=cache),
+                                  static_test=False, mesh_metrics=False)  # fmt: skip
+        assert wrong.contact_auc_learned < 0.5
+        assert res.penetration_depth == pytest.approx(0.001, abs=2e-4)  # the pads' 1 mm squeeze
+        assert res.intersection_volume > 0
     else:
         assert math.isnan(res.contact_auc_learned)
 
@@ -92,26 +100,41 @@ def test_wrong_learned_force_disagrees(cache):
     assert res.force_relative_error_median == pytest.approx(2.0 / 3.0, abs=0.01)
 
 
-def test_ground_truth_force_is_compared_too(cache):
-    hand, seq = pinch_grasp()
-    seq = seq.replace(gt_hand_force=newton_force(seq, 0.1))
-    res = validate_sequence(seq, hand, scene_config=SceneConfig(cache_dir=cache))
+def test_ground_truth_force_and_contact_are_compared_too(cache):
+    hand, seq = pinch_grasp(subdivisions=3)
+    v = seq.object.vertices
+    gt_contact = ((np.abs(v[:, 0]) > 0.0199) & (np.abs(v[:, 1]) < 0.01) & (np.abs(v[:, 2]) < 0.01)).astype(float)
+    seq = seq.replace(gt_hand_force=newton_force(seq, 0.1), gt_contact=gt_contact)
+    res = validate_sequence(seq, hand, scene_config=SceneConfig(cache_dir=cache), static_test=False)
     assert res.gt_force_cosine_median > 0.999
     assert math.isnan(res.force_cosine_median)  # no learned force given
+    if metrics_available():
+        assert res.contact_auc_gt > 0.9
+    swapped = seq.replace(gt_contact=(v[:, 1] > 0.0199).astype(float))  # contact on the free top face
+    res2 = validate_sequence(swapped, hand, scene_config=SceneConfig(cache_dir=cache), static_test=False, mesh_metrics=False)
+    if metrics_available():
+        assert res2.contact_auc_gt < 0.5
 
 
 def test_simulated_contact_map_marks_the_squeezed_faces(cache):
     from validation.replay import replay
     from validation.scene import build_scene
 
-    hand, seq = pinch_grasp(subdivisions=3)
-    rep = replay(build_scene(seq, hand, SceneConfig(cache_dir=cache)), seq)
-    labels = simulated_contact_map(rep, seq.object.vertices, 0.005)
-    assert labels.shape == (seq.num_frames, seq.object.num_vertices)
-    touched = labels.any(axis=0)
-    assert touched.sum() >= 4
-    assert np.all(np.abs(seq.object.vertices[touched, 0]) > 0.0199 - 0.005)
-    assert not labels[:, seq.object.vertices[:, 1] > 0.0199].any()  # the top face is free
+    hand, seq = pinch_grasp(subdivisions=3)  # pads 16 x 16 mm at the centres of the x faces
+    scene = build_scene(seq, hand, SceneConfig(cache_dir=cache))
+    rep = replay(scene, seq)
+    v = seq.object.vertices
+    on_x = np.abs(v[:, 0]) > 0.0199
+    # Contact points alone (5 mm around each) mark only parts of the pads' footprint.
+    points = simulated_contact_map(rep, v, 0.005)
+    assert points.shape == (seq.num_frames, seq.object.num_vertices)
+    assert np.all(on_x[points.any(axis=0)])
+    # With the touching hulls, the whole footprint and nothing beyond the gap.
+    patch = simulated_contact_map(rep, v, 0.015, scene=scene, gap=0.002)
+    inside = on_x & (np.abs(v[:, 1]) < 0.0075) & (np.abs(v[:, 2]) < 0.0075)
+    outside = ~on_x | (np.abs(v[:, 1]) > 0.0105) | (np.abs(v[:, 2]) > 0.0105)
+    assert inside.sum() >= 8 and patch[:, inside].all()
+    assert not patch[:, outside].any()
 
 
 def test_dropped_grasp_is_ok_but_not_held(cache):

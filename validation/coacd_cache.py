@@ -29,7 +29,7 @@ import numpy as np
 from hpr.errors import HprError
 
 #: Bump when the cached content or its meaning changes.
-CACHE_FORMAT = 2
+CACHE_FORMAT = 3
 
 #: CoACD settings of the fast preview: coarser search, about 3 to 5x faster; its
 #: fidelity is measured like any other decomposition's, so reports show the cost.
@@ -45,31 +45,45 @@ class Decomposition:
     Attributes
     ----------
     hulls : list of ((n, 3) float, (m, 3) int)
-        Convex pieces in the mesh's own frame, metres; faces outward.
+        Convex pieces in the mesh's own frame, metres; faces outward; at most
+        ``max_hull_vertices`` vertices each.
     fidelity_max_m : float
-        Largest distance of a hull-surface point outside the mesh from the mesh
-        surface, metres (NaN if not measured).
+        Bulge: largest distance of a hull-surface point outside the mesh from the mesh
+        surface, metres (hulls bridging concavities; NaN if not measured).
     fidelity_p95_m : float
         95th percentile of the same distances over all hull-surface samples.
+    undercut_max_m : float
+        Undercut: largest distance of a mesh vertex outside every hull, metres (what
+        capping hull vertices cuts off; a lower bound, from the hulls' face planes).
+        A grasp squeezing with 1 mm of penetration loses contact where this exceeds it.
+    undercut_p95_m : float
+        95th percentile of the same over the mesh's vertices.
     seconds : float
         Time CoACD took when the decomposition was made (0 for the convex shortcut).
     from_cache : bool
-        True if read from the cache in this call.
+        True if CoACD's output was read from the cache in this call.
     key : str
         The cache key (hex).
     method : str
         ``"convex"`` (the mesh was convex: one hull, CoACD skipped), ``"coacd"`` or
         ``"coacd-preview"``.
+    params : dict
+        CoACD parameters of the cached entry.
+    max_hull_vertices : int
+        The cap applied (0: none).
     """
 
     hulls: list[Hull]
     fidelity_max_m: float = float("nan")
     fidelity_p95_m: float = float("nan")
+    undercut_max_m: float = float("nan")
+    undercut_p95_m: float = float("nan")
     seconds: float = 0.0
     from_cache: bool = False
     key: str = ""
     method: str = "coacd"
     params: dict = field(default_factory=dict)
+    max_hull_vertices: int = 0
 
 
 def default_cache_dir() -> Path:
@@ -142,6 +156,7 @@ def convex_decomposition(
     seed: int = 0,
     cache_dir: str | Path | None = None,
     preview: bool = False,
+    hull_tolerance: float = 0.0,
 ) -> list[Hull]:
     """Convex pieces of a mesh (CoACD), from the disk cache when available.
 
@@ -153,14 +168,18 @@ def convex_decomposition(
     threshold : float
         CoACD's concavity threshold (smaller: more, tighter hulls, slower).
     max_hull_vertices : int
-        Each hull is reduced to at most this many vertices (qhull's ``TA``), which
-        keeps MuJoCo's convex collision fast; MuJoCo's ``maxhullvert`` is set alike.
+        Each hull is reduced to at most this many vertices (qhull's ``TA``; 0: no
+        cap), which keeps MuJoCo's convex collision fast but cuts into the surface
+        (see :attr:`Decomposition.undercut_max_m`).
     seed : int
         CoACD's random seed (results are deterministic for a fixed seed).
     cache_dir : str or Path, optional
         Cache folder; default :func:`default_cache_dir`.
     preview : bool
         Coarser, faster CoACD search (:data:`PREVIEW_SETTINGS`).
+    hull_tolerance : float
+        If positive, each hull is simplified to the fewest vertices (within the cap)
+        that cut at most this far into it, metres.
 
     Returns
     -------
@@ -169,7 +188,7 @@ def convex_decomposition(
     """
     return decompose(
         vertices, faces, threshold=threshold, max_hull_vertices=max_hull_vertices,
-        seed=seed, cache_dir=cache_dir, preview=preview,
+        seed=seed, cache_dir=cache_dir, preview=preview, hull_tolerance=hull_tolerance,
     ).hulls  # fmt: skip
 
 
@@ -182,21 +201,23 @@ def decompose(
     seed: int = 0,
     cache_dir: str | Path | None = None,
     preview: bool = False,
+    hull_tolerance: float = 0.0,
     measure_fidelity: bool = True,
     where: str = "object mesh",
 ) -> Decomposition:
     """Like :func:`convex_decomposition`, returning a :class:`Decomposition`.
 
-    The fidelity is measured once and cached with the hulls. A mesh whose volume
-    equals its convex hull's (within 0.1 %) is returned as that single hull without
-    running CoACD.
+    The cache holds CoACD's own hulls (keyed by mesh and CoACD parameters); the
+    vertex cap is applied after reading, so changing it costs no new decomposition.
+    Fidelity is measured once per cap and cached too. A mesh whose volume equals its
+    convex hull's (within 0.1 %) is returned as that single hull without CoACD.
     """
     v, f = check_mesh(vertices, faces, where)
-    if max_hull_vertices < 4:
-        raise HprError(f"max_hull_vertices must be at least 4, not {max_hull_vertices}")
+    cap = int(max_hull_vertices)
+    if 0 < cap < 4:
+        raise HprError(f"max_hull_vertices must be at least 4 (or 0 for no cap), not {cap}")
     params = {
         "threshold": float(threshold),
-        "max_hull_vertices": int(max_hull_vertices),
         "seed": int(seed),
         "preview": bool(preview),
         "coacd": _coacd_version(),
@@ -204,20 +225,36 @@ def decompose(
     key = mesh_key(v, f, params)
     folder = Path(cache_dir) if cache_dir is not None else default_cache_dir()
     path = folder / f"{key}.npz"
-    cached = _read(path)
-    if cached is not None and (not measure_fidelity or np.isfinite(cached.fidelity_max_m)):
-        cached.from_cache = True
-        return cached
-
-    if cached is not None:
-        dec = cached
-    else:
-        dec = _compute(v, f, params)
-        dec.key = key
-    if measure_fidelity and not np.isfinite(dec.fidelity_max_m):
-        dec.fidelity_max_m, dec.fidelity_p95_m = collision_fidelity(v, f, dec.hulls)
-    _write(path, dec)
-    dec.from_cache = cached is not None
+    entry = _read(path)
+    from_cache = entry is not None
+    if entry is None:
+        entry = _compute(v, f, params)
+        entry["key"] = key
+    hulls = []
+    for hv, hf in entry["hulls"]:
+        if (cap and hv.shape[0] > cap) or hull_tolerance > 0:
+            try:
+                hv, hf = _cap_hull(hv, cap, hull_tolerance)
+            except HprError:
+                continue
+        hulls.append((hv, hf))
+    dec = Decomposition(
+        hulls=hulls, seconds=entry["seconds"], from_cache=from_cache, key=entry["key"],
+        method=entry["method"], params=params, max_hull_vertices=cap,
+    )  # fmt: skip
+    variant = f"{cap}" if hull_tolerance <= 0 else f"{cap}@{hull_tolerance:g}"
+    measured = entry["fidelity"].get(variant)
+    dirty = not from_cache
+    if measured is None and measure_fidelity:
+        bulge = collision_fidelity(v, f, hulls)
+        under = hull_undercut(v, hulls)
+        measured = [bulge[0], bulge[1], under[0], under[1]]
+        entry["fidelity"][variant] = measured
+        dirty = True
+    if measured is not None:
+        dec.fidelity_max_m, dec.fidelity_p95_m, dec.undercut_max_m, dec.undercut_p95_m = map(float, measured)
+    if dirty:
+        _write(path, entry)
     return dec
 
 
@@ -230,15 +267,16 @@ def _coacd_version() -> str:
         return "unknown"
 
 
-def _compute(v: np.ndarray, f: np.ndarray, params: dict) -> Decomposition:
+def _compute(v: np.ndarray, f: np.ndarray, params: dict) -> dict:
+    """A cache entry: CoACD's hulls (outward faces, uncapped) and how they were made."""
     import trimesh
 
     mesh = trimesh.Trimesh(v, f, process=False)
     hull = mesh.convex_hull
     # Convex input (boxes, most test meshes): CoACD would return the hull anyway.
     if mesh.is_watertight and hull.volume > 0 and abs(mesh.volume) >= 0.999 * hull.volume:
-        pieces = [_cap_hull(np.asarray(hull.vertices), params["max_hull_vertices"])]
-        return Decomposition(hulls=pieces, seconds=0.0, method="convex", params=params)
+        pieces = [_cap_hull(np.asarray(hull.vertices), 0)]
+        return {"hulls": pieces, "seconds": 0.0, "method": "convex", "fidelity": {}}
 
     import coacd
 
@@ -260,28 +298,53 @@ def _compute(v: np.ndarray, f: np.ndarray, params: dict) -> Decomposition:
         hv = np.asarray(hv, dtype=np.float64)
         if hv.shape[0] >= 4:
             try:
-                pieces.append(_cap_hull(hv, params["max_hull_vertices"]))
+                pieces.append(_cap_hull(hv, 0))
             except HprError:
                 continue  # a sliver hull with no volume adds nothing to collision
     if not pieces:
         raise HprError("CoACD returned no usable convex piece for the object mesh")
-    return Decomposition(
-        hulls=pieces, seconds=seconds, method="coacd-preview" if params["preview"] else "coacd", params=params
-    )
+    return {"hulls": pieces, "seconds": seconds, "method": "coacd-preview" if params["preview"] else "coacd", "fidelity": {}}
 
 
-def _cap_hull(points: np.ndarray, max_vertices: int) -> Hull:
-    """Convex hull of ``points`` with at most ``max_vertices`` vertices, faces outward."""
+#: Vertex counts tried, smallest first, when simplifying a hull to a tolerance.
+_HULL_SIZES = (8, 12, 16, 24, 32, 48, 64, 96, 128, 192, 256, 384, 512)
+
+
+def _cap_hull(points: np.ndarray, max_vertices: int, tolerance: float = 0.0) -> Hull:
+    """Convex hull of ``points``, simplified, faces outward.
+
+    Parameters
+    ----------
+    points : (n, 3) float
+    max_vertices : int
+        Hard cap on the hull's vertices (0: none).
+    tolerance : float
+        If positive, the fewest vertices (of :data:`_HULL_SIZES`, within the cap) whose
+        hull leaves no input point more than this outside it (metres); qhull's
+        ``TA`` keeps the most extreme points first. Checking the full hull's vertices
+        suffices: distance to a convex set is convex, so no point inside the full hull
+        lies further out than the worst vertex.
+    """
     from scipy.spatial import ConvexHull, QhullError
 
-    opts = "Qt"
-    if points.shape[0] > max_vertices:
-        # qhull's TA<n> stops after n points beyond the initial simplex of 4.
-        opts += f" TA{max_vertices - 4}"
     try:
-        h = ConvexHull(points, qhull_options=opts)
+        full = ConvexHull(points, qhull_options="Qt")
     except QhullError:
         raise HprError("convex hull of a piece is degenerate (flat or collinear points)") from None
+    ext = points[full.vertices]
+    limit = ext.shape[0] if max_vertices <= 0 else min(max_vertices, ext.shape[0])
+    h = full if limit >= ext.shape[0] else None
+    if tolerance > 0:
+        for n in _HULL_SIZES:
+            if n >= limit:
+                break
+            trial = ConvexHull(ext, qhull_options=f"Qt TA{n - 4}")
+            if (ext @ trial.equations[:, :3].T + trial.equations[:, 3]).max() <= tolerance:
+                h, points = trial, ext
+                break
+    if h is None:
+        # qhull's TA<n> stops after n points beyond the initial simplex of 4.
+        h, points = ConvexHull(ext, qhull_options=f"Qt TA{limit - 4}"), ext
     used = np.unique(h.simplices)
     remap = np.full(points.shape[0], -1)
     remap[used] = np.arange(used.size)
@@ -296,7 +359,14 @@ def _cap_hull(points: np.ndarray, max_vertices: int) -> Hull:
 
 
 def collision_fidelity(
-    vertices: np.ndarray, faces: np.ndarray, hulls: list[Hull], *, samples_per_m2: float = 2.5e5, max_samples: int = 5000, seed: int = 0
+    vertices: np.ndarray,
+    faces: np.ndarray,
+    hulls: list[Hull],
+    *,
+    samples_per_m2: float = 2.5e5,
+    max_samples: int = 5000,
+    seed: int = 0,
+    distance: "MeshDistance | None" = None,
 ) -> tuple[float, float]:
     """How far the hulls reach outside the mesh.
 
@@ -310,6 +380,8 @@ def collision_fidelity(
     vertices : (n, 3) float
     faces : (m, 3) int
     hulls : list of ((k, 3) float, (j, 3) int)
+    distance : MeshDistance, optional
+        Of the same mesh, prebuilt for repeated queries.
 
     Returns
     -------
@@ -329,20 +401,15 @@ def collision_fidelity(
         pts, _ = trimesh.sample.sample_surface(tm, n, seed=int(rng.integers(1 << 31)))
         points.append(np.asarray(pts))
         points.append(np.asarray(tm.vertices))
-    d = np.clip(signed_distance_to_mesh(np.concatenate(points), vertices, faces), 0.0, None)
+    distance = distance or MeshDistance(vertices, faces)
+    d = np.clip(distance.signed(np.concatenate(points)), 0.0, None)
     return float(d.max()), float(np.percentile(d, 95))
 
 
 def signed_distance_to_mesh(points: np.ndarray, vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
     """Signed distance of points to a triangle mesh, positive outside (numpy, no gradients).
 
-    The closest point comes from trimesh (an R-tree, fast for thousands of points on
-    a 16k-face scan); the sign is that of ``(p - q) . n`` with ``n`` the angle-weighted
-    pseudonormal of the closest feature (face, edge or vertex), exact for a closed,
-    consistently oriented mesh (Baerentzen and Aanaes 2005). trimesh's closest point
-    can be off by some 0.01 mm for points inside; outside it matched analytic
-    distances to 1e-9 m in the tests. Pseudonormals and hole
-    filling (MANO is open at the wrist) come from :mod:`hpr.geometry.distances`.
+    See :class:`MeshDistance` (build one to query the same mesh repeatedly).
 
     Parameters
     ----------
@@ -354,54 +421,105 @@ def signed_distance_to_mesh(points: np.ndarray, vertices: np.ndarray, faces: np.
     -------
     (p,) float, metres
     """
-    import torch
-    import trimesh
+    return MeshDistance(vertices, faces).signed(points)
 
-    from hpr.geometry.distances import fill_holes
 
-    fill = fill_holes(np.asarray(faces), num_vertices=len(vertices))
-    topo = fill.topology()
-    v_t = fill.vertices(torch.as_tensor(np.asarray(vertices), dtype=torch.float64))
-    normals = topo.pseudonormals(v_t)
-    verts = v_t.numpy()
-    tris = topo.faces.numpy()
-    mesh = trimesh.Trimesh(verts, tris, process=False)
+class MeshDistance:
+    """Signed distances to one triangle mesh, positive outside.
+
+    The closest point comes from trimesh (an R-tree, fast for thousands of points on
+    a 16k-face scan); the sign is that of ``(p - q) . n`` with ``n`` the angle-weighted
+    pseudonormal of the closest feature (face, edge or vertex), exact for a closed,
+    consistently oriented mesh (Baerentzen and Aanaes 2005). trimesh's closest point
+    can be off by some 0.01 mm for points inside; outside it matched analytic
+    distances to 1e-9 m in the tests. Pseudonormals and hole filling (MANO is open at
+    the wrist) come from :mod:`hpr.geometry.distances`.
+
+    Parameters
+    ----------
+    vertices : (n, 3) float
+    faces : (m, 3) int
+    """
+
+    def __init__(self, vertices: np.ndarray, faces: np.ndarray) -> None:
+        import torch
+        import trimesh
+
+        from hpr.geometry.distances import fill_holes
+
+        fill = fill_holes(np.asarray(faces), num_vertices=len(vertices))
+        topo = fill.topology()
+        v_t = fill.vertices(torch.as_tensor(np.asarray(vertices), dtype=torch.float64))
+        normals = topo.pseudonormals(v_t)
+        self.face_normals = normals.face.numpy()
+        self.edge_normals = normals.edge.numpy()
+        self.vertex_normals = normals.vertex.numpy()
+        self.face_edges = topo.face_edges.numpy()
+        self.faces = topo.faces.numpy()
+        self.mesh = trimesh.Trimesh(v_t.numpy(), self.faces, process=False)
+
+    def signed(self, points: np.ndarray) -> np.ndarray:
+        """(p, 3) points -> (p,) signed distances, metres."""
+        import trimesh
+
+        pts = np.asarray(points, dtype=np.float64)
+        closest, dist, tri = trimesh.proximity.closest_point(self.mesh, pts)
+        bary = trimesh.triangles.points_to_barycentric(self.mesh.triangles[tri], closest)
+        on_zero = bary < 1e-7
+        n = self.face_normals[tri].copy()
+        zeros = on_zero.sum(axis=1)
+        # One zero weight: on the edge opposite that corner; edge k of a face is (v_k, v_k+1).
+        edge = zeros == 1
+        if edge.any():
+            corner = np.argmax(on_zero[edge], axis=1)
+            n[edge] = self.edge_normals[self.face_edges[tri[edge], (corner + 1) % 3]]
+        vert = zeros >= 2
+        if vert.any():
+            corner = np.argmax(bary[vert], axis=1)
+            n[vert] = self.vertex_normals[self.faces[tri[vert], corner]]
+        sign = np.where(np.einsum("ij,ij->i", pts - closest, n) >= 0, 1.0, -1.0)
+        return sign * dist
+
+
+def hull_undercut(points: np.ndarray, hulls: list[Hull]) -> tuple[float, float]:
+    """How far points (a mesh's vertices) lie outside every hull, metres.
+
+    For each point, the smallest over hulls of its largest signed distance to a hull
+    face plane: 0 inside some hull, else a lower bound of its distance to that hull
+    (exact where the nearest hull feature is a face).
+
+    Returns
+    -------
+    max_m, p95_m : float
+    """
+    from scipy.spatial import ConvexHull, QhullError
+
     pts = np.asarray(points, dtype=np.float64)
-    closest, dist, tri = trimesh.proximity.closest_point(mesh, pts)
-    bary = trimesh.triangles.points_to_barycentric(mesh.triangles[tri], closest)
-    on_zero = bary < 1e-7
-    n = normals.face.numpy()[tri].copy()
-    zeros = on_zero.sum(axis=1)
-    # One zero weight: on the edge opposite that corner; edge k of a face is (v_k, v_k+1).
-    edge = zeros == 1
-    if edge.any():
-        corner = np.argmax(on_zero[edge], axis=1)
-        k = (corner + 1) % 3
-        n[edge] = normals.edge.numpy()[topo.face_edges.numpy()[tri[edge], k]]
-    vert = zeros >= 2
-    if vert.any():
-        corner = np.argmax(bary[vert], axis=1)
-        n[vert] = normals.vertex.numpy()[tris[tri[vert], corner]]
-    sign = np.where(np.einsum("ij,ij->i", pts - closest, n) >= 0, 1.0, -1.0)
-    return sign * dist
+    best = np.full(len(pts), np.inf)
+    for hv, _ in hulls:
+        try:
+            eq = ConvexHull(hv).equations  # rows (n, d): n . x + d <= 0 inside
+        except QhullError:
+            continue
+        best = np.minimum(best, (pts @ eq[:, :3].T + eq[:, 3]).max(axis=1))
+    out = np.clip(best, 0.0, None)
+    return float(out.max()), float(np.percentile(out, 95))
 
 
-def _write(path: Path, dec: Decomposition) -> None:
+def _write(path: Path, entry: dict) -> None:
     from hpr.io import atomic_path
 
     arrays = {}
-    for i, (hv, hf) in enumerate(dec.hulls):
+    for i, (hv, hf) in enumerate(entry["hulls"]):
         arrays[f"v{i}"] = hv
         arrays[f"f{i}"] = hf
     header = {
         "format": CACHE_FORMAT,
-        "count": len(dec.hulls),
-        "fidelity_max_m": dec.fidelity_max_m,
-        "fidelity_p95_m": dec.fidelity_p95_m,
-        "seconds": dec.seconds,
-        "key": dec.key,
-        "method": dec.method,
-        "params": dec.params,
+        "count": len(entry["hulls"]),
+        "fidelity": entry["fidelity"],
+        "seconds": entry["seconds"],
+        "key": entry["key"],
+        "method": entry["method"],
     }
     try:
         with atomic_path(path) as tmp:
@@ -412,7 +530,7 @@ def _write(path: Path, dec: Decomposition) -> None:
         pass
 
 
-def _read(path: Path) -> Decomposition | None:
+def _read(path: Path) -> dict | None:
     if not path.is_file():
         return None
     try:
@@ -423,13 +541,10 @@ def _read(path: Path) -> Decomposition | None:
             hulls = [(data[f"v{i}"].astype(np.float64), data[f"f{i}"].astype(np.int64)) for i in range(int(header["count"]))]
     except (OSError, ValueError, KeyError, EOFError, json.JSONDecodeError):
         return None  # a damaged cache entry is recomputed and overwritten
-    nan = float("nan")
-    return Decomposition(
-        hulls=hulls,
-        fidelity_max_m=float(header.get("fidelity_max_m") if header.get("fidelity_max_m") is not None else nan),
-        fidelity_p95_m=float(header.get("fidelity_p95_m") if header.get("fidelity_p95_m") is not None else nan),
-        seconds=float(header.get("seconds", 0.0)),
-        key=str(header.get("key", "")),
-        method=str(header.get("method", "coacd")),
-        params=dict(header.get("params", {})),
-    )
+    return {
+        "hulls": hulls,
+        "fidelity": dict(header.get("fidelity", {})),
+        "seconds": float(header.get("seconds", 0.0)),
+        "key": str(header.get("key", "")),
+        "method": str(header.get("method", "coacd")),
+    }

@@ -43,6 +43,9 @@ class HandPart:
         Convex hulls in the joint's frame, metres, faces outward.
     bulge_m : float
         Largest distance a hull reaches outside the hand's skin, metres.
+    undercut_m : float
+        Largest distance one of the part's vertices lies outside all its hulls, metres
+        (what the hull vertex cap cuts off).
     """
 
     joint: int
@@ -50,6 +53,7 @@ class HandPart:
     vertex_ids: np.ndarray
     pieces: list[Hull]
     bulge_m: float
+    undercut_m: float = float("nan")
 
 
 @dataclass
@@ -118,6 +122,7 @@ def build_hand_parts(
     tolerance: float = 0.003,
     max_pieces: int = 4,
     max_hull_vertices: int = 64,
+    hull_tolerance: float = 0.0,
     measure: bool = True,
 ) -> list[HandPart]:
     """Split a posed hand into per-joint convex parts.
@@ -135,7 +140,9 @@ def build_hand_parts(
     max_pieces : int
         Most convex pieces per part.
     max_hull_vertices : int
-        Vertex cap per hull (as for object hulls).
+        Vertex cap per hull (as for object hulls; 0: none).
+    hull_tolerance : float
+        Simplify each hull to the fewest vertices cutting at most this far into it (m).
     measure : bool
         Measure bulges (needed for splitting); False gives one hull per part and NaN.
 
@@ -145,13 +152,11 @@ def build_hand_parts(
         Parts with at least 4 non-coplanar vertices, in joint order; joints without
         enough vertices get no part (a test hand may leave some joints bare).
     """
-    import trimesh
-
-    from validation.coacd_cache import _cap_hull, collision_fidelity
+    from validation.coacd_cache import MeshDistance, _cap_hull, collision_fidelity, hull_undercut
 
     owner = np.argmax(np.asarray(hand.weights), axis=1)
     faces = np.asarray(hand.f, dtype=np.int64)
-    skin = trimesh.Trimesh(vertices, faces, process=False)
+    skin = MeshDistance(vertices, faces) if measure else None
     parts = []
     for j in range(16):
         ids = np.flatnonzero(owner == j)
@@ -160,21 +165,22 @@ def build_hand_parts(
         rot, origin = joint_frames[j, :3, :3], joint_frames[j, :3, 3]
         local = (vertices - origin) @ rot  # row form of R^T (v - o): every vertex in joint j's frame
         try:
-            pieces = [_cap_hull(local[ids], max_hull_vertices)]
+            pieces = [_cap_hull(local[ids], max_hull_vertices, hull_tolerance)]
         except HprError:
             continue  # a flat part (a single quad) has no volume to collide with
         bulge = _bulge(skin, pieces, rot, origin, collision_fidelity) if measure else float("nan")
         k = 2
         while measure and bulge > tolerance and k <= max_pieces and ids.size >= 4 * k:
             for labels in _partitions(local[ids], k):
-                split = _pieces_from_labels(local, ids, labels, faces, k, max_hull_vertices)
+                split = _pieces_from_labels(local, ids, labels, faces, k, max_hull_vertices, hull_tolerance)
                 if split is None:
                     continue
                 split_bulge = _bulge(skin, split, rot, origin, collision_fidelity)
                 if split_bulge < bulge:
                     pieces, bulge = split, split_bulge
             k += 1
-        parts.append(HandPart(joint=j, name=JOINT_NAMES[j], vertex_ids=ids, pieces=pieces, bulge_m=bulge))
+        undercut = hull_undercut(local[ids], pieces)[0]
+        parts.append(HandPart(joint=j, name=JOINT_NAMES[j], vertex_ids=ids, pieces=pieces, bulge_m=bulge, undercut_m=undercut))
     if not parts:
         raise HprError(f"hand model {hand.source or ''}: no joint owns 4 or more vertices; cannot build hand geometry")
     return parts
@@ -182,7 +188,7 @@ def build_hand_parts(
 
 def _bulge(skin, pieces, rot, origin, fidelity) -> float:
     world = [(hv @ rot.T + origin, hf) for hv, hf in pieces]
-    return fidelity(skin.vertices, skin.faces, world, max_samples=3000)[0]
+    return fidelity(None, None, world, max_samples=1500, distance=skin)[0]
 
 
 def _partitions(points: np.ndarray, k: int):
@@ -203,7 +209,7 @@ def _partitions(points: np.ndarray, k: int):
     yield KMeans(n_clusters=k, n_init=4, random_state=0).fit_predict(points)
 
 
-def _pieces_from_labels(local, ids, labels, faces, k, max_hull_vertices) -> list[Hull] | None:
+def _pieces_from_labels(local, ids, labels, faces, k, max_hull_vertices, hull_tolerance=0.0) -> list[Hull] | None:
     """Hulls of each labelled cluster grown by its one-ring; None if one is degenerate."""
     from validation.coacd_cache import _cap_hull
 
@@ -218,7 +224,7 @@ def _pieces_from_labels(local, ids, labels, faces, k, max_hull_vertices) -> list
         if grown.size < 4:
             return None
         try:
-            pieces.append(_cap_hull(local[grown], max_hull_vertices))
+            pieces.append(_cap_hull(local[grown], max_hull_vertices, hull_tolerance))
         except HprError:
             return None
     return pieces

@@ -59,8 +59,11 @@ class ReplayConfig:
     initial_velocity : bool
         Start the object (and the hand) with the trajectory's velocity at frame 0.
     contact_radius : float
-        Object vertices within this distance of a simulated contact point count as in
-        contact for the simulated contact map, metres.
+        Simulated contact map: object vertices within this distance of a simulated
+        contact point are candidates, metres (a contact point stands for a patch).
+    contact_gap : float
+        ... and a candidate is in contact if it lies within this distance of (or inside)
+        the hull of a hand geom touching the object in that frame, metres.
     max_initial_penetration : float
         A hand starting deeper than this inside the object (in the simulator's
         geometry) is reported as failed without simulating, metres
@@ -75,7 +78,8 @@ class ReplayConfig:
     hold_rotation: float = math.radians(15.0)
     static_duration: float = 1.0
     initial_velocity: bool = True
-    contact_radius: float = 0.005
+    contact_radius: float = 0.015
+    contact_gap: float = 0.002
     max_initial_penetration: float = 0.01
     force_estimate: Literal["impulse", "contacts"] = "impulse"
 
@@ -93,12 +97,23 @@ class FrameContacts:
         Force of the hand on the object at each contact, world frame, newtons.
     depth : (n,) float
         Penetration depth (positive inside), metres.
+    hand_geoms : (k,) int
+        Hand geoms touching the object.
+    hand_geom_pos, hand_geom_mat : (k, 3), (k, 3, 3) float
+        Their world poses (MuJoCo geom frames).
+    object_pos, object_mat : (3,), (3, 3) float
+        The object's simulated pose.
     """
 
     position_world: np.ndarray
     position_object: np.ndarray
     force_world: np.ndarray
     depth: np.ndarray
+    hand_geoms: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
+    hand_geom_pos: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
+    hand_geom_mat: np.ndarray = field(default_factory=lambda: np.zeros((0, 3, 3)))
+    object_pos: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    object_mat: np.ndarray = field(default_factory=lambda: np.eye(3))
 
 
 @dataclass
@@ -135,6 +150,8 @@ class ReplayResult:
     steps : int
     wall_seconds : float
         Time of the replay loop including interpolation and readout.
+    cpu_seconds : float
+        Process CPU time of the same (steadier than wall time on a shared machine).
     sim_seconds : float
     """
 
@@ -156,6 +173,7 @@ class ReplayResult:
     warnings: dict[str, int] = field(default_factory=dict)
     steps: int = 0
     wall_seconds: float = 0.0
+    cpu_seconds: float = 0.0
     sim_seconds: float = 0.0
 
     @property
@@ -328,11 +346,16 @@ class _ContactReader:
 
     def read(self, data) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Positions (n, 3), forces on the object (n, 3), depths (n,) of hand-object contacts."""
+        return self.read_all(data)[:3]
+
+    def read_all(self, data) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """As :meth:`read`, plus the (k,) hand geoms in contact."""
         import mujoco
 
         ncon = data.ncon
+        none = np.zeros(0, dtype=np.int64)
         if ncon == 0:
-            return np.zeros((0, 3)), np.zeros((0, 3)), np.zeros(0)
+            return np.zeros((0, 3)), np.zeros((0, 3)), np.zeros(0), none
         con = data.contact
         geom = np.asarray(con.geom)[:ncon]
         g0_obj, g1_obj = self.is_obj[geom[:, 0]], self.is_obj[geom[:, 1]]
@@ -340,7 +363,7 @@ class _ContactReader:
         pair &= np.asarray(con.efc_address)[:ncon] >= 0  # excluded/inactive contacts carry no force
         idx = np.flatnonzero(pair)
         if idx.size == 0:
-            return np.zeros((0, 3)), np.zeros((0, 3)), np.zeros(0)
+            return np.zeros((0, 3)), np.zeros((0, 3)), np.zeros(0), none
         frames = np.asarray(con.frame)[:ncon][idx].reshape(-1, 3, 3)
         local = np.empty((idx.size, 3))
         for row, i in enumerate(idx):
@@ -351,7 +374,8 @@ class _ContactReader:
         world[g0_obj[idx]] *= -1.0
         pos = np.asarray(con.pos)[:ncon][idx].copy()
         depth = -np.asarray(con.dist)[:ncon][idx]
-        return pos, world, depth
+        hand = np.unique(np.where(g0_obj[idx], geom[idx, 1], geom[idx, 0]))
+        return pos, world, depth, hand
 
 
 def initial_penetration(scene, sequence, posed=None, config: ReplayConfig | None = None) -> float:
@@ -389,7 +413,7 @@ def replay(scene, sequence, config: ReplayConfig | None = None, *, posed=None) -
     from validation.hand_parts import pose_hand
 
     config = config or ReplayConfig()
-    start = time.perf_counter()
+    start, cpu_start = time.perf_counter(), time.process_time()
     posed = posed if posed is not None else pose_hand(scene.hand, sequence)
     model = scene.model
     dt = timestep_of(scene, config)
@@ -439,10 +463,14 @@ def replay(scene, sequence, config: ReplayConfig | None = None, *, posed=None) -
         ov = scene.object_dof_adr
         omega_world = rot @ data.qvel[ov + 3 : ov + 6]
         com_vel[i] = data.qvel[ov : ov + 3] + np.cross(omega_world, rot @ com_local)
-        pos, f, depth = reader.read(data)
+        pos, f, depth, hg = reader.read_all(data)
         force[i] = f.sum(axis=0) if f.size else 0.0
         penetration[i] = depth.max() if depth.size else 0.0
-        contacts[i] = FrameContacts(pos, (pos - data.xpos[oid]) @ rot, f, depth)
+        contacts[i] = FrameContacts(
+            pos, (pos - data.xpos[oid]) @ rot, f, depth,
+            hand_geoms=hg, hand_geom_pos=data.geom_xpos[hg].copy(), hand_geom_mat=data.geom_xmat[hg].reshape(-1, 3, 3).copy(),
+            object_pos=data.xpos[oid].copy(), object_mat=rot.copy(),
+        )  # fmt: skip
         # Tracking: simulated joint origins against the same points on the targets.
         bx = data.xpos[hand_ids][j_body]
         bm = data.xmat[hand_ids].reshape(-1, 3, 3)[j_body]
@@ -487,7 +515,7 @@ def replay(scene, sequence, config: ReplayConfig | None = None, *, posed=None) -
     ok = span > 0
     impulse[ok] = mass * (com_vel[hi[ok]] - com_vel[lo[ok]]) / span[ok, None] - mass * gravity
     impulse[~ok] = force[~ok]
-    wall = time.perf_counter() - start
+    wall, cpu = time.perf_counter() - start, time.process_time() - cpu_start
     return ReplayResult(
         frame=np.arange(frames),
         time=times,
@@ -507,6 +535,7 @@ def replay(scene, sequence, config: ReplayConfig | None = None, *, posed=None) -
         warnings=warnings,
         steps=n,
         wall_seconds=wall,
+        cpu_seconds=cpu,
         sim_seconds=float(traj.times[-1]),
     )
 

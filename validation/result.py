@@ -20,11 +20,14 @@ Definitions (also in the README's validation section):
   squeeze of a stiff simulated grasp is an artefact of penetration times constraint
   stiffness; the net force (what moves the object) is the comparable quantity.
 - contact AUC: ROC-AUC of learned contact probability against the simulated contact
-  map (vertices within ``contact_radius`` of a simulated contact, per frame), and of
+  map (per frame, object vertices near a simulated contact point and within
+  ``contact_gap`` of a touching hand geom's hull: the contact patch), and of
   the simulated map (fraction of frames in contact) against ground-truth contact
   thresholded at 0.4 (the paper's).
 - tracking error: largest distance of a simulated hand joint from its target.
-- collision fidelity: how far the object's convex hulls reach outside its mesh.
+- collision fidelity: how far the object's convex hulls reach outside its mesh
+  (bulge, where hulls bridge concavities) and how far its surface lies outside the
+  hulls (undercut, where capping hull vertices cuts corners); the same for the hand.
 """
 
 from __future__ import annotations
@@ -61,9 +64,11 @@ class ValidationResult:
     static_rotation : float
         Radians.
     penetration_depth : float
-        Deepest hand-object penetration of the sequence's meshes, metres (hpr.metrics).
+        Deepest hand-object penetration of the sequence's meshes over the frames,
+        metres (hpr.metrics).
     intersection_volume : float
-        Hand-object intersection volume, m^3 (hpr.metrics).
+        Largest hand-object intersection volume over the frames, m^3 (hpr.metrics,
+        2 mm voxels).
     initial_penetration : float
         Deepest penetration at frame 0 in the simulator's hull geometry, metres.
     force_cosine_median : float
@@ -74,14 +79,23 @@ class ValidationResult:
         The same against the sequence's ground-truth hand force, when it has one.
     contact_auc_learned : float
         ROC-AUC of learned p_c against the simulated contact map.
+    contact_pr_auc_learned : float
+        PR-AUC (average precision) of the same.
     contact_auc_gt : float
         ROC-AUC of the simulated contact map against ground-truth contact (>= 0.4).
+    contact_pr_auc_gt : float
+        PR-AUC of the same.
     tracking_error_max, tracking_error_mean : float
         Metres.
     collision_fidelity : float
         Largest reach of the object's hulls outside its mesh, metres.
+    collision_undercut : float
+        Largest distance of an object vertex outside all its hulls: how far
+        vertex-capped hulls cut into the mesh, metres.
     hand_fidelity : float
         Largest reach of the hand's hulls outside its skin, metres.
+    hand_undercut : float
+        Largest distance of a hand vertex outside its part's hulls, metres.
     hand_mode : str
     num_frames : int
     sim_seconds, wall_seconds : float
@@ -111,11 +125,15 @@ class ValidationResult:
     gt_force_cosine_median: float = NAN
     gt_force_relative_error_median: float = NAN
     contact_auc_learned: float = NAN
+    contact_pr_auc_learned: float = NAN
     contact_auc_gt: float = NAN
+    contact_pr_auc_gt: float = NAN
     tracking_error_max: float = NAN
     tracking_error_mean: float = NAN
     collision_fidelity: float = NAN
+    collision_undercut: float = NAN
     hand_fidelity: float = NAN
+    hand_undercut: float = NAN
     hand_mode: str = ""
     num_frames: int = 0
     sim_seconds: float = NAN
@@ -155,11 +173,15 @@ class ValidationResult:
             "gt_force_cosine_median": self.gt_force_cosine_median,
             "gt_force_rel_error_median": self.gt_force_relative_error_median,
             "contact_auc_learned": self.contact_auc_learned,
+            "contact_pr_auc_learned": self.contact_pr_auc_learned,
             "contact_auc_gt": self.contact_auc_gt,
+            "contact_pr_auc_gt": self.contact_pr_auc_gt,
             "tracking_error_max_mm": scaled(self.tracking_error_max, 1e3),
             "tracking_error_mean_mm": scaled(self.tracking_error_mean, 1e3),
             "collision_fidelity_mm": scaled(self.collision_fidelity, 1e3),
+            "collision_undercut_mm": scaled(self.collision_undercut, 1e3),
             "hand_fidelity_mm": scaled(self.hand_fidelity, 1e3),
+            "hand_undercut_mm": scaled(self.hand_undercut, 1e3),
             "hand_mode": self.hand_mode,
             "num_frames": int(self.num_frames),
             "sim_s": self.sim_seconds,

@@ -57,7 +57,13 @@ class SceneConfig:
         CoACD concavity threshold for the object (0.05: CoACD's default; hulls then
         deviate up to about 8 mm from a YCB scan, see ``collision_fidelity_mm``).
     coacd_max_hull_vertices : int
-        Vertex cap per convex hull (object and hand), for fast convex collision.
+        Hard cap on the vertices of each convex hull (object and hand); 0: none.
+        A fixed cap of 64 cut up to 3 mm into a YCB apple's hulls and 9 mm into the
+        built-in hand's palm, more than a grasp's 1 mm squeeze, so none by default.
+    hull_tolerance : float
+        Each hull (object and hand) is simplified to the fewest vertices that cut at
+        most this far into it, metres (0.5 mm: half the typical grasp penetration).
+        Replay speed depends on the number of contacts far more than on hull vertices.
     coacd_seed : int
     coacd_preview : bool
         Faster, coarser CoACD search (fidelity reported like any other).
@@ -81,7 +87,8 @@ class SceneConfig:
     hand_mode: Literal["auto", "rigid", "articulated"] = "auto"
     timestep: float = 0.002
     coacd_threshold: float = 0.05
-    coacd_max_hull_vertices: int = 64
+    coacd_max_hull_vertices: int = 0
+    hull_tolerance: float = 0.0005
     coacd_seed: int = 0
     coacd_preview: bool = False
     cache_dir: str = ""
@@ -133,8 +140,12 @@ class Scene:
     object_fidelity_m : float
         How far the object's hulls reach outside its mesh (metres).
     object_fidelity_p95_m : float
+    object_undercut_m : float
+        How far the object's surface lies inside its (vertex-capped) hulls, at most (metres).
     hand_fidelity_m : float
         Largest bulge of a hand hull outside the skin (metres).
+    hand_undercut_m : float
+        Largest distance of a hand vertex outside its part's hulls (metres).
     decomposition_method : str
     """
 
@@ -162,7 +173,9 @@ class Scene:
     object_hulls: list = field(default_factory=list)
     object_fidelity_m: float = float("nan")
     object_fidelity_p95_m: float = float("nan")
+    object_undercut_m: float = float("nan")
     hand_fidelity_m: float = float("nan")
+    hand_undercut_m: float = float("nan")
     decomposition_method: str = ""
 
     def make_data(self):
@@ -265,6 +278,7 @@ def build_scene(sequence, hand: HandModel, config: SceneConfig | None = None, *,
         seed=config.coacd_seed,
         cache_dir=config.cache_dir or None,
         preview=config.coacd_preview,
+        hull_tolerance=config.hull_tolerance,
         where=where,
     )
 
@@ -279,6 +293,7 @@ def build_scene(sequence, hand: HandModel, config: SceneConfig | None = None, *,
         tolerance=config.hand_split_tolerance,
         max_pieces=config.hand_max_pieces,
         max_hull_vertices=config.coacd_max_hull_vertices,
+        hull_tolerance=config.hull_tolerance,
     )
 
     try:
@@ -299,7 +314,7 @@ def build_scene(sequence, hand: HandModel, config: SceneConfig | None = None, *,
         mesh = spec.add_mesh(name=f"object_hull_{i}")
         mesh.uservert = hv.ravel()
         mesh.userface = hf.ravel().astype(np.int32)
-        mesh.maxhullvert = int(config.coacd_max_hull_vertices)
+        mesh.maxhullvert = _maxhullvert(config)
         mesh.inertia = mujoco.mjtMeshInertia.mjMESH_INERTIA_CONVEX
         body.add_geom(obj_class, name=f"object_geom_{i}", type=mujoco.mjtGeom.mjGEOM_MESH, meshname=f"object_hull_{i}")
     inertia = np.asarray(obj.inertia, dtype=np.float64)
@@ -345,7 +360,7 @@ def build_scene(sequence, hand: HandModel, config: SceneConfig | None = None, *,
                 mesh = spec.add_mesh(name=mname)
                 mesh.uservert = local.ravel()
                 mesh.userface = pf.ravel().astype(np.int32)
-                mesh.maxhullvert = int(config.coacd_max_hull_vertices)
+                mesh.maxhullvert = _maxhullvert(config)
                 mesh.inertia = mujoco.mjtMeshInertia.mjMESH_INERTIA_CONVEX
                 hb.add_geom(hand_class, name=f"geom_{mname}", type=mujoco.mjtGeom.mjGEOM_MESH, meshname=mname)
                 pieces_body.append((local, pf))
@@ -402,9 +417,17 @@ def build_scene(sequence, hand: HandModel, config: SceneConfig | None = None, *,
         object_hulls=dec.hulls,
         object_fidelity_m=dec.fidelity_max_m,
         object_fidelity_p95_m=dec.fidelity_p95_m,
+        object_undercut_m=dec.undercut_max_m,
         hand_fidelity_m=float(max((p.bulge_m for p in parts), default=float("nan"))),
+        hand_undercut_m=float(max((p.undercut_m for p in parts), default=float("nan"))),
         decomposition_method=dec.method,
     )
+
+
+def _maxhullvert(config: SceneConfig) -> int:
+    """MuJoCo's cap on a mesh's hull vertices: the config's, -1 (none) for 0."""
+    cap = int(config.coacd_max_hull_vertices)
+    return cap if cap > 0 else -1
 
 
 def _check_mass_properties(obj, where: str) -> None:

@@ -51,6 +51,9 @@ class ValidateConfig:
         Run the static hold test.
     mesh_metrics : bool
         Compute penetration depth and intersection volume of the meshes (hpr.metrics).
+    mesh_metric_stride : int
+        ... on every this-many-th frame and the last (voxel volumes cost about 0.1 s a
+        frame; a held grasp changes little between neighbouring frames).
     """
 
     scene: SceneConfig = field(default_factory=SceneConfig)
@@ -59,6 +62,7 @@ class ValidateConfig:
     min_force: float = 0.05
     static_test: bool = True
     mesh_metrics: bool = True
+    mesh_metric_stride: int = 10
 
 
 @dataclass
@@ -85,6 +89,7 @@ def validate_sequence(
     min_force: float = 0.05,
     static_test: bool = True,
     mesh_metrics: bool = True,
+    mesh_metric_stride: int = 10,
 ) -> ValidationResult:
     """Replay one sequence in MuJoCo and score it.
 
@@ -103,6 +108,9 @@ def validate_sequence(
     min_force : float
         See :class:`ValidateConfig`.
     static_test, mesh_metrics : bool
+    mesh_metric_stride : int
+        Penetration depth and intersection volume are evaluated on every this-many-th
+        frame (and the last).
 
     Returns
     -------
@@ -130,11 +138,13 @@ def validate_sequence(
         return _failed(result, str(exc))
     result.hand_mode = scene.mode
     result.collision_fidelity = scene.object_fidelity_m
+    result.collision_undercut = scene.object_undercut_m
     result.hand_fidelity = scene.hand_fidelity_m
+    result.hand_undercut = scene.hand_undercut_m
     if out_dir is not None:
         scene.save_xml(Path(out_dir) / SCENE_XML)
     if mesh_metrics:
-        result.penetration_depth, result.intersection_volume = _mesh_metrics(sequence, hand, posed)
+        result.penetration_depth, result.intersection_volume = _mesh_metrics(sequence, hand, posed, mesh_metric_stride)
 
     result.initial_penetration = initial_penetration(scene, sequence, posed, replay_config)
     if result.initial_penetration > replay_config.max_initial_penetration:
@@ -181,13 +191,14 @@ def validate_sequence(
             sim_force, sequence.gt_hand_force, min_force=min_force
         )
 
-    labels = simulated_contact_map(rep, sequence.object.vertices, replay_config.contact_radius)
+    labels = simulated_contact_map(rep, sequence.object.vertices, replay_config.contact_radius, scene=scene, gap=replay_config.contact_gap)
     if learned is not None and getattr(learned, "contact_prob", None) is not None:
         prob = np.asarray(learned.contact_prob, dtype=np.float64)
         if prob.shape == labels.shape:
-            result.contact_auc_learned = _auc(prob.ravel(), labels.ravel().astype(np.float64), threshold=0.5)
+            # Pooled over (frame, vertex): the simulated contact of each frame is the truth.
+            result.contact_pr_auc_learned, result.contact_auc_learned = _auc(prob, labels.astype(np.float64), threshold=0.5)
     if sequence.gt_contact is not None:
-        result.contact_auc_gt = _auc(labels.mean(axis=0), sequence.gt_contact, threshold=GT_CONTACT_THRESHOLD)
+        result.contact_pr_auc_gt, result.contact_auc_gt = _auc(labels.mean(axis=0), sequence.gt_contact, threshold=GT_CONTACT_THRESHOLD)
 
     result.per_frame = per_frame_table(rep, learned=learned, learned_cos=learned_cos, gt=sequence.gt_hand_force, gt_cos=gt_cos)
     if not rep.stable:
@@ -211,21 +222,58 @@ def _check_finite_pose(sequence, posed) -> None:
     require_finite("posed hand joint frames", posed.joint_frames, f"sequence '{sequence.name}'")
 
 
-def simulated_contact_map(rep, object_vertices: np.ndarray, radius: float) -> np.ndarray:
-    """(T, N) bool: object vertices within ``radius`` of a simulated contact, per frame.
+def simulated_contact_map(rep, object_vertices: np.ndarray, radius: float, *, scene=None, gap: float = 0.002) -> np.ndarray:
+    """(T, N) bool: object vertices in simulated contact, per frame.
 
-    Contact points are taken in the object's frame (its simulated pose), so the map
-    stays on the object even when it slips.
+    A MuJoCo contact is a point standing for a patch. Object vertices within
+    ``radius`` of a frame's contact points (in the object's frame, so the map stays on
+    the object when it slips) are candidates; with ``scene`` given, a candidate counts
+    if it also lies within ``gap`` of (or inside) the convex hull of a hand geom that
+    touches the object in that frame, which recovers the patch. Without ``scene`` every
+    candidate counts.
     """
     from scipy.spatial import cKDTree
 
-    tree = cKDTree(np.asarray(object_vertices, dtype=np.float64))
+    verts = np.asarray(object_vertices, dtype=np.float64)
+    tree = cKDTree(verts)
+    planes = _hand_geom_planes(scene) if scene is not None else {}
     out = np.zeros((len(rep.contacts), tree.n), dtype=bool)
     for i, fc in enumerate(rep.contacts):
         if fc is None or fc.position_object.shape[0] == 0:
             continue
-        for hits in tree.query_ball_point(fc.position_object, r=radius):
-            out[i, hits] = True
+        cand = np.unique(np.concatenate([np.asarray(h, dtype=np.int64) for h in tree.query_ball_point(fc.position_object, r=radius)]))
+        if cand.size == 0:
+            continue
+        if not planes or fc.hand_geoms.size == 0:
+            out[i, cand] = True
+            continue
+        world = verts[cand] @ fc.object_mat.T + fc.object_pos
+        best = np.full(cand.size, np.inf)
+        for g, gpos, gmat in zip(fc.hand_geoms, fc.hand_geom_pos, fc.hand_geom_mat):
+            eq = planes.get(int(g))
+            if eq is None:
+                continue
+            local = (world - gpos) @ gmat  # into the geom's frame
+            best = np.minimum(best, (local @ eq[:, :3].T + eq[:, 3]).max(axis=1))
+        out[i, cand[best <= gap]] = True
+    return out
+
+
+def _hand_geom_planes(scene) -> dict[int, np.ndarray]:
+    """Face planes (n, d) of each hand geom's hull, in the geom's frame (MuJoCo recentres meshes)."""
+    from scipy.spatial import ConvexHull, QhullError
+
+    m = scene.model
+    out = {}
+    for g in scene.hand_geom_ids:
+        mesh = int(m.geom_dataid[g])
+        if mesh < 0:
+            continue
+        adr, num = int(m.mesh_vertadr[mesh]), int(m.mesh_vertnum[mesh])
+        try:
+            out[int(g)] = ConvexHull(np.asarray(m.mesh_vert[adr : adr + num], dtype=np.float64)).equations
+        except QhullError:
+            continue
     return out
 
 
@@ -282,34 +330,30 @@ def _metrics_module():
     return metrics
 
 
-def _mesh_metrics(sequence, hand, posed) -> tuple[float, float]:
-    """Max penetration depth (m) and intersection volume (m^3) over the sequence's frames,
-    from :mod:`hpr.metrics`; NaN while that module is not available."""
+def _mesh_metrics(sequence, hand, posed, stride: int) -> tuple[float, float]:
+    """Deepest penetration (m) and largest intersection volume (m^3) over the frames
+    (every ``stride``-th and the last), from :mod:`hpr.metrics`; NaN without it."""
     metrics = _metrics_module()
     if metrics is None or not hasattr(metrics, "max_penetration_depth"):
         return math.nan, math.nan
-    from hpr.geometry.rotations import axis_angle_to_matrix_np
-
-    rot = axis_angle_to_matrix_np(sequence.object_rotvec)
-    obj_world = np.einsum("tij,nj->tni", rot, sequence.object.vertices) + sequence.object_transl[:, None]
-    faces_h = np.asarray(hand.f)
-    faces_o = np.asarray(sequence.object.faces)
-    depth = float(metrics.max_penetration_depth(posed.vertices, faces_h, obj_world, faces_o))
+    frames = np.unique(np.r_[np.arange(0, sequence.num_frames, max(1, int(stride))), sequence.num_frames - 1])
+    kwargs = dict(object_rotvec=sequence.object_rotvec, object_transl=sequence.object_transl, frames=frames)
+    depth = float(metrics.max_penetration_depth(posed.vertices, hand.f, sequence.object.vertices, sequence.object.faces, **kwargs))
     volume = math.nan
     if hasattr(metrics, "intersection_volume"):
-        volume = float(metrics.intersection_volume(posed.vertices, faces_h, obj_world, faces_o))
+        volume = float(
+            metrics.intersection_volume(posed.vertices, hand.f, sequence.object.vertices, sequence.object.faces, reduce="max", **kwargs)
+        )
     return depth, volume
 
 
-def _auc(scores: np.ndarray, truth: np.ndarray, *, threshold: float) -> float:
-    """ROC-AUC via :func:`hpr.metrics.contact_auc`; NaN if unavailable or one class only."""
+def _auc(scores: np.ndarray, truth: np.ndarray, *, threshold: float) -> tuple[float, float]:
+    """(PR-AUC, ROC-AUC) via :func:`hpr.metrics.contact_auc`; NaN if unavailable or one class only."""
     metrics = _metrics_module()
     if metrics is None or not hasattr(metrics, "contact_auc"):
-        return math.nan
-    labels = np.asarray(truth) >= threshold
-    if labels.all() or not labels.any():
-        return math.nan
-    return float(metrics.contact_auc(np.asarray(scores, dtype=np.float64), np.asarray(truth, dtype=np.float64), threshold=threshold))
+        return math.nan, math.nan
+    pr, roc = metrics.contact_auc(np.asarray(scores, dtype=np.float64), np.asarray(truth, dtype=np.float64), threshold=threshold)
+    return float(pr), float(roc)
 
 
 # ---------------------------------------------------------------------- many
@@ -386,6 +430,7 @@ def validate_many(
             min_force=config.min_force,
             static_test=config.static_test,
             mesh_metrics=config.mesh_metrics,
+            mesh_metric_stride=config.mesh_metric_stride,
         )
         results.append(res)
     if out_dir is not None:
