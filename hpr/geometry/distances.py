@@ -353,6 +353,7 @@ def find_candidates(
         tri = verts[:, faces]  # (B or 1, F, 3, 3)
         tree = _face_tree(topology, tri[0])
         levels = tree.boxes(tri)
+        soa = _face_soa(tri)
         batch, n_points = pts.shape[:2]
         flat = pts.reshape(-1, 3)
         if tri.shape[0] > 1:
@@ -362,7 +363,7 @@ def find_candidates(
         out = torch.empty(flat.shape[0], k, dtype=torch.long, device=pts.device)
         for s in range(0, flat.shape[0], _POINT_CHUNK):
             out[s : s + _POINT_CHUNK] = _tree_candidates(
-                flat[s : s + _POINT_CHUNK], bidx[s : s + _POINT_CHUNK], tri, tree, levels, k, max_distance
+                flat[s : s + _POINT_CHUNK], bidx[s : s + _POINT_CHUNK], tri, tree, levels, k, max_distance, soa
             )
     return out.reshape(*points.shape[:-1], k)
 
@@ -578,10 +579,20 @@ def _sq_dist_fast(p: torch.Tensor, a: torch.Tensor, b: torch.Tensor, c: torch.Te
     from the exact closest point.
     """
     # Contiguous coordinates: strided, broadcast operands run several times slower.
-    px, py, pz = _components(p)
-    ax, ay, az = _components(a)
-    bx, by, bz = _components(b)
-    cx, cy, cz = _components(c)
+    return _sq_dist_core(*_components(p), *_components(a), *_components(b), *_components(c))
+
+
+def _face_soa(tri: torch.Tensor) -> torch.Tensor:
+    """Triangles (..., F, 3, 3) as (9, n) rows ax, ay, az, bx, ..., cz (faces flattened)."""
+    return tri.reshape(-1, 9).t().contiguous()
+
+
+def _sq_dist_gather(px, py, pz, soa: torch.Tensor, face: torch.Tensor) -> torch.Tensor:
+    """Squared distance of points (components broadcastable to ``face``) to faces ``soa[:, face]``."""
+    return _sq_dist_core(px, py, pz, *(soa[i][face] for i in range(9)))
+
+
+def _sq_dist_core(px, py, pz, ax, ay, az, bx, by, bz, cx, cy, cz) -> torch.Tensor:
     abx, aby, abz = bx - ax, by - ay, bz - az
     acx, acy, acz = cx - ax, cy - ay, cz - az
     apx, apy, apz = px - ax, py - ay, pz - az
@@ -623,11 +634,12 @@ def _sq_dist_to_candidates(p: torch.Tensor, tri: torch.Tensor, cand: torch.Tenso
     """Squared distance of p (n, 3) to triangles tri[cand] (cand (n, K)); no grad, chunked."""
     n, kk = cand.shape
     out = p.new_empty(n, kk)
+    soa = _face_soa(tri)
+    px, py, pz = (x.unsqueeze(1) for x in _components(p))
     step = max(1, _EVAL_BUDGET // max(kk, 1))
     for s in range(0, n, step):
-        t = tri[cand[s : s + step]]  # (c, K, 3, 3)
-        q = p[s : s + step].unsqueeze(1).expand(-1, kk, -1)
-        out[s : s + step] = _sq_dist_fast(q, t[:, :, 0], t[:, :, 1], t[:, :, 2])
+        sl = slice(s, s + step)
+        out[sl] = _sq_dist_gather(px[sl], py[sl], pz[sl], soa, cand[sl])
     return out
 
 
@@ -741,20 +753,19 @@ def _box_sq_maxdist(p: torch.Tensor, lo: torch.Tensor, hi: torch.Tensor) -> torc
     return (far * far).sum(-1)
 
 
-def _pair_sq_dist(p: torch.Tensor, tri: torch.Tensor, bidx: torch.Tensor, pid: torch.Tensor, fid: torch.Tensor) -> torch.Tensor:
-    """Exact squared distances for flat (point, face) pairs, chunked; tri (B, F, 3, 3)."""
+def _pair_sq_dist(p: torch.Tensor, soa: torch.Tensor, n_faces: int, bidx: torch.Tensor, pid: torch.Tensor, fid: torch.Tensor) -> torch.Tensor:
+    """Squared distances for flat (point, face) pairs, chunked; soa from (B, F, 3, 3) faces."""
     out = p.new_empty(pid.shape[0])
     step = 3 * _EVAL_BUDGET
+    comps = _components(p)
     for s in range(0, pid.shape[0], step):
         pp = pid[s : s + step]
-        q = p[pp]
-        t = tri[bidx[pp], fid[s : s + step]]
-        out[s : s + step] = _sq_dist_fast(q, t[:, 0], t[:, 1], t[:, 2])
+        out[s : s + step] = _sq_dist_gather(*(x[pp] for x in comps), soa, bidx[pp] * n_faces + fid[s : s + step])
     return out
 
 
 def _tree_candidates(
-    p: torch.Tensor, bidx: torch.Tensor, tri: torch.Tensor, tree: _FaceTree, levels, k: int, max_distance
+    p: torch.Tensor, bidx: torch.Tensor, tri: torch.Tensor, tree: _FaceTree, levels, k: int, max_distance, soa=None
 ) -> torch.Tensor:
     """k nearest faces of points p (N, 3) (batch bidx (N,)), proven to include the nearest.
 
@@ -770,6 +781,8 @@ def _tree_candidates(
     device = p.device
     leaf_faces = tree.leaf_faces_on(device)
     width = leaf_faces.shape[1]
+    n_faces = tri.shape[1]
+    soa = _face_soa(tri) if soa is None else soa
     flat_levels = [(lo.reshape(-1, 3), hi.reshape(-1, 3), lo.shape[1]) for lo, hi in levels]
     limit = float("inf") if max_distance is None else float(max_distance) ** 2
     # Rounding in the box and triangle distances must not prune the true nearest face.
@@ -795,12 +808,12 @@ def _tree_candidates(
     nearest = lb <= lb_min[pid]
     pid_a = pid[nearest].repeat_interleave(width)
     fid_a = leaf_faces[nodes[nearest]].reshape(-1)
-    d2_a = _pair_sq_dist(p, tri, bidx, pid_a, fid_a)
+    d2_a = _pair_sq_dist(p, soa, n_faces, bidx, pid_a, fid_a)
     ub = ub.scatter_reduce(0, pid_a, d2_a, reduce="amin")
     rest = ~nearest & (lb <= ub[pid] * rel + absolute)
     pid_b = pid[rest].repeat_interleave(width)
     fid_b = leaf_faces[nodes[rest]].reshape(-1)
-    d2_b = _pair_sq_dist(p, tri, bidx, pid_b, fid_b)
+    d2_b = _pair_sq_dist(p, soa, n_faces, bidx, pid_b, fid_b)
     pid, fid, d2 = torch.cat([pid_a, pid_b]), torch.cat([fid_a, fid_b]), torch.cat([d2_a, d2_b])
     lost = torch.ones(n, dtype=torch.bool, device=device)
     lost[pid] = False
@@ -819,7 +832,7 @@ def _tree_candidates(
         fid_c = leaf_faces[node].reshape(-1)
         pid = torch.cat([pid, pid_c])
         fid = torch.cat([fid, fid_c])
-        d2 = torch.cat([d2, _pair_sq_dist(p, tri, bidx, pid_c, fid_c)])
+        d2 = torch.cat([d2, _pair_sq_dist(p, soa, n_faces, bidx, pid_c, fid_c)])
     return _topk_per_point(pid, fid, d2, n, k)
 
 

@@ -42,7 +42,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from hpr.geometry.distances import MeshTopology, _sq_dist_fast, signed_distance_to_faces
+from hpr.geometry.distances import MeshTopology, _face_soa, _sq_dist_gather, signed_distance_to_faces
 from hpr.io import atomic_path
 
 #: Bump when the grid's meaning or file layout changes, to invalidate caches.
@@ -295,8 +295,11 @@ def _grid_values(vertices: np.ndarray, faces: np.ndarray, origin: np.ndarray, sh
         seed = torch.from_numpy(np.ravel_multi_index(tuple(nearest_band), shape).reshape(-1))
         final = torch.where(in_band, face_of, face_of[seed])
         far_nodes = torch.nonzero(~in_band).squeeze(1)
-        _keep_nearer(final, far_nodes, face_of, tri, org, dims, cell)
-        _descend(final, far_nodes, _face_neighbours(faces), tri, org, dims, cell)
+        # Far from the surface float32 ranks triangles reliably (relative error ~1e-6
+        # of the distance) at half the memory traffic; values are recomputed in float64.
+        soa = _face_soa(tri).float()
+        _keep_nearer(final, far_nodes, face_of, soa, org, dims, cell)
+        _descend(final, far_nodes, _face_neighbours(faces), soa, org, dims, cell)
         topology = MeshTopology(faces, num_vertices=vertices.shape[0])
         values = torch.empty(n_nodes, dtype=torch.float64)
         step = 1 << 17
@@ -333,6 +336,7 @@ def _rasterise_band(tri: torch.Tensor, origin: torch.Tensor, dims: torch.Tensor,
     values) above the face index lets one ``scatter_reduce(amin)`` keep both.
     """
     n_nodes = int(dims.prod())
+    soa = _face_soa(tri)
     best = torch.full((n_nodes,), torch.iinfo(torch.int64).max, dtype=torch.int64)
     upper = dims - 1
     lo_idx = torch.ceil((tri.amin(dim=1) - reach - origin) / cell).long().clamp_min(0)
@@ -361,14 +365,13 @@ def _rasterise_band(tri: torch.Tensor, origin: torch.Tensor, dims: torch.Tensor,
         ijk = lo_idx[face] + torch.stack([a, b, c], dim=1)
         node = (ijk[:, 0] * ny + ijk[:, 1]) * nz + ijk[:, 2]
         pos = origin + cell * ijk.double()
-        t = tri[face]
-        d2 = _sq_dist_fast(pos, t[:, 0], t[:, 1], t[:, 2]).float()
+        d2 = _sq_dist_gather(pos[:, 0], pos[:, 1], pos[:, 2], soa, face).float()
         key = (d2.view(torch.int32).long() << 32) | face
         best.scatter_reduce_(0, node, key, reduce="amin")
     return torch.where(best == torch.iinfo(torch.int64).max, torch.full_like(best, -1), best)
 
 
-def _keep_nearer(final: torch.Tensor, nodes: torch.Tensor, other: torch.Tensor, tri, origin, dims, cell) -> None:
+def _keep_nearer(final: torch.Tensor, nodes: torch.Tensor, other: torch.Tensor, soa, origin, dims, cell) -> None:
     """Where ``other`` names a nearer triangle for a node, take it."""
     for s in range(0, nodes.numel(), 1 << 16):
         chunk = nodes[s : s + (1 << 16)]
@@ -377,9 +380,9 @@ def _keep_nearer(final: torch.Tensor, nodes: torch.Tensor, other: torch.Tensor, 
         if not bool(has.any()):
             continue
         chunk, alt = chunk[has], alt[has]
-        pos = _node_positions(chunk, origin, dims, cell)
-        d_cur = _sq_dist_fast(pos, *tri[final[chunk]].unbind(1))
-        d_alt = _sq_dist_fast(pos, *tri[alt].unbind(1))
+        px, py, pz = _node_positions(chunk, origin, dims, cell).t().to(soa.dtype).contiguous()
+        d_cur = _sq_dist_gather(px, py, pz, soa, final[chunk])
+        d_alt = _sq_dist_gather(px, py, pz, soa, alt)
         better = d_alt < d_cur
         final[chunk[better]] = alt[better]
 
@@ -400,7 +403,7 @@ def _face_neighbours(faces: np.ndarray) -> torch.Tensor:
     return torch.from_numpy(table.astype(np.int64))
 
 
-def _descend(final: torch.Tensor, nodes: torch.Tensor, neighbours: torch.Tensor, tri, origin, dims, cell, max_steps: int = 64) -> None:
+def _descend(final: torch.Tensor, nodes: torch.Tensor, neighbours: torch.Tensor, soa, origin, dims, cell, max_steps: int = 64) -> None:
     """Move each node's face to a nearer face sharing a vertex with it, until none is nearer.
 
     Propagation alone can settle on a face next to the closest one (the grid samples the
@@ -414,13 +417,12 @@ def _descend(final: torch.Tensor, nodes: torch.Tensor, neighbours: torch.Tensor,
         improved_all = []
         for s in range(0, active.numel(), 1 << 15):
             chunk = active[s : s + (1 << 15)]
-            pos = _node_positions(chunk, origin, dims, cell)
-            cand = neighbours[final[chunk]]  # (n, K); column 0.. include the face itself
-            t = tri[cand]
-            d2 = _sq_dist_fast(pos.unsqueeze(1), t[:, :, 0], t[:, :, 1], t[:, :, 2])
-            cur = _sq_dist_fast(pos, *(tri[final[chunk]].unbind(1)))
+            px, py, pz = _node_positions(chunk, origin, dims, cell).t().to(soa.dtype).contiguous()
+            cand = neighbours[final[chunk]]  # (n, K), the face itself included
+            d2 = _sq_dist_gather(px[:, None], py[:, None], pz[:, None], soa, cand)
+            cur = _sq_dist_gather(px, py, pz, soa, final[chunk])
             best_d, best = d2.min(dim=1)
-            better = best_d < cur * (1 - 1e-12)
+            better = best_d < cur * (1 - 4 * torch.finfo(soa.dtype).eps)
             final[chunk[better]] = cand[better].gather(1, best[better].unsqueeze(1)).squeeze(1)
             improved_all.append(chunk[better])
         active = torch.cat(improved_all)
