@@ -387,7 +387,8 @@ def signed_distance(
     topology : MeshTopology
         Of the mesh; closed and consistently oriented for a meaningful sign.
     k : int
-        Candidates per point (see :func:`find_candidates`); ignored with ``candidates``.
+        Kept for symmetry with :func:`find_candidates`; a fresh search here needs only
+        the nearest triangle, so ``k`` does not change the result or its cost.
     candidates : (B, P, K) or (P, K) long tensor, optional
         From an earlier :func:`find_candidates`, to skip the search. The result is then
         exact only if each point's closest triangle is still among them (refresh them when
@@ -402,12 +403,13 @@ def signed_distance(
     """
     pts, verts, unflatten = _batched(points, vertices)
     if candidates is None:
-        cand = find_candidates(pts, verts, topology, k=k, max_distance=max_distance)
-    else:
-        cand = candidates.to(pts.device)
-        if cand.dim() == 2:
-            cand = cand.unsqueeze(0)
-        cand = cand.reshape(pts.shape[0], pts.shape[1], -1)
+        # A fresh search lists the nearest triangle first.
+        best = find_candidates(pts, verts, topology, k=1, max_distance=max_distance)[..., 0]
+        return unflatten(_signed_distance_to_faces(pts, verts, topology, best))
+    cand = candidates.to(pts.device)
+    if cand.dim() == 2:
+        cand = cand.unsqueeze(0)
+    cand = cand.reshape(pts.shape[0], pts.shape[1], -1)
     faces, _ = topology.on(pts.device)
     with torch.no_grad():
         best = torch.empty(pts.shape[:2], dtype=torch.long, device=pts.device)
