@@ -53,7 +53,7 @@ class ObjectMesh:
 
     @property
     def vertex_normals(self) -> np.ndarray:
-        """(N, 3) unit outward vertex normals (area-weighted)."""
+        """(N, 3) unit outward vertex normals (face normals weighted by the corner angles)."""
         if self._normals is None:
             self._normals = np.asarray(self.to_trimesh().vertex_normals, dtype=np.float64)
         return self._normals
