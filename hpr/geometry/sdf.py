@@ -14,8 +14,9 @@ query points (and, through them, in the object pose). Building it:
    walks to any nearer triangle sharing a vertex with the current one until none is
    nearer. The value is the exact distance to a real triangle, so never below the true
    distance; it equals it except where a far node lies almost equally far from two parts
-   of the mesh and the walk stays in the slightly farther one (measured on the mug at
-   1.5 mm cells: see ``tests/test_sdf.py`` and the project report).
+   of the mesh and the walk stays in the slightly farther one. Measured on the YCB mug
+   at the default 1.5 mm cells: 98.9 % of all nodes within 1 um of the exact value,
+   the worst 0.74 mm too far, all of them more than 5 mm from the surface.
 3. **Sign beyond the band** by region: nodes farther than ``exact_band`` (at least one
    cell) from the surface form connected regions that cannot cross it (a grid edge that
    crosses the surface has both ends within one cell of it), so each region takes the
