@@ -125,3 +125,39 @@ def test_replay_is_faster_than_real_time(cache):
     assert res.steps == round((seq.num_frames - 1) / seq.fps / 0.002)
     # Loose bound (shared 2-core CI); the benchmark records the real figure.
     assert res.realtime_factor > 3.0
+
+
+@pytest.mark.parametrize("cone", ["elliptic", "pyramidal"])
+def test_contact_reader_matches_mj_contact_force(cone, cache):
+    import mujoco
+
+    from validation.replay import _ContactReader
+
+    hand, seq = pinch_grasp()
+    scene = _scene(hand, seq, cache)
+    scene.model.opt.cone = getattr(mujoco.mjtCone, f"mjCONE_{cone.upper()}")
+    data = scene.make_data()
+    for _ in range(20):
+        mujoco.mj_step(scene.model, data)
+    pos, force, depth, geoms = _ContactReader(scene).read_all(data)
+    assert len(depth) == data.ncon > 0
+    buf = np.zeros(6)
+    expected = []
+    for i in range(data.ncon):
+        mujoco.mj_contactForce(scene.model, data, i, buf)
+        world = data.contact.frame[i].reshape(3, 3).T @ buf[:3]
+        on_object = data.contact.geom[i][1] in scene.object_geom_ids
+        expected.append(world if on_object else -world)
+    assert np.allclose(force, expected, atol=1e-10)
+    assert set(geoms) <= set(scene.hand_geom_ids)
+
+
+@pytest.mark.parametrize("mode", ["rigid", "articulated"])
+def test_leading_targets_cancel_the_weld_lag(mode, cache):
+    hand, seq = pinch_grasp()  # peaks at about 0.16 m/s
+    scene = _scene(hand, seq, cache, mode)
+    lagging = replay(scene, seq, ReplayConfig(target_lead=0.0))
+    led = replay(scene, seq)  # lead from the welds' solref/solimp
+    assert lagging.tracking_error.max() > 1.0e-3  # ~10 ms behind: 1.3 mm
+    assert led.tracking_error.max() < 0.5e-3
+    assert led.translation_drift.max() < 0.5e-3  # the object follows the hand

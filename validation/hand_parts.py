@@ -121,8 +121,8 @@ def build_hand_parts(
     *,
     tolerance: float = 0.003,
     max_pieces: int = 4,
-    max_hull_vertices: int = 64,
-    hull_tolerance: float = 0.0,
+    max_hull_vertices: int = 0,
+    hull_tolerance: float = 0.0005,
     measure: bool = True,
 ) -> list[HandPart]:
     """Split a posed hand into per-joint convex parts.
@@ -178,6 +178,8 @@ def build_hand_parts(
                 split_bulge = _bulge(skin, split, rot, origin, collision_fidelity)
                 if split_bulge < bulge:
                     pieces, bulge = split, split_bulge
+                if bulge <= tolerance:
+                    break  # fewest pieces first: the first split within tolerance wins
             k += 1
         undercut = hull_undercut(local[ids], pieces)[0]
         parts.append(HandPart(joint=j, name=JOINT_NAMES[j], vertex_ids=ids, pieces=pieces, bulge_m=bulge, undercut_m=undercut))
@@ -188,7 +190,7 @@ def build_hand_parts(
 
 def _bulge(skin, pieces, rot, origin, fidelity) -> float:
     world = [(hv @ rot.T + origin, hf) for hv, hf in pieces]
-    return fidelity(None, None, world, max_samples=1500, distance=skin)[0]
+    return fidelity(None, None, world, max_samples=1000, distance=skin)[0]
 
 
 def _partitions(points: np.ndarray, k: int):
@@ -198,7 +200,7 @@ def _partitions(points: np.ndarray, k: int):
     one of them) and k-means (for blobby shapes); the caller keeps the split whose
     hulls bulge least.
     """
-    from sklearn.cluster import KMeans
+    from scipy.cluster.vq import kmeans2
 
     centred = points - points.mean(0)
     _, _, axes = np.linalg.svd(centred, full_matrices=False)
@@ -206,7 +208,7 @@ def _partitions(points: np.ndarray, k: int):
         coord = centred @ axis
         edges = np.quantile(coord, np.linspace(0, 1, k + 1)[1:-1])
         yield np.searchsorted(edges, coord)
-    yield KMeans(n_clusters=k, n_init=4, random_state=0).fit_predict(points)
+    yield kmeans2(centred, k, minit="++", seed=0)[1]
 
 
 def _pieces_from_labels(local, ids, labels, faces, k, max_hull_vertices, hull_tolerance=0.0) -> list[Hull] | None:

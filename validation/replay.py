@@ -70,6 +70,13 @@ class ReplayConfig:
         (DexGraspBench counts over 1 cm as failure).
     force_estimate : {"impulse", "contacts"}
         Which net hand force (module docstring) force agreement uses.
+    target_lead : float or None
+        Seconds by which the mocap targets run ahead of the poses. A weld pulls its
+        body towards a mocap target whose velocity MuJoCo takes as zero, so its damping
+        holds a moving body back by ``2 d tau zeta^2`` times its velocity (solref
+        ``(tau, zeta)``, impedance ``d``): 10 ms, 1.3 mm at 0.14 m/s. Leading the
+        targets by that much cancels the lag. None: computed from the scene's welds
+        (less one step, which the replay loop's ordering already leads by).
     """
 
     timestep: float | None = None
@@ -82,6 +89,7 @@ class ReplayConfig:
     contact_gap: float = 0.002
     max_initial_penetration: float = 0.01
     force_estimate: Literal["impulse", "contacts"] = "impulse"
+    target_lead: float | None = None
 
 
 @dataclass
@@ -213,14 +221,34 @@ class Trajectory:
     """Interpolated targets at every simulation step (k = 0..n)."""
 
     times: np.ndarray  # (n+1,)
-    body_pos: np.ndarray  # (n+1, H, 3)
+    body_pos: np.ndarray  # (n+1, H, 3) where each hand body should be
     body_quat: np.ndarray  # (n+1, H, 4) w-first
+    mocap_pos: np.ndarray  # (n+1, H, 3) where its target is put (led, see target_lead)
+    mocap_quat: np.ndarray  # (n+1, H, 4)
     body_linvel0: np.ndarray  # (H, 3) world
     body_angvel0: np.ndarray  # (H, 3) world
     object_pos: np.ndarray  # (n+1, 3)
     object_rot: object  # scipy Rotation of n+1
     object_linvel0: np.ndarray  # (3,)
     object_angvel0: np.ndarray  # (3,) world
+
+
+def weld_lead(model) -> float:
+    """Steady lag of a welded body behind a moving mocap target, seconds.
+
+    MuJoCo's reference acceleration for a soft constraint is ``-b v - k r`` with
+    ``b = 2 / (d_max tau)`` and ``k = 1 / (d_max^2 tau^2 zeta^2)`` (solref ``(tau, zeta)``,
+    solimp's ``d_max``); a target moving at constant velocity ``v`` with zero velocity
+    in the constraint (mocap) is followed at ``r = b v / k = 2 d_max tau zeta^2 v``.
+    """
+    if model.neq == 0:
+        return 0.0
+    tau, zeta = float(model.eq_solref[0, 0]), float(model.eq_solref[0, 1])
+    if tau <= 0:
+        return 0.0  # direct stiffness/damping form: no simple lead
+    tau = max(tau, 2.0 * float(model.opt.timestep))  # MuJoCo's own clamp
+    d_max = float(model.eq_solimp[0, 1])
+    return 2.0 * d_max * tau * zeta * zeta
 
 
 def timestep_of(scene, config: ReplayConfig) -> float:
@@ -267,13 +295,21 @@ def interpolate(scene, sequence, posed, config: ReplayConfig) -> Trajectory:
     fj = scene.body_frame_joint
     tgt_pos = posed.joint_frames[:, fj][:, :, :3, 3]  # (T, H, 3); one fancy index keeps axis order
     pos_f = positions(tgt_pos)
+    # The loop already sets the targets of step k before stepping from k - 1: one step
+    # of the lead is built in.
+    lead = max(weld_lead(scene.model) - dt, 0.0) if config.target_lead is None else float(config.target_lead)
+    led = np.minimum(times + lead, t_frames[-1])
     body_pos = pos_f(times).reshape(n + 1, len(fj), 3)
+    mocap_pos = pos_f(led).reshape(n + 1, len(fj), 3) if lead > 0 else body_pos
     body_quat = np.empty((n + 1, len(fj), 4))
+    mocap_quat = np.empty((n + 1, len(fj), 4)) if lead > 0 else body_quat
     angvel0 = np.zeros((len(fj), 3))
     for b, j in enumerate(fj):
         s = slerp(posed.joint_frames[:, j, :3, :3])
         q = s(times).as_quat()
         body_quat[:, b] = q[:, [3, 0, 1, 2]]
+        if lead > 0:
+            mocap_quat[:, b] = s(led).as_quat()[:, [3, 0, 1, 2]]
         angvel0[b] = (s([h]) * s([0.0]).inv()).as_rotvec()[0] / h
     linvel0 = (pos_f(np.array([h])) - pos_f(np.array([0.0]))).reshape(len(fj), 3) / h
 
@@ -287,6 +323,8 @@ def interpolate(scene, sequence, posed, config: ReplayConfig) -> Trajectory:
         times=times,
         body_pos=body_pos,
         body_quat=body_quat,
+        mocap_pos=mocap_pos,
+        mocap_quat=mocap_quat,
         body_linvel0=linvel0,
         body_angvel0=angvel0,
         object_pos=obj_pos,
@@ -319,8 +357,8 @@ def _set_initial_state(scene, data, traj: Trajectory, with_velocity: bool) -> No
             rot = _quat_to_matrix(traj.body_quat[0, b])
             data.qvel[da : da + 3] = traj.body_linvel0[b]
             data.qvel[da + 3 : da + 6] = rot.T @ traj.body_angvel0[b]
-    data.mocap_pos[scene.mocap_ids] = traj.body_pos[0]
-    data.mocap_quat[scene.mocap_ids] = traj.body_quat[0]
+    data.mocap_pos[scene.mocap_ids] = traj.mocap_pos[0]
+    data.mocap_quat[scene.mocap_ids] = traj.mocap_quat[0]
     mujoco.mj_forward(scene.model, data)
 
 
@@ -343,6 +381,9 @@ class _ContactReader:
         self.is_hand[scene.hand_geom_ids] = True
         self.model = scene.model
         self.buf = np.zeros(6)
+        import mujoco
+
+        self.elliptic = int(scene.model.opt.cone) == int(mujoco.mjtCone.mjCONE_ELLIPTIC)
 
     def read(self, data) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Positions (n, 3), forces on the object (n, 3), depths (n,) of hand-object contacts."""
@@ -365,10 +406,21 @@ class _ContactReader:
         if idx.size == 0:
             return np.zeros((0, 3)), np.zeros((0, 3)), np.zeros(0), none
         frames = np.asarray(con.frame)[:ncon][idx].reshape(-1, 3, 3)
-        local = np.empty((idx.size, 3))
-        for row, i in enumerate(idx):
-            mujoco.mj_contactForce(self.model, data, int(i), self.buf)
-            local[row] = self.buf[:3]
+        local = np.zeros((idx.size, 3))
+        if self.elliptic:
+            # Elliptic cones store a contact's force in its own frame, normal first:
+            # what mj_contactForce returns, read for all contacts at once.
+            adr = np.asarray(con.efc_address)[:ncon][idx]
+            dim = np.asarray(con.dim)[:ncon][idx]
+            efc = data.efc_force
+            local[:, 0] = efc[adr]
+            full = dim >= 3
+            local[full, 1] = efc[adr[full] + 1]
+            local[full, 2] = efc[adr[full] + 2]
+        else:
+            for row, i in enumerate(idx):
+                mujoco.mj_contactForce(self.model, data, int(i), self.buf)
+                local[row] = self.buf[:3]
         world = np.einsum("nij,ni->nj", frames, local)
         # The force acts on geom[1]'s body; flip it where the object is geom[0].
         world[g0_obj[idx]] *= -1.0
@@ -442,54 +494,50 @@ def replay(scene, sequence, config: ReplayConfig | None = None, *, posed=None) -
     obj_com = np.zeros((frames, 3))
     com_vel = np.zeros((frames, 3))
     force = np.zeros((frames, 3))
-    tracking = np.zeros(frames)
     penetration = np.zeros(frames)
+    hand_pos = np.zeros((frames, len(hand_ids), 3))
+    hand_mat = np.zeros((frames, len(hand_ids), 9))
     contacts: list[FrameContacts] = [None] * frames  # type: ignore[list-item]
 
-    forward = mujoco.mj_forward
-
-    def record(i: int, k: int) -> None:
-        # After mj_step, positions are integrated but xpos, contacts and forces still
-        # describe the state before the step: recompute them at the current state,
-        # with the targets the next step will use, so the forces are the ones that act.
-        nxt = min(k + 1, n)
-        data.mocap_pos[mocap] = body_pos[nxt]
-        data.mocap_quat[mocap] = body_quat[nxt]
-        forward(model, data)
+    def record(i: int) -> None:
+        # Called right after mj_step: qpos/qvel are already advanced, but every derived
+        # quantity (poses, velocities, contacts, constraint forces) still describes the
+        # state before the step together with the targets that step used, i.e. exactly
+        # the forces that acted. So frame i is read from the step that starts at it.
         obj_pos[i] = data.xpos[oid]
         obj_quat[i] = data.xquat[oid]
         rot = data.xmat[oid].reshape(3, 3)
         obj_com[i] = data.xipos[oid]
-        ov = scene.object_dof_adr
-        omega_world = rot @ data.qvel[ov + 3 : ov + 6]
-        com_vel[i] = data.qvel[ov : ov + 3] + np.cross(omega_world, rot @ com_local)
+        # cvel's linear part is the velocity at the body's subtree centre of mass,
+        # which for a free body without children is its own centre of mass.
+        com_vel[i] = data.cvel[oid, 3:]
         pos, f, depth, hg = reader.read_all(data)
         force[i] = f.sum(axis=0) if f.size else 0.0
         penetration[i] = depth.max() if depth.size else 0.0
         contacts[i] = FrameContacts(
-            pos, (pos - data.xpos[oid]) @ rot, f, depth,
+            pos, (pos - obj_pos[i]) @ rot, f, depth,
             hand_geoms=hg, hand_geom_pos=data.geom_xpos[hg].copy(), hand_geom_mat=data.geom_xmat[hg].reshape(-1, 3, 3).copy(),
-            object_pos=data.xpos[oid].copy(), object_mat=rot.copy(),
+            object_pos=obj_pos[i].copy(), object_mat=rot.copy(),
         )  # fmt: skip
-        # Tracking: simulated joint origins against the same points on the targets.
-        bx = data.xpos[hand_ids][j_body]
-        bm = data.xmat[hand_ids].reshape(-1, 3, 3)[j_body]
-        tq = traj.body_quat[k][j_body]
-        tm = Rotation.from_quat(tq[:, [1, 2, 3, 0]]).as_matrix()
-        sim = bx + np.einsum("nij,nj->ni", bm, j_off)
-        tgt = traj.body_pos[k][j_body] + np.einsum("nij,nj->ni", tm, j_off)
-        tracking[i] = np.linalg.norm(sim - tgt, axis=1).max()
+        hand_pos[i] = data.xpos[hand_ids]
+        hand_mat[i] = data.xmat[hand_ids]
 
-    body_pos, body_quat = traj.body_pos, traj.body_quat
-    record(0, 0)
+    body_pos, body_quat = traj.mocap_pos, traj.mocap_quat
     step = mujoco.mj_step
+    mocap_pos, mocap_quat = data.mocap_pos, data.mocap_quat
+    if np.array_equal(mocap, np.arange(model.nmocap)):
+        mocap = slice(None)  # plain slice assignment is the cheapest per step
     for k in range(1, n + 1):
-        data.mocap_pos[mocap] = body_pos[k]
-        data.mocap_quat[mocap] = body_quat[k]
+        mocap_pos[mocap] = body_pos[k]
+        mocap_quat[mocap] = body_quat[k]
         step(model, data)
-        i = record_at[k]
+        i = record_at[k - 1]
         if i >= 0:
-            record(int(i), k)
+            record(int(i))
+    if record_at[n] >= 0:
+        # The last state starts no step: compute its derived quantities directly.
+        mujoco.mj_forward(model, data)
+        record(int(record_at[n]))
     warnings = _warnings(data)
 
     # Reference at the recorded instants (the step times, within dt/2 of the frames).
@@ -506,6 +554,14 @@ def replay(scene, sequence, config: ReplayConfig | None = None, *, posed=None) -
     drop_time = float(times[np.argmax(out)]) if out.any() else None
     unstable = any(warnings.get(k, 0) for k in ("badqpos", "badqvel", "badqacc"))
     held = drop_time is None and not unstable
+
+    # Tracking: simulated joint origins against the same points on the targets.
+    k_j = record_step
+    tm = Rotation.from_quat(traj.body_quat[k_j][:, j_body].reshape(-1, 4)[:, [1, 2, 3, 0]]).as_matrix()
+    tm = tm.reshape(frames, len(j_body), 3, 3)
+    sim_j = hand_pos[:, j_body] + np.einsum("tnij,nj->tni", hand_mat[:, j_body].reshape(frames, -1, 3, 3), j_off)
+    tgt_j = traj.body_pos[k_j][:, j_body] + np.einsum("tnij,nj->tni", tm, j_off)
+    tracking = np.linalg.norm(sim_j - tgt_j, axis=2).max(axis=1)
 
     gravity = np.asarray(model.opt.gravity, dtype=np.float64)
     impulse = np.zeros((frames, 3))
