@@ -70,6 +70,11 @@ class ReplayConfig:
         (DexGraspBench counts over 1 cm as failure).
     force_estimate : {"impulse", "contacts"}
         Which net hand force (module docstring) force agreement uses.
+    pair_margin : float or None
+        Collision culling (:mod:`validation.pair_filter`): only hand-object hull pairs
+        closer than this at frame 0 are checked while the object moves less than half of
+        it relative to every hand body; then the replay continues with every pair.
+        Exact (same contacts) and 2 to 3 times faster for a held grasp. None: off.
     target_lead : float or None
         Seconds by which the mocap targets run ahead of the poses. A weld pulls its
         body towards a mocap target whose velocity MuJoCo takes as zero, so its damping
@@ -90,6 +95,7 @@ class ReplayConfig:
     max_initial_penetration: float = 0.01
     force_estimate: Literal["impulse", "contacts"] = "impulse"
     target_lead: float | None = None
+    pair_margin: float | None = 0.02
 
 
 @dataclass
@@ -155,6 +161,9 @@ class ReplayResult:
         First time the drift left the thresholds, seconds.
     warnings : dict of str to int
         MuJoCo warnings raised during the replay (name: count).
+    full_collision_from : float or None
+        Time the replay stopped culling hull pairs (the object moved relative to the
+        hand); None if culling held to the end or was off.
     steps : int
     wall_seconds : float
         Time of the replay loop including interpolation and readout.
@@ -179,6 +188,7 @@ class ReplayResult:
     held: bool
     drop_time: float | None
     warnings: dict[str, int] = field(default_factory=dict)
+    full_collision_from: float | None = None
     steps: int = 0
     wall_seconds: float = 0.0
     cpu_seconds: float = 0.0
@@ -499,7 +509,7 @@ def replay(scene, sequence, config: ReplayConfig | None = None, *, posed=None) -
     hand_mat = np.zeros((frames, len(hand_ids), 9))
     contacts: list[FrameContacts] = [None] * frames  # type: ignore[list-item]
 
-    def record(i: int) -> None:
+    def record(i: int, data) -> None:
         # Called right after mj_step: qpos/qvel are already advanced, but every derived
         # quantity (poses, velocities, contacts, constraint forces) still describes the
         # state before the step together with the targets that step used, i.e. exactly
@@ -522,23 +532,25 @@ def replay(scene, sequence, config: ReplayConfig | None = None, *, posed=None) -
         hand_pos[i] = data.xpos[hand_ids]
         hand_mat[i] = data.xmat[hand_ids]
 
+    from validation.pair_filter import Stepper
+
     body_pos, body_quat = traj.mocap_pos, traj.mocap_quat
-    step = mujoco.mj_step
-    mocap_pos, mocap_quat = data.mocap_pos, data.mocap_quat
+    sim = Stepper(scene, data, margin=config.pair_margin)
     if np.array_equal(mocap, np.arange(model.nmocap)):
         mocap = slice(None)  # plain slice assignment is the cheapest per step
     for k in range(1, n + 1):
-        mocap_pos[mocap] = body_pos[k]
-        mocap_quat[mocap] = body_quat[k]
-        step(model, data)
+        d = sim.data
+        d.mocap_pos[mocap] = body_pos[k]
+        d.mocap_quat[mocap] = body_quat[k]
+        sim.step()
         i = record_at[k - 1]
         if i >= 0:
-            record(int(i))
+            record(int(i), sim.data)
     if record_at[n] >= 0:
         # The last state starts no step: compute its derived quantities directly.
-        mujoco.mj_forward(model, data)
-        record(int(record_at[n]))
-    warnings = _warnings(data)
+        mujoco.mj_forward(sim.model, sim.data)
+        record(int(record_at[n]), sim.data)
+    warnings = sim.warnings()
 
     # Reference at the recorded instants (the step times, within dt/2 of the frames).
     k_rec = record_step
@@ -589,6 +601,7 @@ def replay(scene, sequence, config: ReplayConfig | None = None, *, posed=None) -
         held=held,
         drop_time=drop_time,
         warnings=warnings,
+        full_collision_from=sim.switched_at,
         steps=n,
         wall_seconds=wall,
         cpu_seconds=cpu,
@@ -626,18 +639,21 @@ def static_hold_test(scene, sequence, config: ReplayConfig | None = None, *, pos
     com0 = data.xipos[oid].copy()
     q0 = data.xquat[oid].copy()
     steps = max(1, int(round(config.static_duration / dt)))
+    from validation.pair_filter import Stepper
+
+    sim = Stepper(scene, data, margin=config.pair_margin)
     for _ in range(steps):
-        mujoco.mj_step(scene.model, data)
-    mujoco.mj_forward(scene.model, data)  # xipos of the final state, not the one before
-    com1 = data.xipos[oid]
-    q1 = data.xquat[oid]
+        sim.step()
+    mujoco.mj_forward(sim.model, sim.data)  # xipos of the final state, not the one before
+    com1 = sim.data.xipos[oid]
+    q1 = sim.data.xquat[oid]
     r = Rotation.from_quat(q1[[1, 2, 3, 0]]) * Rotation.from_quat(q0[[1, 2, 3, 0]]).inv()
     disp = float(np.linalg.norm(com1 - com0))
     return StaticHoldResult(
         displacement=disp if np.isfinite(disp) else float("inf"),
         rotation=float(r.magnitude()),
         duration=steps * dt,
-        warnings=_warnings(data),
+        warnings=sim.warnings(),
     )
 
 
