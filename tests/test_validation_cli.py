@@ -58,3 +58,68 @@ def test_bad_input_is_one_line(tmp_path, sequence_file, capsys, args, message):
     assert code == 2
     assert len(err.splitlines()) == 1 and err.startswith("hpr: error:")
     assert message in err
+
+
+def test_folder_with_a_broken_sequence_gives_a_failed_row(tmp_path, monkeypatch, capsys):
+    import numpy as np
+
+    monkeypatch.setenv("HPR_CACHE_DIR", str(tmp_path / "cache"))
+    hand, seq = pinch_grasp(num_frames=20)
+    hand_path = hand.save_npz(tmp_path / "pad_hand.npz")
+    seq = seq.replace(hand_model=str(hand_path))
+    seq.save(tmp_path / "set" / "good.npz")
+    # A file whose poses hold a NaN (written behind Sequence's back).
+    bad = dict(np.load(seq.save(tmp_path / "tmp.npz")))
+    bad["hand_transl"] = bad["hand_transl"].copy()
+    bad["hand_transl"][3, 1] = np.nan
+    np.savez(tmp_path / "set" / "broken.npz", **bad)
+    out = tmp_path / "out"
+    assert main(["validate", str(tmp_path / "set"), "--out", str(out), "--set", "static_test=false"]) == 0
+    table = pd.read_csv(out / "validation.csv")
+    assert list(table["name"]) == ["broken", "pinch"]
+    assert list(table["status"]) == ["failed", "ok"]
+    assert "non-finite" in table["reason"][0]
+
+
+def test_contactpose_layout_data_set(tmp_path, monkeypatch):
+    from hpr.data.contactpose import write_contactpose_grasp
+
+    monkeypatch.setenv("HPR_CACHE_DIR", str(tmp_path / "cache"))
+    hand, seq = pinch_grasp(num_frames=20)
+    seq = seq.replace(flat_hand_mean=False)  # ContactPose's convention; the pad hand's mean is zero
+    hand_path = hand.save_npz(tmp_path / "pad_hand.npz")
+    root = tmp_path / "data"
+    write_contactpose_grasp(root, 1, "use", "box", seq, hand)
+    out = tmp_path / "out"
+    assert main(["validate", str(root), "--out", str(out), "--set", f"hand_model={hand_path}", "--set", "static_test=false"]) == 0
+    row = pd.read_csv(out / "validation.csv").iloc[0]
+    assert row["status"] == "ok" and bool(row["held"]), row["reason"]
+
+
+def test_refinement_result_folder(tmp_path, monkeypatch):
+    from dataclasses import dataclass
+
+    import numpy as np
+
+    import hpr.refine.result as result_module
+
+    monkeypatch.setenv("HPR_CACHE_DIR", str(tmp_path / "cache"))
+    hand, seq = pinch_grasp(num_frames=20)
+    hand_path = hand.save_npz(tmp_path / "pad_hand.npz")
+    seq = seq.replace(hand_model=str(hand_path))
+
+    @dataclass
+    class FakeResult:
+        sequence: object
+        hand_force: np.ndarray
+        contact_prob: np.ndarray
+
+    folder = tmp_path / "refined"
+    folder.mkdir()
+    (folder / "result.npz").write_bytes(b"placeholder")
+    fake = FakeResult(seq, np.tile([0.0, 0.98, 0.0], (seq.num_frames, 1)), np.zeros((seq.num_frames, seq.object.num_vertices)))
+    monkeypatch.setattr(result_module.RefinementResult, "load", classmethod(lambda cls, path: fake))
+    out = tmp_path / "out"
+    assert main(["validate", str(folder), "--out", str(out), "--set", "static_test=false"]) == 0
+    row = pd.read_csv(out / "validation.csv").iloc[0]
+    assert bool(row["held"]) and row["force_cosine_median"] > 0.99
