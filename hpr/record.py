@@ -125,25 +125,9 @@ def posed_hand(sequence, hand_model, frames: np.ndarray | None = None) -> tuple[
     joints : (k, 21, 3) float64
         OpenPose order, metres.
     """
-    import torch
+    from hpr.hand.layer import pose_sequence_hand
 
-    from hpr.hand.layer import HandLayer
-
-    idx = np.arange(sequence.num_frames) if frames is None else np.asarray(frames, dtype=np.int64)
-    layer = HandLayer(
-        hand_model, ncomps=sequence.ncomps, flat_hand_mean=sequence.flat_hand_mean, pose_space=sequence.pose_space, dtype=torch.float64
-    )
-
-    def t(a):
-        return torch.as_tensor(np.ascontiguousarray(a), dtype=torch.float64)
-
-    with torch.no_grad():
-        out = layer(
-            hand_pose=t(sequence.finger_pose_per_frame()[idx]),
-            global_orient=t(sequence.hand_global_orient[idx]),
-            betas=t(sequence.betas),
-            transl=t(sequence.hand_transl[idx]),
-        )
+    out = pose_sequence_hand(hand_model, sequence, frames)
     return out.vertices.numpy().astype(np.float32), out.joints21.numpy().astype(np.float64)
 
 

@@ -202,3 +202,37 @@ def vertex_normals(vertices: torch.Tensor, faces: torch.Tensor) -> torch.Tensor:
     for k in range(3):
         normals = normals.index_add(1, faces[:, k], face_n)
     return normals / normals.norm(dim=-1, keepdim=True).clamp_min(1e-12)
+
+
+def pose_sequence_hand(model: HandModel, sequence, frames=None, *, dtype: torch.dtype = torch.float64) -> HandOutput:
+    """The hand layer on a sequence's own hand poses, without gradients.
+
+    Parameters
+    ----------
+    model : HandModel
+    sequence : hpr.data.Sequence
+        Its ``ncomps``, ``flat_hand_mean`` and ``pose_space`` configure the layer.
+    frames : (k,) int, optional
+        Frames to pose; default all.
+    dtype : torch dtype
+
+    Returns
+    -------
+    HandOutput
+        Batch over the k frames.
+    """
+    idx = np.arange(sequence.num_frames) if frames is None else np.asarray(frames, dtype=np.int64)
+    layer = HandLayer(
+        model, ncomps=sequence.ncomps, flat_hand_mean=sequence.flat_hand_mean, pose_space=sequence.pose_space, dtype=dtype
+    )
+
+    def tensor(a):
+        return torch.as_tensor(np.ascontiguousarray(a), dtype=dtype)
+
+    with torch.no_grad():
+        return layer(
+            hand_pose=tensor(sequence.finger_pose_per_frame()[idx]),
+            global_orient=tensor(sequence.hand_global_orient[idx]),
+            betas=tensor(sequence.betas),
+            transl=tensor(sequence.hand_transl[idx]),
+        )
