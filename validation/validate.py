@@ -54,6 +54,10 @@ class ValidateConfig:
     mesh_metric_stride : int
         ... on every this-many-th frame and the last (voxel volumes cost about 0.1 s a
         frame; a held grasp changes little between neighbouring frames).
+    hand_away : float
+        Validate with the hand moved this far from the object, metres
+        (:func:`validation.perturb.move_hand_away`; 0.03 is the acceptance test's
+        negative control). 0: as given.
     """
 
     scene: SceneConfig = field(default_factory=SceneConfig)
@@ -63,6 +67,7 @@ class ValidateConfig:
     static_test: bool = True
     mesh_metrics: bool = True
     mesh_metric_stride: int = 10
+    hand_away: float = 0.0
 
 
 @dataclass
@@ -419,6 +424,14 @@ def validate_many(
             seq_hand = hands[key]
             if isinstance(seq_hand, HprError):
                 results.append(_failed(ValidationResult(name=sequence.name, num_frames=sequence.num_frames), str(seq_hand)))
+                continue
+        if config.hand_away:
+            from validation.perturb import move_hand_away
+
+            try:
+                sequence = move_hand_away(sequence, seq_hand, config.hand_away)
+            except HprError as exc:
+                results.append(_failed(ValidationResult(name=sequence.name, num_frames=sequence.num_frames), str(exc)))
                 continue
         res = validate_sequence(
             sequence,
