@@ -24,8 +24,6 @@ estimator. Layout of the file:
 from __future__ import annotations
 
 import dataclasses
-import json
-import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -152,7 +150,7 @@ class Sequence:
     # --------------------------------------------------------------------- io
     def save(self, path: str | Path) -> Path:
         """Write the sequence file (see the module docstring), atomically."""
-        from hpr.io import atomic_path
+        from hpr.io import write_npz_with_header
 
         header = {
             "format": SEQUENCE_FORMAT,
@@ -181,34 +179,18 @@ class Sequence:
         for key in ("gt_contact", "gt_hand_force", "gt_joints"):
             if getattr(self, key) is not None:
                 arrays[key] = getattr(self, key)
-        path = Path(path)
-        with atomic_path(path) as tmp:
-            with open(tmp, "wb") as fh:
-                np.savez_compressed(fh, header=np.array(json.dumps(header, default=str)), **arrays)
-        return path
+        return write_npz_with_header(path, header, arrays)
 
     @classmethod
     def load(cls, path: str | Path) -> "Sequence":
         """Read a sequence file written by :meth:`save` or by a user's own code."""
         from hpr.objects.loader import object_from_arrays
 
+        from hpr.io import read_npz_with_header
+
         path = Path(path)
-        if not path.is_file():
-            raise HprError(f"sequence file {path} does not exist")
-        try:
-            with np.load(path, allow_pickle=False) as data:
-                header = json.loads(str(data["header"]))
-                arrays = {k: data[k] for k in data.files if k != "header"}
-        except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile) as exc:
-            raise HprError(f"sequence file {path} is not a readable .npz sequence ({exc})") from None
-        except json.JSONDecodeError as exc:
-            raise HprError(f"sequence file {path} has a malformed JSON header ({exc})") from None
-        if header.get("format") != SEQUENCE_FORMAT:
-            raise HprError(f"sequence file {path} has format {header.get('format')!r}, expected {SEQUENCE_FORMAT!r}")
         required = ("object_vertices", "object_faces", "object_rotvec", "object_transl", "hand_global_orient", "hand_transl", "hand_pose")
-        missing = [k for k in required if k not in arrays]
-        if missing:
-            raise HprError(f"sequence file {path} lacks {', '.join(missing)}")
+        header, arrays = read_npz_with_header(path, "sequence file", SEQUENCE_FORMAT, required)
         obj = object_from_arrays(
             header.get("object_name", "object"),
             arrays.pop("object_vertices"),

@@ -33,8 +33,6 @@ hpr adds a few keys that MANO lacks but downstream stages need:
 from __future__ import annotations
 
 import dataclasses
-import json
-import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -141,36 +139,21 @@ class HandModel:
 
     def save_npz(self, path: str | Path) -> Path:
         """Write the model as a plain ``.npz`` (no pickles), atomically."""
-        from hpr.io import atomic_path
+        from hpr.io import write_npz_with_header
 
-        path = Path(path)
         arrays = {k: np.asarray(getattr(self, k)) for k in _ARRAY_KEYS}
         for key in _OPTIONAL_ARRAY_KEYS:
             if getattr(self, key) is not None:
                 arrays[key] = np.asarray(getattr(self, key))
         header = {"format": NPZ_FORMAT, "side": self.side, "source": self.source}
-        with atomic_path(path) as tmp:
-            with open(tmp, "wb") as fh:
-                np.savez_compressed(fh, header=np.array(json.dumps(header)), **arrays)
-        return path
+        return write_npz_with_header(path, header, arrays)
 
     @classmethod
     def load_npz(cls, path: str | Path) -> "HandModel":
         """Read a model written by :meth:`save_npz` (pickles are refused)."""
-        path = Path(path)
-        if not path.is_file():
-            raise HprError(f"hand model file {path} does not exist")
-        try:
-            with np.load(path, allow_pickle=False) as data:
-                header = json.loads(str(data["header"]))
-                arrays = {k: data[k] for k in data.files if k != "header"}
-        except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile) as exc:
-            raise HprError(f"hand model file {path} is not an hpr .npz model ({exc})") from None
-        if header.get("format") != NPZ_FORMAT:
-            raise HprError(f"hand model file {path} has format {header.get('format')!r}, expected {NPZ_FORMAT!r}")
-        missing = [k for k in _ARRAY_KEYS if k not in arrays]
-        if missing:
-            raise HprError(f"hand model file {path} lacks {', '.join(missing)}")
+        from hpr.io import read_npz_with_header
+
+        header, arrays = read_npz_with_header(path, "hand model file", NPZ_FORMAT, _ARRAY_KEYS)
         arrays["f"] = arrays["f"].astype(np.int64)
         arrays["kintree_table"] = arrays["kintree_table"].astype(np.int64)
         arrays["tip_vertex_ids"] = arrays["tip_vertex_ids"].astype(np.int64)
