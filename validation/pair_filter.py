@@ -123,7 +123,7 @@ class Stepper:
         if margin is None or margin <= 0:
             return
         pairs = near_pairs(scene, data, margin)
-        cache = scene.__dict__.setdefault("_culled_models", {})
+        cache = scene.culled_models
         key = (round(margin, 9), tuple(pairs))
         if key not in cache:
             cache[key] = filtered_model(scene, pairs)

@@ -468,6 +468,10 @@ def replay(scene, sequence, config: ReplayConfig | None = None, *, posed=None) -
     Returns
     -------
     ReplayResult
+
+    Notes
+    -----
+    Sets ``scene.model.opt.timestep`` to the replay's step.
     """
     import mujoco
     from scipy.spatial.transform import Rotation

@@ -177,6 +177,8 @@ class Scene:
     hand_fidelity_m: float = float("nan")
     hand_undercut_m: float = float("nan")
     decomposition_method: str = ""
+    #: Compiled copies with hull-pair culling (validation.pair_filter), by margin and pairs.
+    culled_models: dict = field(default_factory=dict, repr=False)
 
     def make_data(self):
         """A fresh ``mujoco.MjData`` at the scene's initial state (frame 0)."""
