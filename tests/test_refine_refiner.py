@@ -49,9 +49,11 @@ def test_penetrating_hand_is_pushed_back_towards_the_truth(toy):
     before = _mpjpe_mm(Refiner(noisy, _cfg("schedule.epochs=0"), hand_model=MODEL).run().hand_joints, toy.gt_joints)
     after = _mpjpe_mm(res.hand_joints, toy.gt_joints)
     assert before == pytest.approx(5.0, abs=0.05)
-    assert after < 0.5 * before
-    # The deepest hand vertex ends near the hinge (2 mm), not 6 mm deep.
-    assert res.contact_distance.min() > -0.0035
+    # Penetration resolved by moving hand (and a little the object) apart: most of the
+    # 5 mm error goes, the rest is the 2 mm hinge and the share the object took.
+    assert after < 0.6 * before
+    assert res.energy_history["hand_penetration"][-1] == 0.0
+    assert res.contact_distance.min() > -0.0025
 
 
 def test_fast_path_matches_the_reference_on_a_tiny_case(toy):
@@ -134,3 +136,14 @@ def test_cuda_request_without_a_device_is_an_hpr_error(toy):
         pytest.skip("a CUDA device exists here")
     with pytest.raises(HprError, match="cuda"):
         Refiner(toy, _cfg(), hand_model=MODEL, device="cuda")
+
+
+def test_reference_searches_agree(toy):
+    noisy = _hand_into_box(toy, 0.003)
+    energies = {}
+    for search in ("bruteforce", "exact"):
+        r = Refiner(noisy, _cfg("reference=true", f"reference_search={search}", "schedule.batch_frames=4"), hand_model=MODEL, seed=2)
+        with torch.no_grad():
+            energies[search] = {k: float(v) for k, v in r.energy(r.batches[0], 0.004).items()}
+    for key, value in energies["bruteforce"].items():
+        assert energies["exact"][key] == pytest.approx(value, rel=1e-6, abs=1e-9), key

@@ -186,9 +186,10 @@ class FastConfig:
         net force by at most F_max * p_tol * sqrt(1 + mu_s^2) / N_sampled.
     margin : float
         Metres of relative hand-object motion (and hand deformation) tolerated before
-        the cached near-vertex lists and candidate triangles of a batch are rebuilt.
+        the cached distances of a batch's near vertices are refreshed; the candidate
+        triangles (and the near-vertex list) are searched again after twice that.
     candidates : int
-        Candidate triangles per near object vertex kept from a rebuild (the nearest
+        Candidate triangles per near object vertex kept from a search (the nearest
         ones by exact distance; the closest triangle is provably among them then).
     linear_tolerance : float
         Metres. Frames of a batch whose object-in-hand poses agree to this share one
@@ -231,8 +232,14 @@ class RefineConfig:
     dtype : {"float32", "float64"}
         Arithmetic precision.
     reference : bool
-        Faithful reference mode: exact brute-force distances (hand-to-object too)
-        and the force MLP on every sampled vertex. For checking the fast path.
+        Faithful reference mode: exact distances of every sampled object vertex and
+        every hand vertex at every frame (no grid, cache, cut-off or first-order
+        transfer) and the force MLP on every sampled vertex. For checking the fast path.
+    reference_search : {"bruteforce", "exact"}
+        How the reference finds each point's closest triangle: against every triangle
+        (default), or with the exact candidate search of
+        :func:`hpr.geometry.distances.signed_distance`, which provably finds the same
+        triangle, many times faster on an 8k-vertex object (for long reference runs).
     """
 
     physics: PhysicsConfig = field(default_factory=PhysicsConfig)
@@ -244,3 +251,4 @@ class RefineConfig:
     per_frame_finger_pose: bool = False
     dtype: Literal["float32", "float64"] = "float32"
     reference: bool = False
+    reference_search: Literal["bruteforce", "exact"] = "bruteforce"

@@ -5,24 +5,28 @@ output before its global rotation and translation): with a finger pose shared by
 frames the hand is then one mesh for the whole batch, and the object's vertices move
 rigidly, ``q = C_t v + e_t`` (:func:`object_in_hand_frame`).
 
-Fast path, object to hand (:class:`NearVertexCache`), three levels:
+Fast path, object to hand (:class:`NearVertexCache`), per batch:
 
-1. *Rebuild* (rare). For a group of frames of a batch, which object vertices lie
-   within ``r_q`` of the hand and, for those, candidate triangles that provably
-   contain the closest one (:func:`hpr.geometry.distances.find_candidates`), with the
-   exact signed distance at that moment. Valid while the motion bound of
+1. *Candidate search* (rare). For a group of frames, which object vertices lie within
+   ``r_q = max(cut-off + 3 margin, inside_radius)`` of the hand and, for those,
+   candidate triangles that provably contain the closest one
+   (:func:`hpr.geometry.distances.find_candidates`). Redone when the motion bound of
    :func:`motion_bound` (object vertices relative to the hand, plus the hand's
-   deformation) stays below ``fast.margin``: the signed distance is 1-Lipschitz, so a
-   vertex whose cached distance minus the bound exceeds the current cut-off (where
-   p_c < ``fast.p_tol``) is skipped with a proof.
-2. *Exact distances* (every step) of the remaining vertices, differentiably, to the best
-   of their candidates, at one representative frame per set of frames whose relative
-   poses agree to ``fast.linear_tolerance``.
-3. *First-order transfer* to the other frames of such a set: ``d_t = d_s + n . (q_t -
-   q_s)`` with ``n`` the distance gradient at the representative point. Exact to
-   first order, and never off by more than twice the tolerance (both sides are
-   1-Lipschitz in the point); its gradient is the distance gradient. A static grasp
-   is one set per batch, so the exact work is per vertex, not per vertex and frame.
+   deformation) since the search exceeds twice ``fast.margin``, so that the far
+   vertices stay provably beyond the cut-off (the signed distance is 1-Lipschitz).
+2. *Refresh* (occasional). Exact distances of the near vertices with those candidates,
+   redone when the bound since the last refresh exceeds ``fast.margin``. A vertex whose
+   refreshed distance minus the bound exceeds the current cut-off (where p_c <
+   ``fast.p_tol``) is skipped with a proof.
+3. *Every step*, the remaining vertices get differentiable distances to the best of
+   their candidates: exact at one representative frame per set of frames whose
+   relative poses agree to ``fast.linear_tolerance``, transferred to the other frames
+   of the set to first order, ``d_t = d_s + n . (q_t - q_s)`` with ``n`` the distance
+   gradient at the representative point (error about tolerance^2 / (2 rho) for a
+   vertex rho from the hand, never above twice the tolerance; the gradient is the
+   distance gradient); vertices within ``fast.exact_band`` of the hand get an exact
+   evaluation at every frame instead. A static grasp is one set per batch, so most of
+   the exact work is per vertex, not per vertex and frame.
 
 Fast path, hand to object (:class:`HandPenetrationCache`): the object's signed distance
 grid at the hand's vertices, only for vertices that can be deeper than ``d_pen`` (the
@@ -34,6 +38,7 @@ every triangle; the hand's vertices against every object triangle.
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass
 
 import torch
@@ -131,7 +136,8 @@ def motion_bound(
 
     Parameters
     ----------
-    c, e, hand : (b, 3, 3), (b, 3), (b, V', 3) tensors
+    c, e, hand : (b, 3, 3), (b, 3), (b or 1, V', 3) tensors
+        ``hand`` (1, V', 3): one hand shape for every frame (its term is computed once).
     c_ref, e_ref, hand_ref : (3, 3), (3,), (V', 3) tensors
     center : (3,) tensor
     radius : float
@@ -145,10 +151,25 @@ def motion_bound(
     return rigid + (hand - hand_ref).norm(dim=-1).amax(dim=-1)
 
 
+def _rows(hand: torch.Tensor, idx) -> torch.Tensor:
+    """Rows ``idx`` of per-frame hands (b, V', 3); a shared hand (1, V', 3) as it is."""
+    return hand if hand.shape[0] == 1 else hand[idx]
+
+
+def _row(hand: torch.Tensor, i: int) -> torch.Tensor:
+    """Frame ``i``'s hand (V', 3) from (b, V', 3) or a shared (1, V', 3)."""
+    return hand[0] if hand.shape[0] == 1 else hand[i]
+
+
 def reference_distances(
-    surface: HandSurface, hand_local: torch.Tensor, c: torch.Tensor, e: torch.Tensor, vertices: torch.Tensor
+    surface: HandSurface,
+    hand_local: torch.Tensor,
+    c: torch.Tensor,
+    e: torch.Tensor,
+    vertices: torch.Tensor,
+    search: str = "bruteforce",
 ) -> torch.Tensor:
-    """Exact signed distances of object vertices to the hand against every triangle.
+    """Exact signed distances of object vertices to the hand, for every vertex and frame.
 
     Parameters
     ----------
@@ -159,12 +180,20 @@ def reference_distances(
         :func:`object_in_hand_frame`.
     vertices : (M, 3) tensor
         Object-frame vertices.
+    search : {"bruteforce", "exact"}
+        Closest triangle by testing every triangle, or by the exact candidate search of
+        :func:`hpr.geometry.distances.signed_distance` (provably the same triangle,
+        much faster on large meshes).
 
     Returns
     -------
     (b, M) tensor
     """
     q = torch.einsum("bij,mj->bmi", c, vertices) + e[:, None]
+    if search == "exact":
+        if hand_local.dim() == 2:
+            return signed_distance(q.reshape(-1, 3), hand_local, surface.topology).distance.reshape(q.shape[:2])
+        return signed_distance(q, hand_local, surface.topology).distance
     if hand_local.dim() == 2:
         hand_local = hand_local.expand(q.shape[0], -1, -1)
     return signed_distance_bruteforce(q, hand_local, surface.topology).distance
@@ -180,7 +209,7 @@ def _partition(c, e, hand, center, radius, tolerance) -> list[tuple[int, torch.T
     out = []
     while remaining.numel():
         rep = int(remaining[remaining.numel() // 2])
-        bound = motion_bound(c[remaining], e[remaining], hand[remaining], c[rep], e[rep], hand[rep], center, radius)
+        bound = motion_bound(c[remaining], e[remaining], _rows(hand, remaining), c[rep], e[rep], _row(hand, rep), center, radius)
         inside = bound <= tolerance
         inside[remaining == rep] = True
         out.append((rep, remaining[inside]))
@@ -191,13 +220,16 @@ def _partition(c, e, hand, center, radius, tolerance) -> list[tuple[int, torch.T
 @dataclass
 class _Group:
     frames: torch.Tensor  # (b_g,) positions in the batch
-    c: torch.Tensor  # (3, 3) of the representative frame at the rebuild
+    c: torch.Tensor  # (3, 3) representative frame at the last refresh of `dist`
     e: torch.Tensor  # (3,)
     hand: torch.Tensor  # (V', 3)
     row_of: torch.Tensor  # (N,) long: row in cand/dist, -1 if farther than r_q
     cand: torch.Tensor  # (M, K) long candidate faces
-    dist: torch.Tensor  # (M,) signed distance at the rebuild
+    dist: torch.Tensor  # (M,) signed distance at the last refresh
     r_q: float
+    c_search: torch.Tensor  # the same three at the candidate search
+    e_search: torch.Tensor
+    hand_search: torch.Tensor
 
 
 class NearVertexCache:
@@ -245,6 +277,8 @@ class NearVertexCache:
         self.exact_band = float(exact_band)
         self._groups: dict[int, list[_Group]] = {}
         self.rebuilds = 0
+        self.rebuild_seconds = 0.0
+        self.refreshes = 0
         self.exact_evaluations = 0
 
     def _bound(self, c, e, hand, group: _Group) -> torch.Tensor:
@@ -252,20 +286,40 @@ class NearVertexCache:
 
     def _rebuild(self, c, e, hand, cutoff: float) -> list[_Group]:
         """New groups for a batch: c (b, 3, 3), e (b, 3), hand (b, V', 3) closed local meshes."""
+        t0 = time.perf_counter()
+        try:
+            return self._search(c, e, hand, cutoff)
+        finally:
+            self.rebuild_seconds += time.perf_counter() - t0
+
+    def _search(self, c, e, hand, cutoff: float) -> list[_Group]:
         self.rebuilds += 1
-        r_q = max(cutoff + self.margin, self.inside_radius)
+        # Far vertices must stay beyond the cut-off for up to 2 margins of motion.
+        r_q = max(cutoff + 3.0 * self.margin, self.inside_radius)
         groups = []
         for rep, members in _partition(c, e, hand, self.center, self.radius, 0.5 * self.margin):
             q = self.vertices @ c[rep].T + e[rep]
-            cand = find_candidates(q, hand[rep], self.surface.topology, k=self.k, max_distance=r_q)
-            dist = signed_distance_to_faces(q, hand[rep], self.surface.topology, cand[:, 0]).distance
+            mesh = _row(hand, rep)
+            cand = find_candidates(q, mesh, self.surface.topology, k=self.k, max_distance=r_q)
+            dist = signed_distance_to_faces(q, mesh, self.surface.topology, cand[:, 0]).distance
             # Beyond r_q the search stops early and the sign is unproven, so test |d|; a
             # vertex deeper than r_q inside the hand would need a hand over 2 r_q thick.
             near = dist.abs() < r_q
             row_of = torch.full((q.shape[0],), -1, dtype=torch.long, device=q.device)
             row_of[near] = torch.arange(int(near.sum()), device=q.device)
-            groups.append(_Group(members, c[rep].clone(), e[rep].clone(), hand[rep].clone(), row_of, cand[near], dist[near], r_q))
+            state = (c[rep].clone(), e[rep].clone(), mesh.clone())
+            groups.append(_Group(members, *state, row_of, cand[near], dist[near], r_q, *state))
         return groups
+
+    def _refresh(self, g: _Group, c, e, hand) -> None:
+        """Exact distances of a group's near rows at its current middle frame (same candidates)."""
+        self.refreshes += 1
+        rep = int(g.frames[g.frames.numel() // 2])
+        rows = torch.nonzero(g.row_of >= 0).squeeze(1)
+        q = self.vertices[rows] @ c[rep].T + e[rep]
+        mesh = _row(hand, rep)
+        g.dist = signed_distance(q, mesh, self.surface.topology, candidates=g.cand).distance
+        g.c, g.e, g.hand = c[rep].clone(), e[rep].clone(), mesh.clone()
 
     def distances(
         self,
@@ -299,70 +353,90 @@ class NearVertexCache:
         b = c.shape[0]
         with torch.no_grad():
             hand_d = hand_local.detach()
-            hand_b = hand_d.expand(b, -1, -1) if hand_d.dim() == 2 else hand_d
+            hand_b = hand_d[None] if hand_d.dim() == 2 else hand_d  # (1 or b, V', 3)
             c_d, e_d = c.detach(), e.detach()
             groups = self._groups.get(batch_id)
-            bounds = None
-            if groups is not None and all(g.r_q >= cutoff + self.margin for g in groups):
-                bounds = [self._bound(c_d[g.frames], e_d[g.frames], hand_b[g.frames], g) for g in groups]
-                if any(float(bd.max()) > self.margin for bd in bounds):
-                    bounds = None
-            if bounds is None:
+            valid = groups is not None
+            if valid:
+                # The candidate search stays usable while everything moved less than
+                # twice the margin since, and its far set stays beyond the cut-off.
+                for g in groups:
+                    moved = float(motion_bound(c_d[g.frames], e_d[g.frames], _rows(hand_b, g.frames), g.c_search, g.e_search, g.hand_search, self.center, self.radius).max())
+                    if moved > 2.0 * self.margin or g.r_q - moved < cutoff + self.margin:
+                        valid = False
+                        break
+            if not valid:
                 groups = self._rebuild(c_d, e_d, hand_b, cutoff)
                 self._groups[batch_id] = groups
-                bounds = [self._bound(c_d[g.frames], e_d[g.frames], hand_b[g.frames], g) for g in groups]
+            bounds = []
+            for g in groups:
+                bound = self._bound(c_d[g.frames], e_d[g.frames], _rows(hand_b, g.frames), g)
+                if float(bound.max()) > self.margin:
+                    self._refresh(g, c_d, e_d, hand_b)
+                    bound = self._bound(c_d[g.frames], e_d[g.frames], _rows(hand_b, g.frames), g)
+                bounds.append(bound)
         chunks = []
         for g, bound in zip(groups, bounds):
             with torch.no_grad():
+                slack = float(bound.max())
                 rows = g.row_of[sample_ids]
                 ok = rows >= 0
-                ok[ok.clone()] = g.dist[rows[ok]] - float(bound.max()) <= cutoff
+                ok[ok.clone()] = g.dist[rows[ok]] - slack <= cutoff
                 ids = sample_ids[ok]
                 cand = g.cand[rows[ok]]
+                close = g.dist[rows[ok]].abs() < self.exact_band + slack
             if ids.numel() == 0:
                 continue
             q = torch.einsum("bij,mj->bmi", c[g.frames], self.vertices[ids]) + e[g.frames][:, None]  # (b_g, M, 3)
-            chunks.append(DistanceChunk(g.frames, ids, self._group_distances(q, c_d[g.frames], e_d[g.frames], hand_local, hand_b, g.frames, cand)))
+            dist = self._group_distances(q, c_d[g.frames], e_d[g.frames], hand_local, hand_b, g.frames, cand, close)
+            chunks.append(DistanceChunk(g.frames, ids, dist))
         return chunks
 
-    def _group_distances(self, q, c_d, e_d, hand_local, hand_b, frames, cand) -> torch.Tensor:
+    def _group_distances(self, q, c_d, e_d, hand_local, hand_b, frames, cand, close) -> torch.Tensor:
         """(b_g, M) distances of points q (b_g, M, 3) with candidates cand (M, K).
 
         One exact evaluation per set of frames agreeing to ``linear_tolerance`` and a
-        first-order transfer to the set's other frames; points within ``exact_band``
-        of the hand get an exact evaluation at every frame instead.
+        first-order transfer to the set's other frames; the vertices flagged ``close``
+        (M,) get an exact evaluation at every frame instead. With one hand mesh for all
+        frames both kinds go through a single exact call.
         """
         topo = self.surface.topology
         shared = hand_local.dim() == 2
         with torch.no_grad():
-            sets = _partition(c_d, e_d, hand_b[frames], self.center, self.radius, self.linear_tolerance)
+            sets = _partition(c_d, e_d, _rows(hand_b, frames), self.center, self.radius, self.linear_tolerance)
         reps = torch.tensor([rep for rep, _ in sets], device=q.device)
         owner = torch.empty(q.shape[0], dtype=torch.long, device=q.device)
         for k, (_, members) in enumerate(sets):
             owner[members] = k
+        n_sets, m = len(sets), q.shape[1]
+        idx = torch.nonzero(close).squeeze(1) if q.shape[0] > 1 else close.new_zeros(0, dtype=torch.long)
         q_rep = q[reps]  # (S, M, 3)
-        mesh = hand_local if shared else hand_local[frames[reps]]
-        sd = signed_distance(q_rep, mesh, topo, candidates=cand.expand(len(sets), -1, -1))
-        self.exact_evaluations += q_rep.shape[0] * q_rep.shape[1]
+        if shared:
+            pts = torch.cat([q_rep.reshape(-1, 3), q[:, idx].reshape(-1, 3)])
+            cands = torch.cat([cand.repeat(n_sets, 1), cand[idx].repeat(q.shape[0], 1)])
+            sd = signed_distance(pts, hand_local, topo, candidates=cands)
+            d_rep = sd.distance[: n_sets * m].reshape(n_sets, m)
+            closest = sd.closest[: n_sets * m].reshape(n_sets, m, 3)
+            normal = sd.normal[: n_sets * m].reshape(n_sets, m, 3)
+            exact = sd.distance[n_sets * m :].reshape(q.shape[0], idx.numel())
+        else:
+            sd = signed_distance(q_rep, hand_local[frames[reps]], topo, candidates=cand.expand(n_sets, -1, -1))
+            d_rep, closest, normal = sd.distance, sd.closest, sd.normal
+            exact = None
+            if idx.numel():
+                exact = signed_distance(q[:, idx], hand_local[frames], topo, candidates=cand[idx].expand(q.shape[0], -1, -1)).distance
+        self.exact_evaluations += n_sets * m + q.shape[0] * idx.numel()
         with torch.no_grad():
             # Gradient of the signed distance at the representative points:
             # (q - closest) / d on either side of the surface, the feature normal on it.
-            d_rep = sd.distance
             off_surface = d_rep.abs() > 1e-9
             safe = torch.where(off_surface, d_rep, torch.ones_like(d_rep))
-            grad = torch.where(off_surface[..., None], (q_rep - sd.closest) / safe[..., None], sd.normal)
-            close = (d_rep.abs() < self.exact_band).any(0)  # (M,)
+            grad = torch.where(off_surface[..., None], (q_rep.detach() - closest.detach()) / safe[..., None], normal.detach())
         # First order in the point; a representative frame gets its own exact value.
-        dist = sd.distance[owner] + ((q - q_rep[owner]) * grad[owner]).sum(-1)
-        if len(sets) > 1 or q.shape[0] > 1:
-            idx = torch.nonzero(close).squeeze(1)
-            if idx.numel():
-                mesh_all = hand_local if shared else hand_local[frames]
-                exact = signed_distance(q[:, idx], mesh_all, topo, candidates=cand[idx].expand(q.shape[0], -1, -1)).distance
-                self.exact_evaluations += exact.numel()
-                dist = dist.index_copy(1, idx, exact)
+        dist = d_rep[owner] + ((q - q_rep[owner]) * grad[owner]).sum(-1)
+        if idx.numel():
+            dist = dist.index_copy(1, idx, exact)
         return dist
-        return chunks
 
 
 class HandPenetrationCache:

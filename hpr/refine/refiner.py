@@ -83,6 +83,7 @@ class _HandToObject:
 
     def __init__(self, obj, cfg: RefineConfig, dtype, device) -> None:
         self.reference = cfg.reference
+        self.search = cfg.reference_search
         self.vertices = torch.as_tensor(obj.vertices, dtype=dtype, device=device)
         self.topology = MeshTopology(obj.faces, num_vertices=obj.num_vertices)
         self.sdf = None
@@ -98,6 +99,8 @@ class _HandToObject:
         """(..., 3) object-frame points -> (...) signed distances, positive outside."""
         if self.reference:
             flat = points.reshape(-1, 3)
+            if self.search == "exact":
+                return signed_distance(flat, self.vertices, self.topology).distance.reshape(points.shape[:-1])
             return signed_distance_bruteforce(flat, self.vertices, self.topology).distance.reshape(points.shape[:-1])
         if self.sdf is not None:
             return self.sdf(points)
@@ -382,7 +385,7 @@ class Refiner:
         hand_closed = self.surface.closed(local.vertices)
         hand_closed = hand_closed[0] if hand_closed.shape[0] == 1 else hand_closed
         if cfg.reference:
-            d = reference_distances(self.surface, hand_closed, c, e, self.obj_vertices[ids])
+            d = reference_distances(self.surface, hand_closed, c, e, self.obj_vertices[ids], search=cfg.reference_search)
             chunks = [(torch.arange(b, device=self.device), ids, d)]
         else:
             cut = cutoff_distance(z, p.p0, cfg.fast.p_tol)
@@ -491,6 +494,7 @@ class Refiner:
         snapshot = self._snapshot()
         interrupted = False
         done = 0
+        forward_s = backward_s = 0.0
         t_start = time.perf_counter()
         bar = None
         if progress:
@@ -504,11 +508,15 @@ class Refiner:
                 order = self.rng.permutation(len(self.batches)) if cfg.schedule.shuffle_batches else np.arange(len(self.batches))
                 sums = dict.fromkeys(history, 0.0)
                 for bi in order:
+                    t1 = time.perf_counter()
                     terms = self.energy(self.batches[bi], z)
                     total = sum(terms.values())
+                    t2 = time.perf_counter()
                     self.optimizer.zero_grad(set_to_none=True)
                     total.backward()
                     self.optimizer.step()
+                    forward_s += t2 - t1
+                    backward_s += time.perf_counter() - t2
                     for k, v in terms.items():
                         sums[k] += float(v.detach())
                     sums["total"] += float(total.detach())
@@ -539,7 +547,11 @@ class Refiner:
             "finalise_s": time.perf_counter() - tf,
             "total_s": self.setup_s + optimise_s + (time.perf_counter() - tf),
             "epoch_s": epoch_s,
+            "forward_s": forward_s,
+            "backward_s": backward_s,
+            "cache_search_s": self.cache.rebuild_seconds if self.cache is not None else 0.0,
             "cache_rebuilds": self.cache.rebuilds if self.cache is not None else 0,
+            "cache_refreshes": self.cache.refreshes if self.cache is not None else 0,
         }
         return result
 
