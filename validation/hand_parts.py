@@ -84,29 +84,9 @@ def pose_hand(hand: HandModel, sequence, frames: np.ndarray | None = None) -> Po
     frames : (k,) int, optional
         Frames to pose; default all.
     """
-    import torch
+    from hpr.hand.layer import pose_sequence_hand
 
-    from hpr.hand.layer import HandLayer
-
-    idx = np.arange(sequence.num_frames) if frames is None else np.asarray(frames, dtype=np.int64)
-    layer = HandLayer(
-        hand,
-        ncomps=sequence.ncomps,
-        flat_hand_mean=sequence.flat_hand_mean,
-        pose_space=sequence.pose_space,
-        dtype=torch.float64,
-    )
-
-    def t(a):
-        return torch.as_tensor(np.ascontiguousarray(a), dtype=torch.float64)
-
-    with torch.no_grad():
-        out = layer(
-            hand_pose=t(sequence.finger_pose_per_frame()[idx]),
-            global_orient=t(sequence.hand_global_orient[idx]),
-            betas=t(sequence.betas),
-            transl=t(sequence.hand_transl[idx]),
-        )
+    out = pose_sequence_hand(hand, sequence, frames)
     frames_np = out.joint_transforms.numpy().copy()
     # FK composes exact rotations, but re-orthonormalise so MuJoCo quaternions are exact.
     u, _, vt = np.linalg.svd(frames_np[..., :3, :3])
