@@ -15,7 +15,7 @@ import pytest
 from conftest import make_tiny_hand_model
 from hpr.objects.mesh import ObjectMesh
 from test_validation_coacd_cache import l_prism
-from validation.fixtures import box_object, pinch_grasp, resting_box
+from validation.fixtures import pinch_grasp, resting_box
 from validation.scene import SceneConfig, build_scene
 
 
