@@ -8,7 +8,6 @@ from pathlib import Path
 import numpy as np
 
 
-
 @dataclass
 class ObjectMesh:
     """A rigid object in its own frame, SI units.
