@@ -91,7 +91,7 @@ def synthesised_sequence(object_name: str, seed: int, cache_dir: Path):
     grasps = [g for g in synthesize_grasps(obj, model, rng=np.random.default_rng(seed), config=cfg) if g.accepted]
     if not grasps:
         raise SystemExit(f"no accepted grasp of {object_name} with seed {seed}; try another --seed")
-    traj = make_trajectory(3, seed, pivot=obj.center_of_mass)
+    traj = make_trajectory(30, seed, pivot=obj.center_of_mass)
     seq = grasp_sequence(obj, model, grasps[0], traj, name=f"{object_name}_{seed}", fps=traj.fps)
     seq = seq.replace(gt_contact=grasp_contact_map(obj, model, grasps[0]))
     cache_dir.mkdir(parents=True, exist_ok=True)
@@ -114,11 +114,12 @@ def mpjpe_mm(result, seq) -> float:
 def run(seq, cfg, seed: int, label: str):
     from hpr.refine import Refiner
 
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     refiner = Refiner(seq, cfg, seed=seed)
     result = refiner.run(progress=sys.stderr.isatty())
     wall = time.perf_counter() - t0
-    print(f"{label}: {result.epochs_completed} epochs, {wall:.1f} s wall", file=sys.stderr)
+    result.timings["process_cpu_s"] = time.process_time() - c0
+    print(f"{label}: {result.epochs_completed} epochs, {wall:.1f} s wall, {result.timings['process_cpu_s']:.1f} s CPU", file=sys.stderr)
     return result, wall
 
 
@@ -136,6 +137,8 @@ def main(argv=None) -> int:
     ap.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
     ap.add_argument("--out", default=None, help="markdown report to write (e.g. reports/refine_speed.md)")
     ap.add_argument("--json", default=None, help="also write the numbers as JSON")
+    ap.add_argument("--merge", default=None, help="JSON of an earlier run whose numbers this run's complete (run speed and agreement separately)")
+    ap.add_argument("--skip-speed", action="store_true", help="only the agreement run")
     args = ap.parse_args(argv)
 
     import torch
@@ -153,6 +156,26 @@ def main(argv=None) -> int:
     cfg = load_config(RefineConfig, None, [f"schedule.epochs={args.epochs}", *args.overrides])
     load = os.getloadavg()[0]
 
+    numbers = json.loads(Path(args.merge).read_text()) if args.merge else {}
+    numbers.setdefault("commands", []).append("python benchmarks/bench_refine.py " + " ".join(argv if argv is not None else sys.argv[1:]))
+    if not args.skip_speed:
+        numbers.update(speed_numbers(args, seq, noisy, cfg, load, torch))
+    if args.compare_frames > 0:
+        numbers.update(agreement_numbers(args, seq, noisy, cfg))
+    text = report(numbers)
+    print(text)
+    if args.out:
+        from hpr.io import write_text_atomic
+
+        write_text_atomic(args.out, text)
+    if args.json:
+        from hpr.io import write_json_atomic
+
+        write_json_atomic(args.json, numbers)
+    return 0
+
+
+def speed_numbers(args, seq, noisy, cfg, load, torch) -> dict:
     fast, fast_wall = run(noisy, cfg, args.seed, "fast")
     k = args.reference_epochs
     z_k = float(np.geomspace(cfg.schedule.z_start, cfg.schedule.z_end, cfg.schedule.epochs)[k - 1]) if k > 1 else cfg.schedule.z_start
@@ -192,6 +215,11 @@ def main(argv=None) -> int:
         "torch": torch.__version__,
         "fast_total_s": fast.timings["total_s"],
         "fast_wall_s": fast_wall,
+        "fast_process_cpu_s": fast.timings["process_cpu_s"],
+        "fast_forward_s": fast.timings["forward_s"],
+        "fast_backward_s": fast.timings["backward_s"],
+        "fast_search_s": fast.timings["cache_search_s"],
+        "load_average_at_end": os.getloadavg()[0],
         "fast_optimise_s": fast.timings["optimise_s"],
         "fast_setup_s": fast.timings["setup_s"],
         "fast_finalise_s": fast.timings["finalise_s"],
@@ -213,72 +241,67 @@ def main(argv=None) -> int:
     if seq.gt_contact is not None:
         numbers["pr_auc_refined_fast_400"], numbers["roc_auc_refined_fast_400"] = contact_scores(fast, seq)
 
-    if args.compare_frames > 0:
-        short = seq.slice(0, args.compare_frames)
-        short_noisy = noisy.slice(0, args.compare_frames)
-        f_short, f_wall = run(short_noisy, cfg, args.seed, "fast (short)")
-        r_short, r_wall = run(short_noisy, dataclasses.replace(cfg, reference=True, reference_search="exact"), args.seed, "reference (short)")
-        for name, res, wall in (("fast", f_short, f_wall), ("reference", r_short, r_wall)):
-            numbers[f"short_{name}_wall_s"] = wall
-            numbers[f"short_{name}_mpjpe_mm"] = mpjpe_mm(res, short)
-            numbers[f"short_{name}_pr_auc"], numbers[f"short_{name}_roc_auc"] = contact_scores(res, short)
-        from hpr.refine.refiner import Refiner
-
-        init = Refiner(short_noisy, dataclasses.replace(cfg, schedule=dataclasses.replace(cfg.schedule, epochs=0)), seed=args.seed).run()
-        numbers["short_initial_mpjpe_mm"] = mpjpe_mm(init, short)
-        numbers["short_initial_pr_auc"], numbers["short_initial_roc_auc"] = contact_scores(init, short)
-        numbers["short_joint_difference_mm"] = float(np.linalg.norm(f_short.hand_joints - r_short.hand_joints, axis=-1).mean() * 1e3)
-        numbers["short_frames"] = args.compare_frames
-
-    text = report(numbers, argv if argv is not None else sys.argv[1:])
-    print(text)
-    if args.out:
-        from hpr.io import write_text_atomic
-
-        write_text_atomic(args.out, text)
-    if args.json:
-        from hpr.io import write_json_atomic
-
-        write_json_atomic(args.json, numbers)
-    return 0
+    return numbers
 
 
-def report(n: dict, argv) -> str:
-    lines = [
-        "# Refiner speed: fast path against the reference mode",
-        "",
-        f"Command: `python benchmarks/bench_refine.py {' '.join(argv)}`",
-        "",
-        f"Machine: {n['machine']}, torch {n['torch']}, {n['threads']} threads; load average "
-        f"{n['load_average_at_start']:.1f} at the start (the machine is shared: other jobs slow both modes).",
-        "",
-        f"Input: `{n['sequence']}` ({n['object']}, {n['object_vertices']} object vertices, "
-        f"{n['hand_vertices']} hand vertices), {n['frames']} frames, the paper's noise, seed 0, "
-        f"paper settings ({n['epochs']} epochs, 40-frame batches, 5000 sampled vertices)"
-        + (f", overrides {n['config_overrides']}" if n["config_overrides"] else "")
-        + ".",
-        "",
-        "## Speed (400 frames)",
-        "",
-        "| | seconds |",
-        "|---|---|",
-        f"| fast: total (setup + {n['epochs']} epochs + outputs) | {n['fast_total_s']:.1f} |",
-        f"| fast: optimisation only | {n['fast_optimise_s']:.1f} |",
-        f"| fast: per epoch, mean over all epochs | {n['fast_epoch_mean_s']:.3f} |",
-        f"| fast: per epoch, first {n['reference_epochs']} epochs (z = 30 mm, the slowest) | {n['fast_epoch_first_k_mean_s']:.3f} |",
-        f"| fast: per epoch, last 10 epochs (z near 2 mm) | {n['fast_epoch_last_mean_s']:.3f} |",
-        f"| reference, exact search: per epoch, first {n['reference_epochs']} epochs | {n['reference_epoch_mean_s']:.1f} |",
-        f"| reference, brute force: per step (x {int(round(n['bruteforce_epoch_s'] / n['bruteforce_step_s'])) if n['bruteforce_step_s'] == n['bruteforce_step_s'] else 0} batches = per epoch) | {n['bruteforce_step_s']:.1f} ({n['bruteforce_epoch_s']:.0f}) |",
-        "",
-        f"Per-epoch ratio reference / fast over the same epochs: **{n['ratio_same_epochs']:.0f}x** with the exact "
-        f"search, **{n['bruteforce_ratio_same_epochs']:.0f}x** with brute force "
-        f"(against the fast mean over all epochs: {n['ratio_vs_fast_mean']:.0f}x with the exact search). "
-        f"Candidate searches in the fast run: {n['cache_rebuilds']}.",
-    ]
+def agreement_numbers(args, seq, noisy, cfg) -> dict:
+    from hpr.refine.refiner import Refiner
+
+    numbers = {}
+    short = seq.slice(0, args.compare_frames)
+    short_noisy = noisy.slice(0, args.compare_frames)
+    f_short, f_wall = run(short_noisy, cfg, args.seed, "fast (short)")
+    r_short, r_wall = run(short_noisy, dataclasses.replace(cfg, reference=True, reference_search="exact"), args.seed, "reference (short)")
+    for name, res, wall in (("fast", f_short, f_wall), ("reference", r_short, r_wall)):
+        numbers[f"short_{name}_wall_s"] = wall
+        numbers[f"short_{name}_mpjpe_mm"] = mpjpe_mm(res, short)
+        numbers[f"short_{name}_pr_auc"], numbers[f"short_{name}_roc_auc"] = contact_scores(res, short)
+    init = Refiner(short_noisy, dataclasses.replace(cfg, schedule=dataclasses.replace(cfg.schedule, epochs=0)), seed=args.seed).run()
+    numbers["short_initial_mpjpe_mm"] = mpjpe_mm(init, short)
+    numbers["short_initial_pr_auc"], numbers["short_initial_roc_auc"] = contact_scores(init, short)
+    numbers["short_joint_difference_mm"] = float(np.linalg.norm(f_short.hand_joints - r_short.hand_joints, axis=-1).mean() * 1e3)
+    numbers["short_frames"] = args.compare_frames
+    numbers["short_epochs"] = f_short.epochs_completed
+    return numbers
+
+
+def report(n: dict) -> str:
+    lines = ["# Refiner speed: fast path against the reference mode", ""]
+    lines += ["Commands:", ""] + [f"    {c}" for c in n.get("commands", [])] + [""]
+    if "fast_total_s" in n:
+        lines += [
+            f"Machine: {n['machine']}, torch {n['torch']}, {n['threads']} threads; load average "
+            f"{n['load_average_at_start']:.1f} at the start and {n['load_average_at_end']:.1f} at the end of the fast run "
+            "(the machine is shared with other jobs, which slow both modes).",
+            "",
+            f"Input: `{n['sequence']}` ({n['object']}, {n['object_vertices']} object vertices, "
+            f"{n['hand_vertices']} hand vertices), {n['frames']} frames, the paper's noise, seed 0, "
+            f"paper settings ({n['epochs']} epochs, 40-frame batches, 5000 sampled vertices)"
+            + (f", overrides {n['config_overrides']}" if n.get("config_overrides") else "")
+            + ".",
+            "",
+            "## Speed (400 frames)",
+            "",
+            "| | seconds |",
+            "|---|---|",
+            f"| fast: total (setup + {n['epochs']} epochs + outputs) | {n['fast_total_s']:.1f} |",
+            f"| fast: optimisation only (of which candidate searches) | {n['fast_optimise_s']:.1f} ({n['fast_search_s']:.1f}) |",
+            f"| fast: process CPU time (all threads) | {n['fast_process_cpu_s']:.1f} |",
+            f"| fast: per epoch, mean over all epochs | {n['fast_epoch_mean_s']:.3f} |",
+            f"| fast: per epoch, first {n['reference_epochs']} epoch(s) (z = 30 mm, the slowest) | {n['fast_epoch_first_k_mean_s']:.3f} |",
+            f"| fast: per epoch, last 10 epochs (z near 2 mm) | {n['fast_epoch_last_mean_s']:.3f} |",
+            f"| reference, exact search: per epoch, first {n['reference_epochs']} epoch(s) | {n['reference_epoch_mean_s']:.1f} |",
+            f"| reference, brute force: per step / per epoch (steps x batches) | {n['bruteforce_step_s']:.1f} / {n['bruteforce_epoch_s']:.0f} |",
+            "",
+            f"Per-epoch ratio reference / fast over the same epochs: **{n['ratio_same_epochs']:.0f}x** with the exact "
+            f"search, **{n['bruteforce_ratio_same_epochs']:.0f}x** with brute force "
+            f"(against the fast mean over all epochs: {n['ratio_vs_fast_mean']:.0f}x with the exact search). "
+            f"Candidate searches in the fast run: {n['cache_rebuilds']}.",
+        ]
     if "short_frames" in n:
         lines += [
             "",
-            f"## Agreement ({n['short_frames']} frames, all epochs in both modes)",
+            f"## Agreement ({n['short_frames']} frames, {n.get('short_epochs', 'all')} epochs in both modes)",
             "",
             "| | MPJPE (mm) | PR-AUC (%) | ROC-AUC (%) | wall (s) |",
             "|---|---|---|---|---|",

@@ -160,14 +160,20 @@ class OptimConfig:
     Object and hand poses are optimised as per-frame corrections of the initial
     ones: a translation (metres) and a rotation vector (radians) applied in the world
     frame. Finger pose is in the sequence's pose space (PCA coefficients or
-    axis-angle radians).
+    axis-angle radians). Adam moves a parameter by about its learning rate per step:
+    a frame's pose is updated once per epoch (300 times), the shared finger pose at
+    every step (3000 times), so the defaults allow about 3 cm and 0.3 rad of pose
+    travel and 6 PCA units, far more than the errors to correct, while keeping the
+    overshoot after a penetration is resolved (Adam's momentum) near 1 mm. Twice
+    these rates refined the measured grasps slightly worse and 3x slower (the
+    fast path's caches are rebuilt more often), see ``reports/refine_speed.md``.
     """
 
-    lr_object_transl: float = 2.0e-4
-    lr_object_rot: float = 2.0e-3
-    lr_hand_transl: float = 2.0e-4
-    lr_hand_rot: float = 2.0e-3
-    lr_finger: float = 5.0e-3
+    lr_object_transl: float = 1.0e-4
+    lr_object_rot: float = 1.0e-3
+    lr_hand_transl: float = 1.0e-4
+    lr_hand_rot: float = 1.0e-3
+    lr_finger: float = 2.0e-3
     lr_force: float = 3.0e-3
     beta1: float = 0.9
     beta2: float = 0.999
@@ -182,8 +188,11 @@ class FastConfig:
     p_tol : float
         Object vertices whose contact probability provably stays below this are
         skipped (no distance, no MLP). With p0 = 0.5 the cut-off distance is
-        z * logit(1 / p_tol - 1) / 6 (1.15 z at 1e-3); one skipped vertex changes the
-        net force by at most F_max * p_tol * sqrt(1 + mu_s^2) / N_sampled.
+        z * ln(1 / p_tol - 1) / 6 (0.77 z at the default 1e-2, 1.15 z at 1e-3); one
+        skipped vertex changes the net force by at most
+        F_max * p_tol * sqrt(1 + mu_s^2) / N_sampled. 1e-2 runs about 30 % faster
+        than 1e-3 and gave the same refined poses and contact maps to three decimals
+        in our measurements (``reports/refine_speed.md``).
     margin : float
         Metres of relative hand-object motion (and hand deformation) tolerated before
         the cached distances of a batch's near vertices are refreshed; the candidate
@@ -200,7 +209,7 @@ class FastConfig:
     exact_band : float
         Metres. Vertices this close to the hand get an exact evaluation at every
         frame instead (with the defaults the transfer error elsewhere is then below
-        about 0.01 mm).
+        about 0.02 mm).
     inside_radius : float
         Object vertices within this distance of a hand vertex always get an exact
         signed distance at a rebuild, so one deep inside the hand is never taken for
@@ -210,11 +219,11 @@ class FastConfig:
         for hand-to-object distances.
     """
 
-    p_tol: float = 1.0e-3
+    p_tol: float = 1.0e-2
     margin: float = 0.003
     candidates: int = 8
     linear_tolerance: float = 2.0e-4
-    exact_band: float = 0.002
+    exact_band: float = 0.001
     inside_radius: float = 0.02
     sdf_cell: float = 0.0015
     sdf_band: float = 0.02

@@ -433,7 +433,10 @@ class NearVertexCache:
             safe = torch.where(off_surface, d_rep, torch.ones_like(d_rep))
             grad = torch.where(off_surface[..., None], (q_rep.detach() - closest.detach()) / safe[..., None], normal.detach())
         # First order in the point; a representative frame gets its own exact value.
-        dist = d_rep[owner] + ((q - q_rep[owner]) * grad[owner]).sum(-1)
+        if n_sets == 1:
+            dist = d_rep + ((q - q_rep) * grad).sum(-1)  # broadcast over frames
+        else:
+            dist = d_rep[owner] + ((q - q_rep[owner]) * grad[owner]).sum(-1)
         if idx.numel():
             dist = dist.index_copy(1, idx, exact)
         return dist
@@ -461,18 +464,20 @@ class HandPenetrationCache:
         self._cache: dict[int, tuple] = {}
         self.refreshes = 0
 
-    def hinge_sum(self, batch_id: int, points_obj: torch.Tensor, d_pen: float) -> torch.Tensor:
+    def hinge_sum(self, batch_id: int, a: torch.Tensor, b: torch.Tensor, local: torch.Tensor, d_pen: float) -> torch.Tensor:
         """Sum over frames and vertices of ``max(0, -(s + d_pen))``.
 
         Parameters
         ----------
         batch_id : int
-        points_obj : (b, V, 3) tensor
-            Hand vertices in the object frame (differentiable).
+        a, b : (f, 3, 3), (f, 3) tensors
+            Hand-local to object frame, ``p = a u + b`` (differentiable).
+        local : (1 or f, V, 3) tensor
+            Local hand vertices ``u`` (differentiable).
         d_pen : float
         """
         with torch.no_grad():
-            p = points_obj.detach()
+            p = torch.einsum("fij,fvj->fvi", a.detach(), local.detach().expand(a.shape[0], -1, -1)) + b.detach()[:, None]
             cached = self._cache.get(batch_id)
             if cached is not None and cached[0].shape == p.shape:
                 moved = (p - cached[0]).norm(dim=-1)
@@ -482,15 +487,16 @@ class HandPenetrationCache:
                 cached = None
             if cached is None:
                 self.refreshes += 1
-                cached = (p.clone(), self.sdf(p))
+                cached = (p, self.sdf(p))
                 self._cache[batch_id] = cached
                 moved = torch.zeros(p.shape[:-1], dtype=p.dtype, device=p.device)
             # Trilinear interpolation of a 1-Lipschitz field is sqrt(3)-Lipschitz at worst.
-            active = cached[1] - _SQRT3 * moved < -d_pen
-        if not bool(active.any()):
-            return points_obj.new_zeros(())
-        s = self.sdf(points_obj[active])
-        return torch.relu(-(s + d_pen)).sum()
+            frame, vertex = torch.nonzero(cached[1] - _SQRT3 * moved < -d_pen, as_tuple=True)
+        if frame.numel() == 0:
+            return a.new_zeros(())
+        u = local[0][vertex] if local.shape[0] == 1 else local[frame, vertex]
+        pts = torch.einsum("nij,nj->ni", a[frame], u) + b[frame]
+        return torch.relu(-(self.sdf(pts) + d_pen)).sum()
 
 
 _SQRT3 = 3.0**0.5

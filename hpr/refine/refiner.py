@@ -217,11 +217,15 @@ class Refiner:
         self.generator = torch.Generator(device="cpu").manual_seed(self.seed)
         self.rng = np.random.default_rng(self.seed)
 
-        # Constants of the deviation terms.
-        with torch.no_grad():
-            self.hand0_world = torch.cat([self._hand_world(b, detach=True)[0] for b in self.batches])  # (T, V, 3)
+        # Constants of the deviation terms: the input's own hand vertices.
         with torch.no_grad():
             self.hand0_local = self._hand_local(self.batches[0], detach=True).vertices[0].clone()
+            world = []
+            for b in self.batches:
+                fr = torch.as_tensor(b.frames, device=dev)
+                given = self.layer(hand_pose=tens(pose[b.frames]), betas=self.betas).vertices
+                world.append(self._to_world(given, self.r0_hand[fr], self.t0_hand[fr]))
+            self.hand0_world = torch.cat(world)  # (T, V, 3)
         self.closed_form_hand = (not cfg.reference) and (not cfg.per_frame_finger_pose) and (not sequence.per_frame_pose)
         self.hand_to_object = _HandToObject(obj, cfg, dt_, dev)
         self.cache = None
@@ -359,13 +363,17 @@ class Refiner:
         terms: dict[str, torch.Tensor] = {}
 
         # Hand-to-object: the hand's analogues of the penetration and deviation terms.
-        hand_world = self._to_world(local.vertices, r_hand, t_hand)
         hsel = self._hand_sample()
-        hw = hand_world if hsel is None else hand_world[:, hsel]
-        h_obj = torch.einsum("bji,bvj->bvi", r_obj, hw - x_obj[:, None])  # R^T (h - x)
         if self.hand_pen is not None and hsel is None:
-            hand_pen = self.hand_pen.hinge_sum(batch.index, h_obj, p.d_pen)
+            # Local hand -> object frame: p = R_o^T R_h u + R_o^T (w + t_h - x_o - R_h w).
+            a = r_obj.transpose(-1, -2) @ r_hand
+            shift = torch.einsum("bji,bj->bi", r_obj, self.wrist + t_hand - x_obj) - a @ self.wrist
+            hand_pen = self.hand_pen.hinge_sum(batch.index, a, shift, local.vertices, p.d_pen)
+            hw = None
         else:
+            hand_world = self._to_world(local.vertices, r_hand, t_hand)
+            hw = hand_world if hsel is None else hand_world[:, hsel]
+            h_obj = torch.einsum("bji,bvj->bvi", r_obj, hw - x_obj[:, None])  # R^T (h - x)
             hand_pen = E.penetration_term(self.hand_to_object(h_obj), p.d_pen)
         terms["hand_penetration"] = w.hand_penetration * hand_pen
         if self.closed_form_hand:
@@ -374,6 +382,8 @@ class Refiner:
                 lv, l0 = lv[hsel], l0[hsel]
             dev = E.hand_deviation_closed_form(r_hand, t_hand, self.r0_hand[frames_t], self.t0_hand[frames_t], lv, l0, self.wrist)
         else:
+            if hw is None:
+                hw = self._to_world(local.vertices, r_hand, t_hand)
             h0 = self.hand0_world[frames_t] if hsel is None else self.hand0_world[frames_t][:, hsel]
             dev = E.deviation_term(hw, h0)
         terms["hand_deviation"] = w.hand_deviation * dev
