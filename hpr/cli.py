@@ -21,6 +21,7 @@ COMMAND_MODULES = (
     "hpr.commands.demo",
     "hpr.commands.hand",
     "hpr.commands.data",
+    "hpr.commands.bench",
     "hpr.commands.refine",
     "hpr.commands.evaluate",
     "hpr.commands.validate",

@@ -1,0 +1,589 @@
+"""``hpr bench make``: a ContactPose-like benchmark with physically valid ground truth.
+
+For each object (a mesh in metres, with its mass):
+
+1. **Grasps** (:mod:`hpr.bench.grasp`): candidates whose thumb and at least two other
+   fingers touch, with at most 2 mm of penetration either way (exact distances), the
+   finger pose in the 15-D PCA space.
+2. **Static hold** in MuJoCo (:func:`validation.replay.static_hold_test`: hand frozen at
+   frame 0, object released at rest, 1 s under gravity): the grasp is kept only if the
+   object's centre of mass moves at most ``max_static_displacement`` and it turns at
+   most ``max_static_rotation_deg``.
+3. **Trajectory** (:mod:`hpr.bench.trajectory`): a smooth minimum-jerk 6-DoF path of
+   the object's centre of mass (30 fps, Y up, gravity along -y, peak speed 0.3 to
+   1 m/s, peak acceleration up to 5 m/s^2, rotations up to 50 degrees from upright),
+   with the hand rigidly attached. The pair is kept only if MuJoCo's replay
+   (:func:`validation.replay.replay`, hand driven along the poses, object free) holds
+   the object within ``max_drift`` and ``max_rotation_drift_deg`` of the trajectory for
+   every frame; otherwise up to ``trajectory_tries`` other trajectories are drawn.
+4. **Ground truth**: the contact map per object vertex from the exact hand-object
+   distances (:mod:`hpr.bench.contact_gt`), the hand's net force on the object per
+   frame from the replay (impulse-averaged contact force, ``ReplayResult.hand_force_impulse``;
+   the summary reports its RMS difference from Newton's ``m (a - g)`` along the planned
+   trajectory), the 21 joints per frame from the hand layer.
+5. **Output** in the ContactPose layout (:func:`hpr.data.contactpose.write_contactpose_grasp`),
+   one session ``full{k}_{intent}`` per grasp index ``k``, so the same reader loads it;
+   ``hpr_dataset.json`` (hand model, object masses, generator version, seed and
+   configuration); ``bench_summary.csv`` (one row per grasp written) and
+   ``bench_objects.csv`` (per object: what was tried and why candidates were dropped).
+   Lengths in the CSV files are millimetres, with the unit in the column name.
+
+Everything random is drawn from one stream per object, seeded by a hash of the seed
+and the object's name, so an object's grasps do not depend on which other objects are
+made, and the same seed gives the same files (no timings are written). Objects that
+end with fewer than ``grasps_per_object`` grasps are listed in an :class:`HprError`
+after everything found has been written.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import math
+import shutil
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from hpr.bench.contact_gt import ContactMapParams
+from hpr.bench.grasp import Grasp, GraspConfig, GraspSynthesizer
+from hpr.bench.trajectory import TrajectoryConfig, make_trajectory
+from hpr.errors import HprError
+from validation.replay import ReplayConfig
+from validation.scene import SceneConfig
+
+GENERATOR_NAME = "hpr bench make"
+GENERATOR_VERSION = "hpr-bench/2"
+SUMMARY_CSV = "bench_summary.csv"
+OBJECTS_CSV = "bench_objects.csv"
+
+#: YCB scans are z-up; the paper's world is y-up: the object starts rotated so that
+#: its z axis points along world +y (a rotation of -90 degrees about x).
+Z_UP_TO_Y_UP = np.array([-np.pi / 2.0, 0.0, 0.0])
+
+
+@dataclass
+class BenchConfig:
+    """Parameters of ``hpr bench make`` (SI units).
+
+    Attributes
+    ----------
+    grasps_per_object : int
+        K grasps (each with its own trajectory) per object.
+    frames : int
+        T frames per sequence.
+    seed : int
+        Seed of everything random (one stream per object, module docstring).
+    hand : str
+        ``"builtin"`` or a folder with MANO files.
+    rounds : int
+        Grasp-synthesis rounds per object before giving up.
+    trajectory_tries : int
+        Trajectories tried per grasp that holds statically.
+    max_static_displacement : float
+        Largest centre-of-mass displacement in the static hold test, metres.
+    max_static_rotation_deg : float
+        Largest rotation in the static hold test, degrees.
+    max_drift : float
+        Largest distance between the simulated and planned centre of mass over the
+        trajectory, metres (tighter than DexGraspBench's 5 cm failure threshold: the
+        planned trajectory is the ground truth, the force comes from the simulation,
+        and the two must describe the same motion).
+    max_rotation_drift_deg : float
+        Largest angle between simulated and planned orientation, degrees.
+    intent : str
+        ContactPose intent word in the session folder names.
+    threads : int
+        torch threads while generating (restored afterwards). The batches are small,
+        so one thread loses little and does not fight other processes on a shared
+        machine; results are bit-identical only for the same thread count.
+    sdf_cell, sdf_band : float
+        Node spacing and padding of each object's signed distance grid, metres (the
+        defaults are :class:`~hpr.geometry.sdf.ObjectSDF`'s, so grids cached by other
+        stages are reused).
+    grasp, trajectory, scene, replay, contact
+        Configurations of the stages (their own documented defaults). The replay's
+        ``hold_translation`` / ``hold_rotation`` are set from ``max_drift`` /
+        ``max_rotation_drift_deg``.
+    """
+
+    grasps_per_object: int = 2
+    frames: int = 120
+    seed: int = 0
+    hand: str = "builtin"
+    rounds: int = 4
+    trajectory_tries: int = 3
+    max_static_displacement: float = 0.005
+    max_static_rotation_deg: float = 5.0
+    max_drift: float = 0.01
+    max_rotation_drift_deg: float = 10.0
+    intent: str = "use"
+    threads: int = 1
+    sdf_cell: float = 0.0015
+    sdf_band: float = 0.02
+    grasp: GraspConfig = field(default_factory=GraspConfig)
+    trajectory: TrajectoryConfig = field(default_factory=TrajectoryConfig)
+    scene: SceneConfig = field(default_factory=SceneConfig)
+    replay: ReplayConfig = field(default_factory=ReplayConfig)
+    contact: ContactMapParams = field(default_factory=ContactMapParams)
+
+    def validate(self) -> None:
+        if self.grasps_per_object < 1:
+            raise HprError(f"grasps_per_object must be at least 1, not {self.grasps_per_object}")
+        if self.rounds < 1 or self.trajectory_tries < 1:
+            raise HprError("rounds and trajectory_tries must be at least 1")
+        if not self.intent.isalpha():
+            raise HprError(f"intent must be a single word of letters (ContactPose's 'use'/'handoff'), not {self.intent!r}")
+        if self.max_drift <= 0 or self.max_static_displacement <= 0:
+            raise HprError("max_drift and max_static_displacement must be positive")
+
+
+@dataclass
+class MadeGrasp:
+    """One written grasp: a row of ``bench_summary.csv`` (lengths in mm)."""
+
+    object_name: str
+    participant: int
+    strategy: str
+    fingers: str
+    num_fingers: int
+    hand_penetration_mm: float
+    object_penetration_mm: float
+    static_displacement_mm: float
+    static_rotation_deg: float
+    max_drift_mm: float
+    max_rotation_drift_deg: float
+    peak_speed_m_s: float
+    peak_accel_m_s2: float
+    peak_angular_speed_rad_s: float
+    force_rms_N: float
+    newton_residual_rms_N: float
+    trajectory_tries: int
+    path: str
+
+
+@dataclass
+class ObjectReport:
+    """Per object: a row of ``bench_objects.csv``.
+
+    Attributes
+    ----------
+    object_name : str
+    mass_kg : float
+    grasps_written : int
+    rounds : int
+        Synthesis rounds run.
+    candidates_polished : int
+        Candidates that reached the exact check.
+    geometric_accepted : int
+        ... and passed it (contacts, penetration).
+    not_distinct : int
+        Accepted candidates skipped as too close to a grasp already kept.
+    static_failed : int
+        Accepted candidates dropped by the static hold test.
+    trajectory_failed : int
+        Grasps that held statically but dropped on every trajectory tried.
+    """
+
+    object_name: str
+    mass_kg: float
+    grasps_written: int = 0
+    rounds: int = 0
+    candidates_polished: int = 0
+    geometric_accepted: int = 0
+    not_distinct: int = 0
+    static_failed: int = 0
+    trajectory_failed: int = 0
+
+
+@dataclass
+class BenchResult:
+    """What :func:`make_benchmark` made.
+
+    Attributes
+    ----------
+    grasps : list of MadeGrasp
+    objects : list of ObjectReport
+    out_dir : Path
+    grasps_per_object : int
+        Asked for.
+    wall_seconds : float
+    """
+
+    grasps: list
+    objects: list
+    out_dir: Path
+    grasps_per_object: int
+    wall_seconds: float = 0.0
+
+    @property
+    def incomplete(self) -> list:
+        """Objects with fewer grasps than asked for."""
+        return [o for o in self.objects if o.grasps_written < self.grasps_per_object]
+
+
+def object_seed(seed: int, name: str) -> int:
+    """A per-object seed independent of the order objects are processed in."""
+    digest = hashlib.sha256(f"{seed}:{name}".encode()).digest()
+    return int.from_bytes(digest[:8], "little")
+
+
+def hand_model_label(hand: str) -> str:
+    """``"builtin"`` or ``"mano"``: what the data set's metadata records."""
+    return "builtin" if str(hand) == "builtin" else "mano"
+
+
+def grasp_sequence(obj, model, grasp: Grasp, trajectory, *, name: str, fps: float, hand_label: str = "builtin"):
+    """The ground-truth :class:`~hpr.data.Sequence` of ``grasp`` carried along ``trajectory``.
+
+    Parameters
+    ----------
+    obj : ObjectMesh
+    model : HandModel
+    grasp : Grasp
+        In the object's frame.
+    trajectory : Trajectory
+        Object-to-world poses per frame.
+    name : str
+    fps : float
+    hand_label : str
+        The sequence's ``hand_model`` reference.
+
+    Returns
+    -------
+    Sequence
+        Hand rigidly attached to the object; ``gt_joints`` from the hand layer.
+    """
+    from hpr.data.contactpose import hand_params_to_matrix, layer_joints21, matrix_to_hand_params, wrist_joint
+    from hpr.data.sequence import Sequence
+    from hpr.geometry.rotations import axis_angle_to_matrix_np, rigid_transform_np
+
+    betas = np.zeros(10)
+    wrist = wrist_joint(model, betas)
+    o_T_h = hand_params_to_matrix(grasp.global_orient, grasp.transl, wrist)  # hand map in the object frame
+    w_T_o = rigid_transform_np(axis_angle_to_matrix_np(trajectory.rotvec), trajectory.transl)
+    orient, transl = matrix_to_hand_params(w_T_o @ o_T_h, wrist)
+    joints = layer_joints21(model, grasp.hand_pose, orient, betas, transl)
+    return Sequence(
+        name=name,
+        object=obj,
+        object_rotvec=trajectory.rotvec,
+        object_transl=trajectory.transl,
+        hand_global_orient=orient,
+        hand_transl=transl,
+        hand_pose=grasp.hand_pose,
+        betas=betas,
+        side=model.side,
+        hand_model=hand_label,
+        ncomps=15,
+        flat_hand_mean=False,
+        fps=fps,
+        gt_joints=joints,
+    )
+
+
+def grasp_contact_map(obj, model, grasp: Grasp, params: ContactMapParams | None = None) -> np.ndarray:
+    """Ground-truth contact per object vertex (N,) in [0, 1], from exact hand distances.
+
+    The hand mesh is closed first (MANO is open at the wrist) so the sign is defined.
+    """
+    import torch
+
+    from hpr.bench.contact_gt import contact_map
+    from hpr.geometry.distances import fill_holes, signed_distance
+    from hpr.hand.layer import HandLayer
+
+    layer = HandLayer(model, ncomps=15, flat_hand_mean=False, dtype=torch.float64)
+    fill = fill_holes(model.f, num_vertices=model.v_template.shape[0])
+    with torch.no_grad():
+        out = layer(
+            hand_pose=torch.as_tensor(grasp.hand_pose)[None],
+            global_orient=torch.as_tensor(grasp.global_orient)[None],
+            transl=torch.as_tensor(grasp.transl)[None],
+        )
+        hand = fill.vertices(out.vertices[0])
+        d = signed_distance(torch.as_tensor(obj.vertices), hand, fill.topology()).distance
+    return contact_map(obj.vertices, obj.faces, d.numpy(), params=params)
+
+
+def _prepare_output(out: Path, overwrite: bool) -> None:
+    from hpr.data.contactpose import DATASET_META_FILE, GRASPS_SUBDIR, MODELS_SUBDIR
+
+    ours = [out / GRASPS_SUBDIR, out / MODELS_SUBDIR, out / DATASET_META_FILE, out / SUMMARY_CSV, out / OBJECTS_CSV]
+    present = [p for p in ours if p.exists()]
+    if present and not overwrite:
+        raise HprError(f"{out} already holds a data set ({present[0].name}); choose another --out or pass --overwrite")
+    for p in present:
+        if p.is_dir():
+            shutil.rmtree(p)
+        else:
+            p.unlink()
+    out.mkdir(parents=True, exist_ok=True)
+
+
+def make_benchmark(
+    objects,
+    out_dir: str | Path,
+    config: BenchConfig | None = None,
+    *,
+    model=None,
+    overwrite: bool = False,
+    progress: bool = False,
+    log=None,
+) -> BenchResult:
+    """Generate the benchmark; see the module docstring.
+
+    Parameters
+    ----------
+    objects : list of ObjectMesh
+        In their own frames, metres, with masses; names become the object folder names.
+    out_dir : str or Path
+        Data-set root to write (ContactPose's ``data/`` layout).
+    config : BenchConfig, optional
+    model : HandModel, optional
+        The hand; default ``load_hand_model(config.hand)``.
+    overwrite : bool
+        Replace a data set already in ``out_dir`` (only the files this command writes).
+    progress : bool
+        Show a progress bar over objects.
+    log : callable, optional
+        Called with one line of text per grasp written or object finished.
+
+    Returns
+    -------
+    BenchResult
+
+    Raises
+    ------
+    HprError
+        Bad configuration or output folder; or, after writing everything found, when
+        some objects got fewer than ``grasps_per_object`` grasps (named with counts).
+    """
+    import torch
+
+    from hpr.hand import load_hand_model
+
+    cfg = config or BenchConfig()
+    cfg.validate()
+    names = [o.name for o in objects]
+    if len(set(names)) != len(names):
+        raise HprError(f"object names must be unique, got {names}")
+    out = Path(out_dir)
+    _prepare_output(out, overwrite)
+    model = model if model is not None else load_hand_model(cfg.hand)
+    label = hand_model_label(cfg.hand)
+    replay_cfg = _replay_config(cfg)
+    synth = GraspSynthesizer(model, cfg.grasp)
+    say = log or (lambda _line: None)
+    threads = torch.get_num_threads()
+    torch.set_num_threads(max(1, int(cfg.threads)))
+    try:
+        return _make(objects, out, cfg, model, label, replay_cfg, synth, say, progress)
+    finally:
+        torch.set_num_threads(threads)
+
+
+def _make(objects, out, cfg, model, label, replay_cfg, synth, say, progress) -> BenchResult:
+    import pandas as pd
+    from tqdm.auto import tqdm
+
+    from hpr.bench.trajectory import check_trajectory_limits
+    from hpr.data.contactpose import update_dataset_metadata, write_contactpose_grasp
+    from hpr.geometry.sdf import ObjectSDF
+    from hpr.io import write_text_atomic
+    from validation.replay import replay, static_hold_test
+    from validation.scene import build_scene
+
+    made: list[MadeGrasp] = []
+    reports: list[ObjectReport] = []
+    start = time.perf_counter()
+    for obj in tqdm(objects, desc="objects", disable=not progress):
+        rng = np.random.default_rng(object_seed(cfg.seed, obj.name))
+        sdf = ObjectSDF.from_mesh(obj.vertices, obj.faces, cell=cfg.sdf_cell, band=cfg.sdf_band)
+        report = ObjectReport(object_name=obj.name, mass_kg=float(obj.mass))
+        kept: list[Grasp] = []
+        for _ in range(cfg.rounds):
+            if len(kept) >= cfg.grasps_per_object:
+                break
+            report.rounds += 1
+            stats: dict = {}
+            candidates = synth.synthesize(obj, sdf, rng, stats=stats)
+            report.candidates_polished += stats.get("polished", 0)
+            for grasp in candidates:
+                if len(kept) >= cfg.grasps_per_object or not grasp.accepted:
+                    break
+                report.geometric_accepted += 1
+                if not all(grasp.is_distinct_from(k, cfg.grasp) for k in kept):
+                    report.not_distinct += 1
+                    continue
+                participant = len(kept) + 1
+                name = f"full{participant}_{cfg.intent}_{obj.name}"
+                row = _try_grasp(obj, model, grasp, rng, cfg, replay_cfg, name, label, build_scene, static_hold_test, replay)
+                if row is None:
+                    report.static_failed += 1
+                    continue
+                if row == "trajectory":
+                    report.trajectory_failed += 1
+                    continue
+                seq, hold, result, traj, tries = row
+                seq = seq.replace(gt_contact=grasp_contact_map(obj, model, grasp, cfg.contact), gt_hand_force=result.hand_force_impulse)
+                path = write_contactpose_grasp(
+                    out, participant, cfg.intent, obj.name, seq, model, hand_model_name=label, update_metadata=False
+                )
+                limits = check_trajectory_limits(traj.rotvec, traj.transl, traj.fps, pivot=obj.center_of_mass)
+                newton = obj.mass * (traj.acceleration - np.asarray(seq.gravity))
+                made.append(
+                    MadeGrasp(
+                        object_name=obj.name,
+                        participant=participant,
+                        strategy=grasp.strategy,
+                        fingers="+".join(grasp.fingers_in_contact),
+                        num_fingers=len(grasp.fingers_in_contact),
+                        hand_penetration_mm=round(1e3 * grasp.hand_penetration, 3),
+                        object_penetration_mm=round(1e3 * grasp.object_penetration, 3),
+                        static_displacement_mm=round(1e3 * hold.displacement, 3),
+                        static_rotation_deg=round(math.degrees(hold.rotation), 3),
+                        max_drift_mm=round(1e3 * float(result.translation_drift.max()), 3),
+                        max_rotation_drift_deg=round(math.degrees(float(result.rotation_drift.max())), 3),
+                        peak_speed_m_s=round(float(limits.peak_speed), 4),
+                        peak_accel_m_s2=round(float(limits.peak_acceleration), 4),
+                        peak_angular_speed_rad_s=round(float(limits.peak_angular_speed), 4),
+                        force_rms_N=round(float(np.sqrt((result.hand_force_impulse**2).sum(1).mean())), 4),
+                        newton_residual_rms_N=round(float(np.sqrt(((result.hand_force_impulse - newton) ** 2).sum(1).mean())), 4),
+                        trajectory_tries=tries,
+                        path=str(Path(path).relative_to(out)),
+                    )
+                )
+                kept.append(grasp)
+                report.grasps_written += 1
+                say(
+                    f"{obj.name}: grasp {participant} ({grasp.strategy}, {made[-1].fingers}) held; "
+                    f"drift {made[-1].max_drift_mm:.1f} mm, {made[-1].max_rotation_drift_deg:.1f} deg"
+                )
+        reports.append(report)
+        say(f"{obj.name}: {report.grasps_written}/{cfg.grasps_per_object} grasps ({time.perf_counter() - start:.0f} s so far)")
+
+    update_dataset_metadata(
+        out,
+        {
+            "hand_model": label,
+            "ncomps": 15,
+            "fps": float(cfg.trajectory.fps),
+            "gravity": [0.0, -9.8, 0.0],
+            "contact_encoding": "raw",
+            "object_masses": {o.name: float(o.mass) for o in objects},
+            "generator": {
+                "name": GENERATOR_NAME,
+                "version": GENERATOR_VERSION,
+                "seed": int(cfg.seed),
+                "hand": str(cfg.hand),
+                "config": _jsonable(asdict(cfg)),
+            },
+        },
+    )
+    write_text_atomic(out / SUMMARY_CSV, pd.DataFrame([asdict(m) for m in made], columns=_columns(MadeGrasp)).to_csv(index=False))
+    write_text_atomic(out / OBJECTS_CSV, pd.DataFrame([asdict(r) for r in reports], columns=_columns(ObjectReport)).to_csv(index=False))
+    result = BenchResult(made, reports, out, cfg.grasps_per_object, time.perf_counter() - start)
+    short = result.incomplete
+    if short:
+        detail = "; ".join(
+            f"{r.object_name}: {r.grasps_written} of {cfg.grasps_per_object} "
+            f"({r.geometric_accepted} geometric candidates, {r.static_failed} failed the static hold, "
+            f"{r.trajectory_failed} dropped on every trajectory)"
+            for r in short
+        )
+        raise HprError(f"benchmark incomplete: {detail}; wrote {len(made)} grasps to {out} (see {OBJECTS_CSV})")
+    return result
+
+
+def _try_grasp(obj, model, grasp, rng, cfg: BenchConfig, replay_cfg, name, label, build_scene, static_hold_test, replay):
+    """Static hold, then trajectories; None (static failure), "trajectory", or the kept tuple."""
+    traj = make_trajectory(
+        cfg.frames, seed=int(rng.integers(2**31)), config=cfg.trajectory, pivot=obj.center_of_mass, start_rotvec=Z_UP_TO_Y_UP
+    )
+    seq = grasp_sequence(obj, model, grasp, traj, name=name, fps=cfg.trajectory.fps, hand_label=label)
+    # Every trajectory starts from the same pose at rest, so one scene serves them all.
+    scene = build_scene(seq, model, cfg.scene)
+    hold = static_hold_test(scene, seq, replay_cfg)
+    if not (hold.displacement <= cfg.max_static_displacement and math.degrees(hold.rotation) <= cfg.max_static_rotation_deg):
+        return None
+    for attempt in range(1, cfg.trajectory_tries + 1):
+        if attempt > 1:
+            traj = make_trajectory(
+                cfg.frames, seed=int(rng.integers(2**31)), config=cfg.trajectory, pivot=obj.center_of_mass, start_rotvec=Z_UP_TO_Y_UP
+            )
+            seq = grasp_sequence(obj, model, grasp, traj, name=name, fps=cfg.trajectory.fps, hand_label=label)
+        result = replay(scene, seq, replay_cfg)
+        if result.held:
+            return seq, hold, result, traj, attempt
+    return "trajectory"
+
+
+def _replay_config(cfg: BenchConfig) -> ReplayConfig:
+    from dataclasses import replace
+
+    return replace(cfg.replay, hold_translation=float(cfg.max_drift), hold_rotation=math.radians(cfg.max_rotation_drift_deg))
+
+
+def _columns(cls) -> list[str]:
+    from dataclasses import fields
+
+    return [f.name for f in fields(cls)]
+
+
+def _jsonable(value):
+    if isinstance(value, dict):
+        return {k: _jsonable(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_jsonable(v) for v in value]
+    if isinstance(value, float) and not math.isfinite(value):
+        return str(value)
+    return value
+
+
+# ------------------------------------------------------------------------ objects
+def load_objects(folder: str | Path, *, units: str = "m", density: float | None = None, only=None) -> list:
+    """The object meshes of a folder (PLY, OBJ, STL), with masses.
+
+    Parameters
+    ----------
+    folder : str or Path
+        A folder of meshes, or ``"builtin"`` for the bundled YCB scans.
+    units : {"m", "cm", "mm"}
+        Unit of the files' coordinates.
+    density : float, optional
+        kg/m^3 for objects that are not YCB objects (default: the loader's 1000).
+        YCB names (``025_mug``, ``mug``, ...) take the YCB table's mass.
+    only : iterable of str, optional
+        Names (file stems) to keep.
+
+    Returns
+    -------
+    list of ObjectMesh
+        Sorted by name; names are the file stems.
+    """
+    from hpr.objects.loader import SUPPORTED_SUFFIXES, load_object_mesh
+    from hpr.objects.ycb import YCB_OBJECTS, builtin_objects_dir, resolve_builtin_name
+
+    root = builtin_objects_dir() if str(folder) == "builtin" else Path(folder)
+    if not root.is_dir():
+        raise HprError(f"--objects {root}: not a folder")
+    files = sorted(p for p in root.iterdir() if p.suffix.lower() in SUPPORTED_SUFFIXES and p.is_file())
+    if only:
+        wanted = set(only)
+        files = [p for p in files if p.stem in wanted]
+        missing = wanted - {p.stem for p in files}
+        if missing:
+            raise HprError(f"--objects {root}: no mesh named {', '.join(sorted(missing))}")
+    if not files:
+        raise HprError(f"--objects {root}: no PLY, OBJ or STL meshes found")
+    objects = []
+    for path in files:
+        mass = None
+        try:
+            mass = YCB_OBJECTS[resolve_builtin_name(path.stem)].mass
+        except HprError:
+            pass
+        objects.append(load_object_mesh(path, units=units, mass=mass, density=None if mass is not None else density, name=path.stem))
+    return objects
