@@ -200,6 +200,12 @@ class FastConfig:
     candidates : int
         Candidate triangles per near object vertex kept from a search (the nearest
         ones by exact distance; the closest triangle is provably among them then).
+    step_candidates : int
+        How many of those candidates (nearest first, re-sorted at every refresh) the
+        optimisation steps test. Between refreshes nothing moves more than
+        ``margin``, so a triangle farther than the nearest one by over twice that at
+        the refresh cannot have become the closest; the few nearest are enough in
+        practice (the reference comparison checks it).
     linear_tolerance : float
         Metres. Frames of a batch whose object-in-hand poses agree to this share one
         exact distance evaluation, transferred to the other frames to first order (a
@@ -222,6 +228,7 @@ class FastConfig:
     p_tol: float = 1.0e-2
     margin: float = 0.003
     candidates: int = 8
+    step_candidates: int = 4
     linear_tolerance: float = 2.0e-4
     exact_band: float = 0.001
     inside_radius: float = 0.02

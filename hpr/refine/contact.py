@@ -46,6 +46,7 @@ import torch
 from hpr.geometry.distances import (
     HoleFill,
     MeshTopology,
+    closest_point_on_triangle,
     fill_holes,
     find_candidates,
     signed_distance,
@@ -252,6 +253,8 @@ class NearVertexCache:
         Frames whose relative poses agree to this (metres) share one exact evaluation.
     exact_band : float
         Vertices this close to the hand (metres) are evaluated exactly at every frame.
+    step_candidates : int, optional
+        How many of the candidates (nearest first at the last refresh) the steps test.
     """
 
     def __init__(
@@ -265,6 +268,7 @@ class NearVertexCache:
         inside_radius: float,
         linear_tolerance: float,
         exact_band: float,
+        step_candidates: int | None = None,
     ) -> None:
         self.surface = surface
         self.vertices = vertices
@@ -275,6 +279,7 @@ class NearVertexCache:
         self.inside_radius = float(inside_radius)
         self.linear_tolerance = float(linear_tolerance)
         self.exact_band = float(exact_band)
+        self.step_k = int(step_candidates or candidates)
         self._groups: dict[int, list[_Group]] = {}
         self.rebuilds = 0
         self.rebuild_seconds = 0.0
@@ -312,12 +317,23 @@ class NearVertexCache:
         return groups
 
     def _refresh(self, g: _Group, c, e, hand) -> None:
-        """Exact distances of a group's near rows at its current middle frame (same candidates)."""
+        """Exact distances of a group's near rows at its current middle frame.
+
+        The candidates are re-sorted by their current distance, so that the steps
+        until the next refresh (at most ``margin`` of motion away) can test only the
+        first ``step_candidates`` of them.
+        """
         self.refreshes += 1
         rep = int(g.frames[g.frames.numel() // 2])
         rows = torch.nonzero(g.row_of >= 0).squeeze(1)
         q = self.vertices[rows] @ c[rep].T + e[rep]
         mesh = _row(hand, rep)
+        faces, _ = self.surface.topology.on(q.device)
+        tri = mesh[faces[g.cand]]  # (M, K, 3, 3)
+        qq = q[:, None].expand(-1, g.cand.shape[1], -1)
+        closest, _, _ = closest_point_on_triangle(qq, tri[:, :, 0], tri[:, :, 1], tri[:, :, 2])
+        order = ((qq - closest) ** 2).sum(-1).argsort(dim=1)
+        g.cand = g.cand.gather(1, order)
         g.dist = signed_distance(q, mesh, self.surface.topology, candidates=g.cand).distance
         g.c, g.e, g.hand = c[rep].clone(), e[rep].clone(), mesh.clone()
 
@@ -383,7 +399,7 @@ class NearVertexCache:
                 ok = rows >= 0
                 ok[ok.clone()] = g.dist[rows[ok]] - slack <= cutoff
                 ids = sample_ids[ok]
-                cand = g.cand[rows[ok]]
+                cand = g.cand[rows[ok], : self.step_k]
                 close = g.dist[rows[ok]].abs() < self.exact_band + slack
             if ids.numel() == 0:
                 continue

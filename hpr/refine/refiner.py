@@ -213,7 +213,7 @@ class Refiner:
             {"params": self.finger, "lr": o.lr_finger},
             {"params": list(self.net.parameters()), "lr": o.lr_force},
         ]
-        self.optimizer = torch.optim.Adam(groups, betas=(o.beta1, o.beta2))
+        self.optimizer = torch.optim.Adam(groups, betas=(o.beta1, o.beta2), foreach=True)
         self.generator = torch.Generator(device="cpu").manual_seed(self.seed)
         self.rng = np.random.default_rng(self.seed)
 
@@ -235,6 +235,7 @@ class Refiner:
                 self.surface, self.obj_vertices, self.obj_center, margin=cfg.fast.margin,
                 candidates=cfg.fast.candidates, inside_radius=cfg.fast.inside_radius,
                 linear_tolerance=cfg.fast.linear_tolerance, exact_band=cfg.fast.exact_band,
+                step_candidates=cfg.fast.step_candidates,
             )  # fmt: skip
             self.hand_pen = HandPenetrationCache(self.hand_to_object, margin=cfg.fast.margin)
         self.scale_mean = cfg.physics.aggregate == "mean"
