@@ -77,6 +77,16 @@ def cache_dir(tmp_path_factory):
         os.environ["HPR_CACHE_DIR"] = old
 
 
+@pytest.fixture(scope="module", autouse=True)
+def one_thread():
+    # Small batches: a second torch thread gains little and, on a busy machine, its
+    # spin-waits cost up to 10x (make_benchmark runs with BenchConfig.threads = 1 too).
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(threads)
+
+
 @pytest.fixture(scope="module")
 def hand():
     return load_hand_model("builtin")
@@ -203,6 +213,7 @@ def cylinder_grasps(power_synth, cache_dir):
     return obj, sdf, grasps, stats
 
 
+@pytest.mark.slow
 def test_power_grasps_of_a_cylinder_meet_the_contact_and_penetration_rules(hand, cylinder_grasps):
     obj, _, grasps, stats = cylinder_grasps
     assert stats["power_placed"] > 0 and stats["polished"] > 0
@@ -224,6 +235,7 @@ def test_power_grasps_of_a_cylinder_meet_the_contact_and_penetration_rules(hand,
         assert max(-d_hand.min(), -d_obj.min()) >= 0.0003
 
 
+@pytest.mark.slow
 def test_synthesis_is_deterministic_for_a_seed(power_synth, cylinder_grasps):
     obj, sdf, grasps, _ = cylinder_grasps
     again = power_synth.synthesize(obj, sdf, np.random.default_rng(0))
@@ -244,3 +256,19 @@ def test_distinct_grasps_differ_in_wrist_pose(cylinder_grasps):
 
     moved = replace(g, transl=g.transl + np.array([cfg.min_wrist_distance * 1.01, 0.0, 0.0]))
     assert moved.is_distinct_from(g, cfg)
+
+
+@pytest.mark.slow
+def test_any_mano_format_model_runs_without_joint_axes(cache_dir):
+    """A model without joint frames or limits (like MANO's files) gets estimated axes."""
+    from conftest import make_tiny_hand_model
+
+    from hpr.geometry.sdf import ObjectSDF
+
+    tiny = make_tiny_hand_model()
+    assert tiny.joint_axes is None and tiny.joint_limits is None
+    synth = GraspSynthesizer(tiny, GraspConfig(strategies=("power", "tripod"), candidates=4, refine_candidates=1, refine_iterations=2))
+    obj = cylinder_object()
+    grasps = synth.synthesize(obj, ObjectSDF.from_mesh(obj.vertices, obj.faces, band=0.01), np.random.default_rng(0))
+    for g in grasps:
+        assert g.hand_pose.shape == (15,) and np.all(np.isfinite(g.hand_pose))

@@ -75,6 +75,7 @@ def made(env):
     return out, result
 
 
+@pytest.mark.slow
 def test_dataset_is_complete_and_passes_the_check(made):
     from hpr.data.check import check_dataset
 
@@ -98,6 +99,7 @@ def test_dataset_is_complete_and_passes_the_check(made):
     assert objects.iloc[0].grasps_written == 1
 
 
+@pytest.mark.slow
 def test_written_grasp_reads_back_and_holds_in_mujoco(made, env):
     from hpr.data.contactpose import read_contactpose_grasp
     from hpr.hand.model import load_hand_model
@@ -122,6 +124,7 @@ def test_written_grasp_reads_back_and_holds_in_mujoco(made, env):
     assert res.held and res.stable
 
 
+@pytest.mark.slow
 def test_same_seed_gives_identical_files(made, env):
     out_a, _ = made
     out_b = env / "data_b"

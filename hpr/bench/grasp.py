@@ -3,35 +3,38 @@
 Free optimisation of the wrist and the 15 finger PCA coefficients from a rough
 start was slow and unreliable (pads stalled millimetres off the surface), so grasps
 are built the classic way, "pre-shape, approach, close until contact" (the
-auto-grasp of GraspIt!, Miller and Allen, IEEE RAM 11(4), 2004), with the object's
-signed distance grid (:class:`hpr.geometry.sdf.ObjectSDF`) as the only collision
-query, then polished by a short optimisation in the PCA space:
+auto-grasp of GraspIt!, Miller and Allen, IEEE RAM 11(4), 2004), then polished by a
+short optimisation in the PCA space:
 
-1. **Pre-shapes** (:data:`PRESHAPES`): per grasp type, an open and a closed hand as
-   joint angles about the model's own flexion/abduction/twist axes
-   (:mod:`hpr.hand.poses`). A finger closes along the straight line between them in
-   joint-angle space with one progress value ``t`` in [0, 1] per finger. One value per
-   finger keeps the pose inside the span of the pose PCA (whose corpus is made of
-   per-finger blends of named grasps): 15 components reproduce such poses within
-   about 1 degree, but poses with independently closed joints only within 20 to 40
-   degrees.
-2. **Placement.** ``palm`` types (cylindrical and spherical power grasps) put the palm
-   over a surface point, facing it, with the fingers along the direction in which the
-   object is narrowest there (so they can wrap), then move the hand along the normal
-   until it touches the surface (conservative advancement on the grid's distances).
-   ``pinch`` types (tripod) draw an antipodal pair of surface points (a point, the
-   exit of the inward ray through the object, normals nearly opposite, as antipodal
-   grasp samplers do) and align the thumb-to-fingers axis of the pre-shape with it,
-   trying several rolls about the axis and keeping the one whose hand clears the
-   object best; a placement that still intersects backs away (away from the pads)
-   until it clears.
-3. **Closing.** Each finger advances its ``t`` by conservative advancement: a step
-   moves no vertex of the finger further than its current clearance plus the aimed
-   squeeze (the finger's largest vertex speed per unit ``t`` is precomputed), so no
-   finger tunnels through a thin wall (bowl rim, scissor blades); a step that overshoots
-   the squeeze window is undone and halved. A finger stops when its deepest vertex is
-   ``target_depth`` (default 1 mm) inside the object: MuJoCo needs 0.5 to 2 mm of squeeze
-   to hold anything (design-leads.md).
+1. **Pre-shapes** (:data:`PRESHAPES`: cylindrical and spherical power grasps, tripod,
+   four-finger prismatic pinch): per grasp type, an open and a closed hand as joint
+   angles about the model's own flexion/abduction/twist axes (:mod:`hpr.hand.poses`).
+   A finger closes along the straight line between them in joint-angle space with one
+   progress value ``t`` in [0, 1] per finger. One value per finger keeps the pose
+   inside the span of the pose PCA (whose corpus is made of per-finger blends of named
+   grasps): 15 components reproduce such poses within about 1 degree, but poses with
+   independently closed joints only within 20 to 40 degrees. Each pre-shape is sampled
+   along ``t`` once (vertex positions, largest vertex speed per finger), so closing
+   needs no hand-layer evaluation.
+2. **Placement.** ``palm`` types put the palm over a surface point whose inward
+   thickness fits the type, facing it, with the fingers along the direction in which
+   the object is narrowest there (so they can wrap), then move the hand along the
+   normal until it touches (conservative advancement). ``pinch`` types draw an
+   antipodal pair of surface points (a point, the exit of the inward ray, normals
+   nearly opposite, as antipodal grasp samplers do), align the thumb-to-fingers axis of
+   the pre-shape with it and pick, among several rolls about the axis, the one that
+   points the wrist to the nearest edge of the object and needs the least backing away
+   to clear it (a wall is pinched from beyond its rim). Clearance is tested with the
+   object's vertices against a distance grid of the open hand (thin walls slip
+   between the hand's vertices, 7 mm apart on the palm).
+3. **Closing**, in two phases. Each finger advances its ``t`` by conservative
+   advancement until it touches: a step moves no point of the finger further than its
+   clearance, so none tunnels through a thin wall; an overshoot is undone and the step
+   halved. Then each touching finger advances by the progress that moves its contact
+   point ``target_depth`` (1 mm) along the object's inward normal: MuJoCo needs 0.5 to
+   2 mm of squeeze to hold anything (design-leads.md), and measuring it along the
+   motion keeps it right on walls thinner than twice the squeeze (the YCB bowl's is
+   0.9 mm), where no point of the finger can be deeper than half the wall.
 4. **Ranking** of the closed candidates: the thumb and at least ``min_other_fingers``
    other fingers must touch; among those, a force-closure proxy (distance from the
    origin to the convex hull of the unit contact normals: 0 when frictionless
@@ -39,18 +42,19 @@ query, then polished by a short optimisation in the PCA space:
    of the contacts' centroid from the centre of mass (less torque to carry).
 5. **Polish in PCA space.** The closed pose is projected on the 15 PCA components and
    Adam adjusts wrist rotation, wrist translation and the 15 coefficients so that every
-   contact link keeps ``target_depth`` of squeeze, nothing goes deeper than
-   ``max_penetration`` less a margin, the pose stays near the closed one and inside
-   the model's joint limits.
+   contact finger keeps at least ``keep_depth`` of squeeze, nothing goes deeper than
+   ``max_penetration`` less a margin either way (hand in object, object in hand), the
+   pose stays near the closed one and inside the model's joint limits.
 6. **Acceptance** with exact distances (:func:`hpr.geometry.distances.signed_distance`),
-   both ways: hand vertices inside the object and object vertices inside the hand
-   (sharp object features poke between hand vertices) at most ``max_penetration``;
-   thumb and ``min_other_fingers`` others within ``contact_tolerance`` of the surface.
-   Whether a grasp *holds* is MuJoCo's call (:mod:`hpr.bench.make`).
+   both ways: hand skin samples inside the object and object vertices inside the hand
+   at most ``max_penetration``; the thumb and ``min_other_fingers`` others within
+   ``contact_tolerance``. Whether a grasp *holds* is MuJoCo's call (:mod:`hpr.bench.make`).
 
-Every quantity is in the object's frame, SI units. Everything random comes from the
-generator passed in, so results are deterministic for a given state (and thread
-count: torch's float32 reductions are not bit-identical across thread counts).
+Geometry: the hand is sampled densely (:class:`HandSamples`, 2 mm), and distances to the
+object come from its grid made exact near the surface (:class:`ObjectDistance`). Every
+quantity is in the object's frame, SI units. Everything random comes from the
+generator passed in, so results are deterministic for a given state and torch thread
+count (float32 reductions are not bit-identical across thread counts).
 """
 
 from __future__ import annotations
