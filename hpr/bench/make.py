@@ -419,42 +419,20 @@ def _make(objects, out, cfg, model, label, replay_cfg, synth, say, progress) -> 
                     continue
                 participant = len(kept) + 1
                 name = f"full{participant}_{cfg.intent}_{obj.name}"
-                row = _try_grasp(obj, model, grasp, rng, cfg, replay_cfg, name, label, build_scene, static_hold_test, replay)
-                if row is None:
+                trial = _try_grasp(obj, model, grasp, rng, cfg, replay_cfg, name, label, build_scene, static_hold_test, replay)
+                if trial.status == "static":
                     report.static_failed += 1
                     continue
-                if row == "trajectory":
+                if trial.status == "trajectory":
                     report.trajectory_failed += 1
                     continue
-                seq, hold, result, traj, tries = row
-                seq = seq.replace(gt_contact=grasp_contact_map(obj, model, grasp, cfg.contact), gt_hand_force=result.hand_force_impulse)
+                seq = trial.sequence.replace(
+                    gt_contact=grasp_contact_map(obj, model, grasp, cfg.contact), gt_hand_force=trial.replay.hand_force_impulse
+                )
                 path = write_contactpose_grasp(
                     out, participant, cfg.intent, obj.name, seq, model, hand_model_name=label, update_metadata=False
                 )
-                limits = check_trajectory_limits(traj.rotvec, traj.transl, traj.fps, pivot=obj.center_of_mass)
-                newton = obj.mass * (traj.acceleration - np.asarray(seq.gravity))
-                made.append(
-                    MadeGrasp(
-                        object_name=obj.name,
-                        participant=participant,
-                        strategy=grasp.strategy,
-                        fingers="+".join(grasp.fingers_in_contact),
-                        num_fingers=len(grasp.fingers_in_contact),
-                        hand_penetration_mm=round(1e3 * grasp.hand_penetration, 3),
-                        object_penetration_mm=round(1e3 * grasp.object_penetration, 3),
-                        static_displacement_mm=round(1e3 * hold.displacement, 3),
-                        static_rotation_deg=round(math.degrees(hold.rotation), 3),
-                        max_drift_mm=round(1e3 * float(result.translation_drift.max()), 3),
-                        max_rotation_drift_deg=round(math.degrees(float(result.rotation_drift.max())), 3),
-                        peak_speed_m_s=round(float(limits.peak_speed), 4),
-                        peak_accel_m_s2=round(float(limits.peak_acceleration), 4),
-                        peak_angular_speed_rad_s=round(float(limits.peak_angular_speed), 4),
-                        force_rms_N=round(float(np.sqrt((result.hand_force_impulse**2).sum(1).mean())), 4),
-                        newton_residual_rms_N=round(float(np.sqrt(((result.hand_force_impulse - newton) ** 2).sum(1).mean())), 4),
-                        trajectory_tries=tries,
-                        path=str(Path(path).relative_to(out)),
-                    )
-                )
+                made.append(_summary_row(obj, grasp, participant, trial, Path(path).relative_to(out), check_trajectory_limits))
                 kept.append(grasp)
                 report.grasps_written += 1
                 say(
@@ -497,27 +475,68 @@ def _make(objects, out, cfg, model, label, replay_cfg, synth, say, progress) -> 
     return result
 
 
-def _try_grasp(obj, model, grasp, rng, cfg: BenchConfig, replay_cfg, name, label, build_scene, static_hold_test, replay):
-    """Static hold, then trajectories; None (static failure), "trajectory", or the kept tuple."""
-    traj = make_trajectory(
-        cfg.frames, seed=int(rng.integers(2**31)), config=cfg.trajectory, pivot=obj.center_of_mass, start_rotvec=Z_UP_TO_Y_UP
-    )
-    seq = grasp_sequence(obj, model, grasp, traj, name=name, fps=cfg.trajectory.fps, hand_label=label)
+@dataclass
+class _Trial:
+    """What MuJoCo said about one grasp: ``status`` "static" (dropped in the hold test),
+    "trajectory" (dropped on every trajectory tried) or "held", with the kept pair."""
+
+    status: str
+    sequence: object = None
+    hold: object = None
+    replay: object = None
+    trajectory: object = None
+    tries: int = 0
+
+
+def _try_grasp(obj, model, grasp, rng, cfg: BenchConfig, replay_cfg, name, label, build_scene, static_hold_test, replay) -> _Trial:
+    """Static hold, then up to ``trajectory_tries`` trajectories."""
+
+    def draw():
+        traj = make_trajectory(
+            cfg.frames, seed=int(rng.integers(2**31)), config=cfg.trajectory, pivot=obj.center_of_mass, start_rotvec=Z_UP_TO_Y_UP
+        )
+        return traj, grasp_sequence(obj, model, grasp, traj, name=name, fps=cfg.trajectory.fps, hand_label=label)
+
+    traj, seq = draw()
     # Every trajectory starts from the same pose at rest, so one scene serves them all.
     scene = build_scene(seq, model, cfg.scene)
     hold = static_hold_test(scene, seq, replay_cfg)
     if not (hold.displacement <= cfg.max_static_displacement and math.degrees(hold.rotation) <= cfg.max_static_rotation_deg):
-        return None
+        return _Trial("static", hold=hold)
     for attempt in range(1, cfg.trajectory_tries + 1):
         if attempt > 1:
-            traj = make_trajectory(
-                cfg.frames, seed=int(rng.integers(2**31)), config=cfg.trajectory, pivot=obj.center_of_mass, start_rotvec=Z_UP_TO_Y_UP
-            )
-            seq = grasp_sequence(obj, model, grasp, traj, name=name, fps=cfg.trajectory.fps, hand_label=label)
+            traj, seq = draw()
         result = replay(scene, seq, replay_cfg)
         if result.held:
-            return seq, hold, result, traj, attempt
-    return "trajectory"
+            return _Trial("held", seq, hold, result, traj, attempt)
+    return _Trial("trajectory", hold=hold)
+
+
+def _summary_row(obj, grasp: Grasp, participant: int, trial: _Trial, path: Path, check_trajectory_limits) -> MadeGrasp:
+    traj, result, hold = trial.trajectory, trial.replay, trial.hold
+    limits = check_trajectory_limits(traj.rotvec, traj.transl, traj.fps, pivot=obj.center_of_mass)
+    force = result.hand_force_impulse
+    newton = obj.mass * (traj.acceleration - np.asarray(trial.sequence.gravity))
+    return MadeGrasp(
+        object_name=obj.name,
+        participant=participant,
+        strategy=grasp.strategy,
+        fingers="+".join(grasp.fingers_in_contact),
+        num_fingers=len(grasp.fingers_in_contact),
+        hand_penetration_mm=round(1e3 * grasp.hand_penetration, 3),
+        object_penetration_mm=round(1e3 * grasp.object_penetration, 3),
+        static_displacement_mm=round(1e3 * hold.displacement, 3),
+        static_rotation_deg=round(math.degrees(hold.rotation), 3),
+        max_drift_mm=round(1e3 * float(result.translation_drift.max()), 3),
+        max_rotation_drift_deg=round(math.degrees(float(result.rotation_drift.max())), 3),
+        peak_speed_m_s=round(float(limits.peak_speed), 4),
+        peak_accel_m_s2=round(float(limits.peak_acceleration), 4),
+        peak_angular_speed_rad_s=round(float(limits.peak_angular_speed), 4),
+        force_rms_N=round(float(np.sqrt((force**2).sum(1).mean())), 4),
+        newton_residual_rms_N=round(float(np.sqrt(((force - newton) ** 2).sum(1).mean())), 4),
+        trajectory_tries=trial.tries,
+        path=str(path),
+    )
 
 
 def _replay_config(cfg: BenchConfig) -> ReplayConfig:
