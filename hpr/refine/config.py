@@ -213,9 +213,11 @@ class FastConfig:
         is at most about tolerance^2 / (2 rho) for a vertex rho away from the hand
         (and never above twice the tolerance).
     exact_band : float
-        Metres. Vertices this close to the hand get an exact evaluation at every
-        frame instead (with the defaults the transfer error elsewhere is then below
-        about 0.02 mm).
+        Metres. Vertices this close to the hand (at a representative frame) get an
+        exact evaluation at every frame instead of the transfer. Off (0) by default:
+        the transfer error we measured over whole runs for vertices within 3 mm of the
+        hand was at most 0.03 mm (median 0.004 to 0.007 mm), and the band cost 25 %
+        of the run time.
     inside_radius : float
         Object vertices within this distance of a hand vertex always get an exact
         signed distance at a rebuild, so one deep inside the hand is never taken for
@@ -230,7 +232,7 @@ class FastConfig:
     candidates: int = 8
     step_candidates: int = 4
     linear_tolerance: float = 2.0e-4
-    exact_band: float = 0.001
+    exact_band: float = 0.0
     inside_radius: float = 0.02
     sdf_cell: float = 0.0015
     sdf_band: float = 0.02

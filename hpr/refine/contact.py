@@ -400,60 +400,58 @@ class NearVertexCache:
                 ok[ok.clone()] = g.dist[rows[ok]] - slack <= cutoff
                 ids = sample_ids[ok]
                 cand = g.cand[rows[ok], : self.step_k]
-                close = g.dist[rows[ok]].abs() < self.exact_band + slack
             if ids.numel() == 0:
                 continue
             q = torch.einsum("bij,mj->bmi", c[g.frames], self.vertices[ids]) + e[g.frames][:, None]  # (b_g, M, 3)
-            dist = self._group_distances(q, c_d[g.frames], e_d[g.frames], hand_local, hand_b, g.frames, cand, close)
+            dist = self._group_distances(q, c_d[g.frames], e_d[g.frames], hand_local, hand_b, g.frames, cand)
             chunks.append(DistanceChunk(g.frames, ids, dist))
         return chunks
 
-    def _group_distances(self, q, c_d, e_d, hand_local, hand_b, frames, cand, close) -> torch.Tensor:
+    def _group_distances(self, q, c_d, e_d, hand_local, hand_b, frames, cand) -> torch.Tensor:
         """(b_g, M) distances of points q (b_g, M, 3) with candidates cand (M, K).
 
         One exact evaluation per set of frames agreeing to ``linear_tolerance`` and a
-        first-order transfer to the set's other frames; the vertices flagged ``close``
-        (M,) get an exact evaluation at every frame instead. With one hand mesh for all
-        frames both kinds go through a single exact call.
+        first-order transfer to the set's other frames; the vertices within
+        ``exact_band`` of the hand at a representative frame then get an exact
+        evaluation at every frame instead.
         """
         topo = self.surface.topology
         shared = hand_local.dim() == 2
         with torch.no_grad():
             sets = _partition(c_d, e_d, _rows(hand_b, frames), self.center, self.radius, self.linear_tolerance)
         reps = torch.tensor([rep for rep, _ in sets], device=q.device)
-        owner = torch.empty(q.shape[0], dtype=torch.long, device=q.device)
-        for k, (_, members) in enumerate(sets):
-            owner[members] = k
         n_sets, m = len(sets), q.shape[1]
-        idx = torch.nonzero(close).squeeze(1) if q.shape[0] > 1 else close.new_zeros(0, dtype=torch.long)
         q_rep = q[reps]  # (S, M, 3)
         if shared:
-            pts = torch.cat([q_rep.reshape(-1, 3), q[:, idx].reshape(-1, 3)])
-            cands = torch.cat([cand.repeat(n_sets, 1), cand[idx].repeat(q.shape[0], 1)])
-            sd = signed_distance(pts, hand_local, topo, candidates=cands)
-            d_rep = sd.distance[: n_sets * m].reshape(n_sets, m)
-            closest = sd.closest[: n_sets * m].reshape(n_sets, m, 3)
-            normal = sd.normal[: n_sets * m].reshape(n_sets, m, 3)
-            exact = sd.distance[n_sets * m :].reshape(q.shape[0], idx.numel())
+            sd = signed_distance(q_rep.reshape(-1, 3), hand_local, topo, candidates=cand.repeat(n_sets, 1))
+            d_rep, closest, normal = (x.reshape(n_sets, m, *x.shape[1:]) for x in (sd.distance, sd.closest, sd.normal))
         else:
             sd = signed_distance(q_rep, hand_local[frames[reps]], topo, candidates=cand.expand(n_sets, -1, -1))
             d_rep, closest, normal = sd.distance, sd.closest, sd.normal
-            exact = None
-            if idx.numel():
-                exact = signed_distance(q[:, idx], hand_local[frames], topo, candidates=cand[idx].expand(q.shape[0], -1, -1)).distance
-        self.exact_evaluations += n_sets * m + q.shape[0] * idx.numel()
+        self.exact_evaluations += n_sets * m
         with torch.no_grad():
             # Gradient of the signed distance at the representative points:
             # (q - closest) / d on either side of the surface, the feature normal on it.
             off_surface = d_rep.abs() > 1e-9
             safe = torch.where(off_surface, d_rep, torch.ones_like(d_rep))
             grad = torch.where(off_surface[..., None], (q_rep.detach() - closest.detach()) / safe[..., None], normal.detach())
+            idx = torch.nonzero((d_rep.abs() < self.exact_band).any(0)).squeeze(1) if q.shape[0] > n_sets else d_rep.new_zeros(0, dtype=torch.long)
         # First order in the point; a representative frame gets its own exact value.
         if n_sets == 1:
             dist = d_rep + ((q - q_rep) * grad).sum(-1)  # broadcast over frames
         else:
+            owner = torch.empty(q.shape[0], dtype=torch.long, device=q.device)
+            for k, (_, members) in enumerate(sets):
+                owner[members] = k
             dist = d_rep[owner] + ((q - q_rep[owner]) * grad[owner]).sum(-1)
         if idx.numel():
+            mesh = hand_local if shared else hand_local[frames]
+            pts = q[:, idx]
+            if shared:
+                exact = signed_distance(pts.reshape(-1, 3), mesh, topo, candidates=cand[idx].repeat(q.shape[0], 1)).distance.reshape(pts.shape[:2])
+            else:
+                exact = signed_distance(pts, mesh, topo, candidates=cand[idx].expand(q.shape[0], -1, -1)).distance
+            self.exact_evaluations += exact.numel()
             dist = dist.index_copy(1, idx, exact)
         return dist
 
