@@ -25,6 +25,13 @@ def _times(out: Path) -> dict:
     return info
 
 
+def _display(command: str) -> str:
+    """The command as a user types it: ``hpr`` on the PATH, paths relative to the repository."""
+    words = command.split()
+    words[0] = Path(words[0]).name
+    return " ".join(words).replace(str(Path(__file__).resolve().parents[1]) + "/", "")
+
+
 def _table(frame: pd.DataFrame) -> str:
     cols = list(frame.columns)
     rows = ["| " + " | ".join(cols) + " |", "|" + "|".join("---" for _ in cols) + "|"]
@@ -48,6 +55,8 @@ def main() -> None:
     summary = pd.read_csv(args.warm / "bench_summary.csv")
     objects = pd.read_csv(args.warm / "bench_objects.csv")
     check = Path(str(args.warm) + ".check").read_text().rstrip()
+    vpath = Path(str(args.warm) + ".validate")
+    validate = vpath.read_text().rstrip() if vpath.is_file() else "(not run)"
     grasps = summary.rename(
         columns={
             "object_name": "object",
@@ -69,31 +78,38 @@ def main() -> None:
     lines = [
         "# Benchmark generation: `hpr bench make` on the eight bundled YCB scans",
         "",
-        "Made by `benchmarks/make_benchmark.sh` (command, timing and `hpr data check`) and",
+        "Made by `benchmarks/make_benchmark.sh` (command, timing, `hpr data check`, `hpr validate`) and",
         "`benchmarks/benchmark_report.py` (this file). The data set itself lives outside the",
         "repository (`/work/bench_data`).",
         "",
         "## Command and wall time",
         "",
         "```",
-        warm["command"].replace(str(Path(__file__).resolve().parents[1]) + "/", ""),
+        _display(warm["command"]),
         "```",
         "",
-        f"Machine: {warm.get('cpus', '?')} CPU cores, no GPU, shared with other processes "
-        f"(load average before / after the run: {warm.get('load_before', '?')} / {warm.get('load_after', '?')}).",
+        f"Machine: {warm.get('cpus', '?')} CPU cores, no GPU, shared with other engineers' processes "
+        "(load averages over 1, 5 and 15 minutes before and after each run).",
         "",
-        "| caches | wall time | exit status |",
-        "|---|---|---|",
-        f"| warm (CoACD decompositions and distance grids on disk) | {float(warm['wall_s']) / 60:.1f} min ({float(warm['wall_s']):.0f} s) | {warm['exit']} |",
+        "| caches | wall time | exit status | load before | load after |",
+        "|---|---|---|---|---|",
+        f"| warm (CoACD decompositions and distance grids on disk) | {float(warm['wall_s']) / 60:.1f} min "
+        f"({float(warm['wall_s']):.0f} s) | {warm['exit']} | {warm.get('load_before', '?')} | {warm.get('load_after', '?')} |",
     ]
     if args.cold is not None:
         cold = _times(args.cold)
-        same = (args.cold / "bench_summary.csv").read_bytes() == (args.warm / "bench_summary.csv").read_bytes()
+        files = sorted(p.relative_to(args.warm) for p in args.warm.rglob("*") if p.is_file())
+        cold_files = sorted(p.relative_to(args.cold) for p in args.cold.rglob("*") if p.is_file())
+        same = files == cold_files and all((args.warm / f).read_bytes() == (args.cold / f).read_bytes() for f in files)
         lines.append(
             f"| cold (fresh `HPR_CACHE_DIR`: CoACD, object and hand grids computed) | {float(cold['wall_s']) / 60:.1f} min "
-            f"({float(cold['wall_s']):.0f} s) | {cold['exit']} |"
+            f"({float(cold['wall_s']):.0f} s) | {cold['exit']} | {cold.get('load_before', '?')} | {cold.get('load_after', '?')} |"
         )
-        lines += ["", f"The cold run's `bench_summary.csv` is {'byte-identical to' if same else 'DIFFERENT from'} the warm run's."]
+        lines += [
+            "",
+            f"The cold run wrote {'byte-identical files to' if same else 'files DIFFERENT from'} the warm run's "
+            "(the warm run used the caches the cold run had written).",
+        ]
     lines += [
         "",
         f"Result: {len(summary)} grasps of {len(objects)} objects, "
@@ -123,6 +139,43 @@ def main() -> None:
         "```",
         check,
         "```",
+        "",
+        "## `hpr validate` on the result (an independent replay of every grasp read from disk)",
+        "",
+        "```",
+        validate,
+        "```",
+        "",
+        "## How the grasps are made (hpr/bench/grasp.py, hpr/bench/make.py)",
+        "",
+        "- Four grasp types (cylindrical and spherical power, tripod, four-finger prismatic",
+        "  pinch), each an open and a closed hand in joint angles; one closing progress per",
+        "  finger keeps the pose within about 1 degree of the 15-D PCA span.",
+        "- Power types put the palm on a surface point whose inward thickness fits, fingers",
+        "  along the narrowest direction; pinch types align the thumb-fingers axis with an",
+        "  antipodal pair and point the wrist to the nearest edge (rims are pinched from above).",
+        "- Close until contact (conservative advancement, no tunnelling through thin walls),",
+        "  then squeeze 1 mm along the contact normal; rank by a force-closure proxy and the",
+        "  contacts' distance to the centre of mass; polish wrist + 15 PCA coefficients with",
+        "  Adam; accept with exact distances both ways (<= 2 mm), thumb + 2 other fingers.",
+        "- MuJoCo (validation/): static hold <= 5 mm and <= 5 deg, then trajectories until one",
+        "  holds within 10 mm and 10 deg for all 120 frames (up to 3 tries).",
+        "",
+        "## Notes",
+        "",
+        "- The bowl (0.9 mm wall) is the hard object: its grasps are rim pinches, and most",
+        "  geometric candidates fall out of the hand in the static hold (3 to 5 m in 1 s:",
+        "  free fall). Their initial penetration in MuJoCo's geometry (1 to 3 mm; the bowl's",
+        "  hulls reach at most 3.9 mm outside the scan) is like that of the rim pinches that",
+        "  hold (1.1 to 1.2 mm), so hull bulge does not explain it; why a rim pinch slips is",
+        "  not investigated further. The mug's wall is 1.2 to 1.6 mm; both walls are thinner",
+        "  than the 1.5 mm distance grid resolves, hence exact distances within 3 mm of the",
+        "  surface.",
+        "- Determinism: same seed, same caches and same torch thread count (1 by default)",
+        "  give byte-identical files (tests/test_bench_make.py). Grids cached by an older",
+        "  hpr/geometry/sdf.py differ from fresh ones (the cache key has no builder",
+        "  version), and grasps made on them differ too; the data set here was made from",
+        "  fresh caches.",
         "",
     ]
     args.out.write_text("\n".join(lines))

@@ -7,7 +7,8 @@
 # OUT defaults to /work/bench_data (outside the repository: never commit data).
 # "cold" points HPR_CACHE_DIR at a fresh folder, so CoACD decompositions and distance
 # grids are computed again (the warm run reuses ~/.cache/hpr). Writes OUT.log (the
-# command's output), OUT.check (the check's) and OUT.time (wall seconds, load).
+# command's output), OUT.check (the check's), OUT.validate (hpr validate's replay of
+# every grasp from disk, details in OUT.validation/) and OUT.time (wall seconds, load).
 set -euo pipefail
 OUT=${1:-/work/bench_data}
 MODE=${2:-warm}
@@ -32,7 +33,10 @@ end=$(date +%s.%N)
     echo "cpus $(nproc)"
 } >> "$OUT.time"
 "$HPR" data check "$OUT" > "$OUT.check" 2>&1 || true
+# An independent replay of every written grasp, read back from disk by the validator.
+"$HPR" validate "$OUT" --out "$OUT.validation" > "$OUT.validate" 2>&1 || true
 cat "$OUT.time"
 tail -n 1 "$OUT.log"
 tail -n 1 "$OUT.check"
+head -n 1 "$OUT.validate"
 exit $status
