@@ -47,7 +47,7 @@ from hpr.geometry.distances import MeshTopology, _face_soa, _sq_dist_gather, sig
 from hpr.io import atomic_path
 
 #: Bump when the grid's meaning or file layout changes, to invalidate caches.
-SDF_FORMAT_VERSION = 1
+SDF_FORMAT_VERSION = 2  # 2: grids built since the structure-of-arrays kernel (3611802); older caches are stale
 
 # (node, triangle) pairs evaluated at once while rasterising the band.
 _PAIR_BUDGET = 1 << 21
