@@ -204,6 +204,7 @@ def speed_numbers(args, seq, noisy, cfg, load, torch) -> dict:
     n_batches = len(ref.timings["epoch_s"]) and int(np.ceil(seq.num_frames / cfg.schedule.batch_frames))
     numbers = {
         "sequence": seq.name,
+        "seed": args.seed,
         "object": seq.object.name,
         "object_vertices": seq.object.num_vertices,
         "hand_vertices": int(fast.hand_vertices.shape[1]),
@@ -275,7 +276,7 @@ def report(n: dict) -> str:
             "(the machine is shared with other jobs, which slow both modes).",
             "",
             f"Input: `{n['sequence']}` ({n['object']}, {n['object_vertices']} object vertices, "
-            f"{n['hand_vertices']} hand vertices), {n['frames']} frames, the paper's noise, seed 0, "
+            f"{n['hand_vertices']} hand vertices), {n['frames']} frames, the paper's noise, seed {n.get('seed', 0)}, "
             f"paper settings ({n['epochs']} epochs, 40-frame batches, 5000 sampled vertices)"
             + (f", overrides {n['config_overrides']}" if n.get("config_overrides") else "")
             + ".",
@@ -301,7 +302,7 @@ def report(n: dict) -> str:
     if "short_frames" in n:
         lines += [
             "",
-            f"## Agreement ({n['short_frames']} frames, {n.get('short_epochs', 'all')} epochs in both modes)",
+            f"## Agreement ({n['short_frames']} frames, {n.get('short_epochs', 'all')} epochs in both modes, reference with the exact search)",
             "",
             "| | MPJPE (mm) | PR-AUC (%) | ROC-AUC (%) | wall (s) |",
             "|---|---|---|---|---|",
@@ -311,8 +312,8 @@ def report(n: dict) -> str:
             "",
             f"Differences fast - reference: MPJPE {n['short_fast_mpjpe_mm'] - n['short_reference_mpjpe_mm']:+.3f} mm, "
             f"PR-AUC {n['short_fast_pr_auc'] - n['short_reference_pr_auc']:+.2f} points, "
-            f"ROC-AUC {n['short_fast_roc_auc'] - n['short_reference_roc_auc']:+.2f} points; mean distance between "
-            f"the two refined joint sets {n['short_joint_difference_mm']:.3f} mm.",
+            f"ROC-AUC {n['short_fast_roc_auc'] - n['short_reference_roc_auc']:+.2f} points"
+            + (f"; mean distance between the two refined joint sets {n['short_joint_difference_mm']:.3f} mm." if "short_joint_difference_mm" in n else "."),
         ]
     lines += ["", "Raw numbers:", "", "```json", json.dumps(n, indent=1, sort_keys=True), "```", ""]
     return "\n".join(lines)

@@ -202,10 +202,9 @@ class FastConfig:
         ones by exact distance; the closest triangle is provably among them then).
     step_candidates : int
         How many of those candidates (nearest first, re-sorted at every refresh) the
-        optimisation steps test. Between refreshes nothing moves more than
-        ``margin``, so a triangle farther than the nearest one by over twice that at
-        the refresh cannot have become the closest; the few nearest are enough in
-        practice (the reference comparison checks it).
+        optimisation steps test. All of them by default: testing only the 4 nearest
+        was 7 % faster but moved a 10-frame refinement 0.04 mm and 0.7 PR-AUC points
+        away from the reference (with 8: 1e-5 mm and 0.00 points).
     linear_tolerance : float
         Metres. Frames of a batch whose object-in-hand poses agree to this share one
         exact distance evaluation, transferred to the other frames to first order (a
@@ -230,7 +229,7 @@ class FastConfig:
     p_tol: float = 1.0e-2
     margin: float = 0.003
     candidates: int = 8
-    step_candidates: int = 4
+    step_candidates: int = 8
     linear_tolerance: float = 2.0e-4
     exact_band: float = 0.0
     inside_radius: float = 0.02
