@@ -366,7 +366,6 @@ class NearVertexCache:
         list of DistanceChunk
             Skipped vertices are in no chunk.
         """
-        b = c.shape[0]
         with torch.no_grad():
             hand_d = hand_local.detach()
             hand_b = hand_d[None] if hand_d.dim() == 2 else hand_d  # (1 or b, V', 3)

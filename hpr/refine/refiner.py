@@ -16,7 +16,6 @@ batch once; z is annealed once per epoch.
 from __future__ import annotations
 
 import copy
-import dataclasses
 import time
 from dataclasses import dataclass
 from typing import Callable

@@ -13,7 +13,6 @@ The validator reads ``result.sequence``, ``result.hand_force`` and
 
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -22,7 +21,7 @@ import numpy as np
 
 from hpr.data.sequence import Sequence
 from hpr.errors import HprError
-from hpr.io import atomic_path, write_json_atomic
+from hpr.io import read_npz_with_header, write_json_atomic, write_npz_with_header
 from hpr.objects.mesh import ObjectMesh
 
 RESULT_FORMAT = "hpr-refinement/1"
@@ -177,9 +176,7 @@ class RefinementResult:
             "metrics": self.metrics,
             "contact_z": self.contact_z,
         }
-        with atomic_path(directory / RESULT_NPZ) as tmp:
-            with open(tmp, "wb") as fh:
-                np.savez_compressed(fh, header=np.array(json.dumps(header, default=_json_default)), **arrays)
+        write_npz_with_header(directory / RESULT_NPZ, header, arrays)
         write_json_atomic(directory / SUMMARY_JSON, self.summary())
         return directory
 
@@ -188,21 +185,9 @@ class RefinementResult:
         """Read a result written by :meth:`save` (``directory`` or its ``result.npz``)."""
         directory = Path(directory)
         path = directory if directory.suffix == ".npz" else directory / RESULT_NPZ
-        if not path.is_file():
-            raise HprError(f"refinement result {path} does not exist")
-        try:
-            with np.load(path, allow_pickle=False) as data:
-                header = json.loads(str(data["header"]))
-                arrays = {k: data[k] for k in data.files if k != "header"}
-        except (OSError, ValueError, KeyError, EOFError) as exc:
-            raise HprError(f"refinement result {path} is not a readable result file ({exc})") from None
-        except json.JSONDecodeError as exc:
-            raise HprError(f"refinement result {path} has a malformed header ({exc})") from None
-        if header.get("format") != RESULT_FORMAT:
-            raise HprError(f"refinement result {path} has format {header.get('format')!r}, expected {RESULT_FORMAT!r}")
-        missing = [k for k in _RESULT_ARRAYS + ("object/vertices", "object/faces") if k not in arrays]
-        if missing:
-            raise HprError(f"refinement result {path} lacks {', '.join(missing)}")
+        header, arrays = read_npz_with_header(
+            path, "refinement result", RESULT_FORMAT, required=_RESULT_ARRAYS + ("object/vertices", "object/faces")
+        )
         meta = header["object"]
         obj = ObjectMesh(
             name=meta["name"],
@@ -246,10 +231,3 @@ def contact_map_from_distance(distance: np.ndarray, z: float, p0: float) -> np.n
     logit = -np.log(1.0 / p0 - 1.0)
     return expit(np.asarray(distance, dtype=np.float64) * (-6.0 / z) + logit).mean(axis=0)
 
-
-def _json_default(value: Any) -> Any:
-    if isinstance(value, np.ndarray):
-        return value.tolist()
-    if isinstance(value, (np.floating, np.integer, np.bool_)):
-        return value.item()
-    return str(value)
