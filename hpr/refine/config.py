@@ -41,7 +41,7 @@ class PhysicsConfig:
         ``"literal"`` is the paper's formula, x_t - 2 x_{t-1} + x_{t-2} with no time
         step (m x_ddot is then ~0 and the term asks the contact forces to cancel
         gravity); ``"si"`` divides by dt^2 so m x_ddot is in newtons and real
-        accelerations count. Chosen from measurements (``reports/refine_speed.md``).
+        accelerations count. Measured on the benchmark in ``reports/refine_quality.md``.
         The smoothness term always uses the per-frame form, which the paper's weight
         1e5 was tuned for.
     accel_point : {"com", "origin"}
@@ -166,7 +166,8 @@ class OptimConfig:
     travel and 6 PCA units, far more than the errors to correct, while keeping the
     overshoot after a penetration is resolved (Adam's momentum) near 1 mm. Twice
     these rates refined the measured grasps slightly worse and 3x slower (the
-    fast path's caches are rebuilt more often), see ``reports/refine_speed.md``.
+    fast path's caches are rebuilt more often; measured during development on
+    synthesised grasps, not kept in ``reports/``).
     """
 
     lr_object_transl: float = 1.0e-4
@@ -192,7 +193,7 @@ class FastConfig:
         skipped vertex changes the net force by at most
         F_max * p_tol * sqrt(1 + mu_s^2) / N_sampled. 1e-2 runs about 30 % faster
         than 1e-3 and gave the same refined poses and contact maps to three decimals
-        in our measurements (``reports/refine_speed.md``).
+        in our development measurements (not kept in ``reports/``).
     margin : float
         Metres of relative hand-object motion (and hand deformation) tolerated before
         the cached distances of a batch's near vertices are refreshed; the candidate
@@ -204,7 +205,10 @@ class FastConfig:
         How many of those candidates (nearest first, re-sorted at every refresh) the
         optimisation steps test. All of them by default: testing only the 4 nearest
         was 7 % faster but moved a 10-frame refinement 0.04 mm and 0.7 PR-AUC points
-        away from the reference (with 8: 1e-5 mm and 0.00 points).
+        away from the reference (with 8: 1e-5 mm and 0.00 points on that grasp, but
+        -0.05 mm and +0.68 points on the benchmark's ``full1_use_025_mug``, see
+        ``reports/refine_speed.md``: over 300 epochs small differences of the fast
+        path's other approximations grow, and PR-AUC is the most sensitive metric).
     linear_tolerance : float
         Metres. Frames of a batch whose object-in-hand poses agree to this share one
         exact distance evaluation, transferred to the other frames to first order (a
