@@ -26,7 +26,7 @@ from hpr.io import write_text_atomic  # noqa: E402
 PAPER_TABLE_1 = "Paper (ContactPose, real MANO): MPJPE 8.95 -> 4.30 mm, PR-AUC 71.84 -> 79.76 %, ROC-AUC 87.58 -> 91.22 %; MPJPE improved in 98.38 % of videos."
 
 
-def _markdown(frame: pd.DataFrame, digits: int = 2) -> str:
+def markdown_table(frame: pd.DataFrame, digits: int = 2) -> str:
     cols = [str(c) for c in frame.columns]
     lines = ["| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]
     for _, row in frame.iterrows():
@@ -44,7 +44,7 @@ def run_section(label: str, folder: Path) -> list[str]:
     summary = pd.read_csv(folder / "summary.csv", index_col=0)
     per = pd.read_csv(folder / "per_sequence.csv")
     table = summary.reset_index().rename(columns={"index": ""})
-    lines = [f"## {label}", "", _markdown(table), ""]
+    lines = [f"## {label}", "", markdown_table(table), ""]
     initial, refined = summary.loc["Initial"], summary.loc["Refined"]
     ratio = refined["MPJPE (mm)"] / initial["MPJPE (mm)"]
     lines += [
@@ -55,7 +55,7 @@ def run_section(label: str, folder: Path) -> list[str]:
     ]
     keep = ["sequence", "mpjpe_mm_initial", "mpjpe_mm_refined", "pr_auc_pct_initial", "pr_auc_pct_refined",
             "roc_auc_pct_initial", "roc_auc_pct_refined", "max_penetration_mm_initial", "max_penetration_mm_refined", "refine_s"]  # fmt: skip
-    lines += ["<details><summary>per sequence</summary>", "", _markdown(per[[c for c in keep if c in per.columns]]), "", "</details>", ""]
+    lines += ["<details><summary>per sequence</summary>", "", markdown_table(per[[c for c in keep if c in per.columns]]), "", "</details>", ""]
     return lines
 
 

@@ -268,16 +268,16 @@ def test_summary_table_from_rows():
          "refined_force_cosine_median": math.nan, "initial_max_drift_mm": 1.0, "refined_max_drift_mm": 4.0},
         {"status": "failed", "error": "boom", "mpjpe_initial_mm": 1000.0},
     ]  # fmt: skip
+    rows.insert(2, dict(rows[1], initial_max_drift_mm=2.0, refined_force_cosine_median=0.9))
     t = summary_table(rows).set_index("Poses")
-    assert t.loc["Initial", "MPJPE (mm)"] == 9.0 and t.loc["Refined", "MPJPE (mm)"] == 7.0
-    assert t.loc["Initial", "PR-AUC (%)"] == 55.0 and t.loc["Refined", "PR-AUC (%)"] == 55.0
-    assert t.loc["Initial", "Held (%)"] == 50.0
-    assert t.loc["Refined", "Held (%)"] == 50.0  # a grasp whose validation failed is not held
-    assert t.loc["Refined", "Force cosine sim/learned"] == 0.5  # NaN grasps left out
+    assert t.loc["Initial", "MPJPE (mm)"] == pytest.approx(26 / 3) and t.loc["Refined", "MPJPE (mm)"] == pytest.approx(23 / 3)
+    assert t.loc["Initial", "Held (%)"] == pytest.approx(200 / 3)
+    assert t.loc["Refined", "Held (%)"] == pytest.approx(100 / 3)  # a grasp whose validation failed is not held
+    assert t.loc["Refined", "Force cosine sim/learned"] == pytest.approx(0.7)  # median; NaN grasps left out
     assert math.isnan(t.loc["Initial", "Force cosine sim/learned"])
-    assert t.loc["Refined", "Improved MPJPE (%)"] == 50.0 and t.loc["Refined", "Improved PR-AUC (%)"] == 50.0
-    assert t.loc["Initial", "Max drift (mm)"] == 40.5
-    assert t.loc["Refined", "Grasps"] == 2 and t.loc["Refined", "Failed"] == 1
+    assert t.loc["Refined", "Improved MPJPE (%)"] == pytest.approx(100 / 3)
+    assert t.loc["Initial", "Median max drift (mm)"] == 2.0  # the median, not the mean 27.7 a drop would make
+    assert t.loc["Refined", "Grasps"] == 3 and t.loc["Refined", "Failed"] == 1
 
 
 def test_plots_are_written(tmp_path):

@@ -21,12 +21,14 @@ grasps with status "ok":
 - ``MPJPE (mm)``, ``PR-AUC (%)``, ``ROC-AUC (%)``: the paper's Table 1;
 - ``Held (%)``: share of grasps held in simulation (a grasp the validator could not
   simulate counts as not held);
-- ``Max drift (mm)``, ``Static displacement (cm)``, ``Max penetration (mm)``;
+- ``Median max drift (mm)``, ``Median static displacement (cm)``: medians over the
+  grasps, because a dropped object's drift is its fall and would swamp a mean;
+- ``Max penetration (mm)`` (mean);
 - ``Force cosine sim/learned``, ``Force rel. error sim/learned``: per grasp the
   median over frames of the simulated against the learned net hand force, then the
-  mean over grasps (Refined only: the initial poses have no learned force);
+  median over grasps (Refined only: the initial poses have no learned force);
 - ``Force cosine sim/GT``, ``Force rel. error sim/GT``: the simulated force against
-  the data set's ground-truth hand force (where it has one);
+  the data set's ground-truth hand force (where it has one), medians likewise;
 - ``Improved MPJPE (%)``, ``Improved PR-AUC (%)``, ``Improved ROC-AUC (%)``: share of
   grasps where the refined value is better than the initial (Refined row);
 - ``Grasps`` (ok), ``Failed``.
@@ -82,6 +84,11 @@ def _mean(values: np.ndarray) -> float:
     return float(finite.mean()) if finite.size else math.nan
 
 
+def _median(values: np.ndarray) -> float:
+    finite = values[np.isfinite(values)]
+    return float(np.median(finite)) if finite.size else math.nan
+
+
 def _share(flags: np.ndarray) -> float:
     return 100.0 * float(np.mean(flags)) if flags.size else math.nan
 
@@ -116,13 +123,13 @@ def summary_table(rows: list[dict[str, Any]]):
             "PR-AUC (%)": _mean(_values(ok, f"pr_auc_{poses}_pct")),
             "ROC-AUC (%)": _mean(_values(ok, f"roc_auc_{poses}_pct")),
             "Held (%)": _held(ok, poses),
-            "Max drift (mm)": _mean(_values(ok, f"{poses}_max_drift_mm")),
-            "Static displacement (cm)": _mean(_values(ok, f"{poses}_static_displacement_cm")),
+            "Median max drift (mm)": _median(_values(ok, f"{poses}_max_drift_mm")),
+            "Median static displacement (cm)": _median(_values(ok, f"{poses}_static_displacement_cm")),
             "Max penetration (mm)": _mean(_values(ok, f"{poses}_penetration_depth_mm")),
-            "Force cosine sim/learned": _mean(_values(ok, f"{poses}_force_cosine_median")),
-            "Force rel. error sim/learned": _mean(_values(ok, f"{poses}_force_rel_error_median")),
-            "Force cosine sim/GT": _mean(_values(ok, f"{poses}_gt_force_cosine_median")),
-            "Force rel. error sim/GT": _mean(_values(ok, f"{poses}_gt_force_rel_error_median")),
+            "Force cosine sim/learned": _median(_values(ok, f"{poses}_force_cosine_median")),
+            "Force rel. error sim/learned": _median(_values(ok, f"{poses}_force_rel_error_median")),
+            "Force cosine sim/GT": _median(_values(ok, f"{poses}_gt_force_cosine_median")),
+            "Force rel. error sim/GT": _median(_values(ok, f"{poses}_gt_force_rel_error_median")),
         }
         refined = poses == "refined"
         entry["Improved MPJPE (%)"] = _improved(ok, "mpjpe_initial_mm", "mpjpe_refined_mm", False) if refined else math.nan
