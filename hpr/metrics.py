@@ -98,11 +98,8 @@ def mpjpe(pred_joints, gt_joints) -> float:
     -------
     float
     """
-    pred = _as_array(pred_joints, "predicted joints")
-    gt = _as_array(gt_joints, "ground-truth joints")
-    if pred.shape != gt.shape or pred.shape[-1] != 3:
-        raise ValueError(f"joint arrays must have equal (..., J, 3) shapes, got {pred.shape} and {gt.shape}")
-    return float(np.linalg.norm(pred - gt, axis=-1).mean())
+    errors = _vector_errors(pred_joints, gt_joints, ("predicted joints", "ground-truth joints"), "joint arrays", "(..., J, 3)")
+    return float(errors.mean())
 
 
 def contact_auc(pred, gt, threshold: float = 0.4, *, frames: str = "mean") -> ContactAUC:
@@ -314,11 +311,8 @@ def force_residual(learned_net, observed_net) -> float:
     -------
     float
     """
-    a = _as_array(learned_net, "learned net force")
-    b = _as_array(observed_net, "observed net force")
-    if a.shape != b.shape or a.shape[-1] != 3:
-        raise ValueError(f"force arrays must have equal (T, 3) shapes, got {a.shape} and {b.shape}")
-    return float(np.sqrt(np.mean(np.sum((a - b) ** 2, axis=-1))))
+    errors = _vector_errors(learned_net, observed_net, ("learned net force", "observed net force"), "force arrays", "(T, 3)")
+    return float(np.sqrt(np.mean(errors**2)))
 
 
 # ----------------------------------------------------------------------------- internals
@@ -330,6 +324,14 @@ def _as_array(x, name: str) -> np.ndarray:
     arr = np.asarray(x, dtype=np.float64)
     require_finite(name, arr)
     return arr
+
+
+def _vector_errors(a, b, names: tuple[str, str], what: str, shape: str) -> np.ndarray:
+    """Euclidean lengths of ``a - b`` along the last axis, after checking both are finite 3-vectors of one shape."""
+    x, y = _as_array(a, names[0]), _as_array(b, names[1])
+    if x.shape != y.shape or x.shape[-1] != 3:
+        raise ValueError(f"{what} must have equal {shape} shapes, got {x.shape} and {y.shape}")
+    return np.linalg.norm(x - y, axis=-1)
 
 
 def _reduce(values: np.ndarray, reduce: str) -> float:
