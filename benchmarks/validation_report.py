@@ -66,6 +66,7 @@ def main(argv=None) -> int:
         lines += ["Not simulated with the hand moved away (reported, not crashed):", ""]
         lines += [f"- `{r['name']}`: {r['reason']}" for _, r in failed.iterrows()] + [""]
     learned = ref["force_cosine_median"].astype(float)
+    learned_n, needed_n = _force_magnitude_medians(Path(args.run))
     lines += [
         "## Force agreement (refined sequences)",
         "",
@@ -73,8 +74,8 @@ def main(argv=None) -> int:
         f"learned hand force: {np.nanmedian(learned) if learned.notna().any() else float('nan'):.3f} "
         f"({int(learned.notna().sum())} of {len(learned)} grasps have frames where both forces exceed the 0.05 N floor).",
         "",
-        f"Median learned hand-force magnitude: {_learned_force_median(Path(args.run)):.4f} N, against a median "
-        f"needed m (a - g) of {_needed_force_median(Path(args.run)):.3f} N (from the refinement results).",
+        f"Median learned hand-force magnitude: {learned_n:.4f} N, against a median "
+        f"needed m (a - g) of {needed_n:.3f} N (from the refinement results).",
         "",
         f"Against the ground-truth hand force: {np.nanmedian(ref['gt_force_cosine_median'].astype(float)):.3f} (refined poses), "
         f"{np.nanmedian(init['gt_force_cosine_median'].astype(float)):.3f} (noisy poses).",
@@ -91,23 +92,23 @@ def main(argv=None) -> int:
     return 0
 
 
-def _refinements(run_dir: Path):
+def _force_magnitude_medians(run_dir: Path) -> tuple[float, float]:
+    """Medians over all frames of all refined grasps: |learned hand force| and |m (a - g)|, newtons.
+
+    Each result file is read once (they hold every per-vertex force, so reading is the cost).
+    """
     from hpr.refine import RefinementResult
 
+    learned, needed = [], []
     for folder in sorted(run_dir.glob("*/refinement")):
-        if (folder / "result.npz").is_file():
-            yield RefinementResult.load(folder)
-
-
-def _learned_force_median(run_dir: Path) -> float:
-    values = [np.linalg.norm(r.hand_force, axis=1) for r in _refinements(run_dir)]
-    return float(np.median(np.concatenate(values))) if values else float("nan")
-
-
-def _needed_force_median(run_dir: Path) -> float:
-    values = [np.linalg.norm(r.fd_force - r.sequence.object.mass * np.asarray(r.sequence.gravity), axis=1) for r in _refinements(run_dir)]
-    return float(np.median(np.concatenate(values))) if values else float("nan")
-
+        if not (folder / "result.npz").is_file():
+            continue
+        r = RefinementResult.load(folder)
+        learned.append(np.linalg.norm(r.hand_force, axis=1))
+        needed.append(np.linalg.norm(r.fd_force - r.sequence.object.mass * np.asarray(r.sequence.gravity), axis=1))
+    if not learned:
+        return float("nan"), float("nan")
+    return float(np.median(np.concatenate(learned))), float(np.median(np.concatenate(needed)))
 
 if __name__ == "__main__":
     raise SystemExit(main())
