@@ -163,19 +163,20 @@ def test_leading_targets_cancel_the_weld_lag(mode, cache):
     assert led.translation_drift.max() < 0.5e-3  # the object follows the hand
 
 
+@pytest.mark.parametrize("margin", [0.02, ReplayConfig().pair_margin])
 @pytest.mark.parametrize("offset", [(0.0, 0.0, 0.0), (0.0, 0.03, 0.0)])
-def test_pair_culling_is_exact(offset, cache):
+def test_pair_culling_is_exact(offset, margin, cache):
     hand, seq = pinch_grasp(offset=offset)
     scene = _scene(hand, seq, cache, "articulated")
     full = replay(scene, seq, ReplayConfig(pair_margin=None))
-    culled = replay(scene, seq, ReplayConfig(pair_margin=0.02))
+    culled = replay(scene, seq, ReplayConfig(pair_margin=margin))
     assert full.full_collision_from is None
     assert np.abs(culled.object_com - full.object_com).max() < 1e-6
     assert np.abs(culled.hand_force - full.hand_force).max() < 1e-4
     assert culled.held == full.held
     if offset[1]:
-        # The object falls away from the hand: culling stops once it has moved 1 cm
-        # (free fall: sqrt(2 * 0.01 / 9.8) = 45 ms, checked every 4 steps).
-        assert culled.full_collision_from == pytest.approx(0.045, abs=0.012)
+        # The object falls away from the hand: culling stops once it has moved half
+        # the margin (free fall: sqrt(margin / 9.8), 45 ms for 2 cm, 25 ms for 6 mm).
+        assert culled.full_collision_from == pytest.approx(np.sqrt(margin / 9.8), abs=0.012)
     else:
         assert culled.full_collision_from is None

@@ -96,7 +96,9 @@ class Stepper:
     margin : float or None
         Pairs closer than this at the start are kept (metres); None: no culling.
     check_every : int
-        Steps between checks of the relative motion.
+        Steps between checks of the relative motion while it is below half the
+        allowed ``margin / 2``; past that it is checked at every step, so the motion
+        between two checks (one 2 ms step) stays far below the remaining headroom.
 
     Attributes
     ----------
@@ -119,6 +121,7 @@ class Stepper:
         self.switched_at = None
         self.earlier_warnings: dict[str, int] = {}
         self.check_every = max(1, int(check_every))
+        self._interval = self.check_every
         self._count = 0
         if margin is None or margin <= 0:
             return
@@ -184,11 +187,13 @@ class Stepper:
 
         if self.culled:
             self._count += 1
-            if self._count >= self.check_every:
+            if self._count >= self._interval:
                 self._count = 0
                 moved = np.linalg.norm(self._relative_corners(self.data) - self._reference, axis=2).max()
                 if not np.isfinite(moved) or moved > self.limit:
                     self.switch()
+                elif moved > 0.5 * self.limit:
+                    self._interval = 1
         mujoco.mj_step(self.model, self.data)
 
     def switch(self) -> None:

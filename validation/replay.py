@@ -74,7 +74,11 @@ class ReplayConfig:
         Collision culling (:mod:`validation.pair_filter`): only hand-object hull pairs
         closer than this at frame 0 are checked while the object moves less than half of
         it relative to every hand body; then the replay continues with every pair.
-        Exact (same contacts) and 2 to 3 times faster for a held grasp. None: off.
+        Exact (same contacts). None: off. Default 6 mm: a held grasp slips 1 to 3 mm
+        (the benchmark's ground truth), so it stays culled, while a 2 cm margin keeps
+        almost every pair of a hand wrapped round a handle (a drill replayed 16.6x
+        real time with 2 cm, 24.3x with 6 mm, 16.3x unculled; CPU time, the two cores
+        shared with another job; reports/replay_speed.md).
     target_lead : float or None
         Seconds by which the mocap targets run ahead of the poses. A weld pulls its
         body towards a mocap target whose velocity MuJoCo takes as zero, so its damping
@@ -95,7 +99,7 @@ class ReplayConfig:
     max_initial_penetration: float = 0.01
     force_estimate: Literal["impulse", "contacts"] = "impulse"
     target_lead: float | None = None
-    pair_margin: float | None = 0.02
+    pair_margin: float | None = 0.006
 
 
 @dataclass
