@@ -336,6 +336,7 @@ def cli_run(tmp_path_factory):
         (broken / "annotations.json").write_text("{ truncated")
         run = tmp / "run"
         args = ["run", str(ds), "--out", str(run), "--hand-model", str(npz), "--record", "--no-progress", "--device", "cpu"]
+        args += ["--preset", "physical"]
         for item in FAST:
             args += ["--set", item]
         out = io.StringIO()
@@ -384,6 +385,7 @@ def test_hpr_run_end_to_end(cli_run):
     assert val.set_index("poses").loc["refined", "max_drift_mm"] == pytest.approx(report.loc[0, "refined_max_drift_mm"])
     res = RefinementResult.load(grasp / "refinement")
     assert res.epochs_completed == 2
+    assert res.config["physics"]["aggregate"] == "area_sum"  # --preset physical reached the refiner
     assert res.metrics["refined"]["mpjpe_mm"] == pytest.approx(report.loc[0, "mpjpe_refined_mm"], nan_ok=True)
 
 

@@ -106,3 +106,14 @@ def test_ctrl_c_saves_the_last_complete_epoch(tmp_path, tiny_files, capsys, monk
     res = RefinementResult.load(out)
     assert res.interrupted and res.epochs_completed == 2
     assert len(res.energy_history["total"]) == 2 and len(res.z_per_epoch) == 2
+
+
+def test_preset_applies_under_set(tmp_path, tiny_files):
+    seq_path, _ = tiny_files
+    args = ["refine", str(seq_path), "--epochs", "1", "--quiet", "--preset", "physical"]
+    args += ["--set", "schedule.batch_frames=3", "--set", "schedule.object_samples=40"]
+    assert main([*args, "--out", str(tmp_path / "a")]) == 0
+    assert main([*args, "--set", "schedule.z_end=0.003", "--out", str(tmp_path / "b")]) == 0
+    a, b = RefinementResult.load(tmp_path / "a"), RefinementResult.load(tmp_path / "b")
+    assert a.config["physics"]["aggregate"] == "area_sum" and a.config["schedule"]["z_end"] == 0.005
+    assert b.config["physics"]["aggregate"] == "area_sum" and b.config["schedule"]["z_end"] == 0.003

@@ -147,3 +147,55 @@ def test_reference_searches_agree(toy):
             energies[search] = {k: float(v) for k, v in r.energy(r.batches[0], 0.004).items()}
     for key, value in energies["bruteforce"].items():
         assert energies["exact"][key] == pytest.approx(value, rel=1e-6, abs=1e-9), key
+
+
+def test_presets_are_override_sets_of_the_defaults():
+    from hpr.commands.refine import PRESET_NAMES
+    from hpr.refine.config import PRESETS, preset_config, preset_overrides
+
+    assert PRESET_NAMES == tuple(PRESETS)
+    assert preset_config("paper") == RefineConfig()
+    physical = preset_config("physical")
+    assert physical.physics.aggregate == "area_sum" and physical.schedule.z_end == 0.005
+    assert physical.force.normal_bias < 0
+    assert preset_overrides("physical", prefix="refine.")[0].startswith("refine.physics.")
+    with pytest.raises(HprError, match="unknown refiner preset"):
+        preset_overrides("fast")
+
+
+def _force_ratio_and_cosine(res):
+    """Median |learned hand force| / |m (a - g)| and median cosine, frames 1..T-2."""
+    need = (res.fd_force - res.net_force + res.hand_force)[1:-1]
+    got = res.hand_force[1:-1]
+    norm_need, norm_got = np.linalg.norm(need, axis=1), np.linalg.norm(got, axis=1)
+    cosine = (got * need).sum(1) / np.maximum(norm_got * norm_need, 1e-12)
+    return float(np.median(norm_got / norm_need)), float(np.median(cosine))
+
+
+@pytest.mark.slow
+def test_physical_preset_learns_the_force_the_lift_needs():
+    from hpr.config import apply_overrides
+    from hpr.refine.config import preset_config
+
+    toy = toy_sequence(MODEL, num_frames=12, subdivisions=2)
+    run = ["schedule.epochs=60", "schedule.batch_frames=4"]
+    paper = refine(toy, apply_overrides(preset_config("paper"), run), seed=0, hand_model=MODEL)
+    physical = refine(toy, apply_overrides(preset_config("physical"), run), seed=0, hand_model=MODEL)
+    # The paper's mean of 5 N-bounded forces cannot carry the box: the force collapses.
+    assert _force_ratio_and_cosine(paper)[0] < 0.1
+    ratio, cosine = _force_ratio_and_cosine(physical)
+    assert 0.7 < ratio < 1.3 and cosine > 0.9
+
+
+def test_normal_bias_starts_the_forces_small():
+    from hpr.refine.force_field import ForceField
+
+    pos, t = torch.rand(500, 3), torch.zeros(500)
+    torch.manual_seed(0)
+    plain = ForceField(layers=6, width=16, center=np.zeros(3), radius=1.0, num_frames=5)
+    torch.manual_seed(0)
+    biased = ForceField(layers=6, width=16, center=np.zeros(3), radius=1.0, num_frames=5, normal_bias=-4.0)
+    with torch.no_grad():
+        plain, small = torch.sigmoid(plain(pos, t)[0]), torch.sigmoid(biased(pos, t)[0])
+    assert 0.3 < float(plain.mean()) < 0.7
+    assert float(small.max()) < 0.05

@@ -9,9 +9,22 @@ from pathlib import Path
 from hpr.errors import HprError
 
 
+#: The keys of hpr.refine.config.PRESETS (not imported here: that loads torch, and the
+#: parser is built for every command; tests check that the two agree).
+PRESET_NAMES = ("paper", "physical")
+
+
+def add_preset_option(p: argparse.ArgumentParser) -> None:
+    """``--preset``: a named set of refiner settings (hpr.refine.config.PRESETS)."""
+    p.add_argument("--preset", choices=PRESET_NAMES, default=None,
+                   help="refiner settings applied over --config and under --set: paper (the defaults) or "
+                   "physical (learned forces that can carry the object; hpr.refine.config.PRESETS)")  # fmt: skip
+
+
 def add_refine_options(p: argparse.ArgumentParser) -> None:
     """Options shared by ``hpr refine`` and ``hpr evaluate``."""
     p.add_argument("--config", metavar="FILE.toml", help="refiner settings (tables mirror hpr.refine.config)")
+    add_preset_option(p)
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                    help="override one setting, e.g. --set schedule.epochs=50 (repeatable)")  # fmt: skip
     p.add_argument("--noise", choices=("none", "paper", "jitter"), default="none",
@@ -45,11 +58,11 @@ def build_config(args: argparse.Namespace):
     import dataclasses
 
     from hpr.config import load_config
-    from hpr.refine.config import RefineConfig
+    from hpr.refine.config import RefineConfig, preset_overrides
 
     if args.config is not None and not Path(args.config).is_file():
         raise HprError(f"config file {args.config} does not exist")
-    cfg = load_config(RefineConfig, args.config, args.overrides)
+    cfg = load_config(RefineConfig, args.config, [*preset_overrides(getattr(args, "preset", None)), *args.overrides])
     if args.epochs is not None:
         if args.epochs < 0:
             raise HprError(f"--epochs must be >= 0, not {args.epochs}")

@@ -11,6 +11,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from hpr.commands.refine import add_preset_option
 from hpr.data.noise import NOISE_PROTOCOLS
 
 
@@ -40,6 +41,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--limit", type=int, default=None, metavar="N", help="process at most N grasps")
     p.add_argument("--grasps", nargs="+", default=None, metavar="NAME", help="only these grasps (e.g. full28_use_bowl)")
     p.add_argument("--config", type=Path, default=None, metavar="FILE.toml", help="TOML file mirroring RunConfig")
+    add_preset_option(p)
     p.add_argument(
         "--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
         help="override a config value, e.g. refine.schedule.epochs=50 or validate.replay.timestep=0.001",
@@ -73,7 +75,10 @@ def _run(args: argparse.Namespace) -> int:
     from hpr.pipeline.report import format_summary
     from hpr.pipeline.runner import RunConfig, run_dataset
 
-    config = load_config(RunConfig, args.config, [*option_overrides(args), *args.overrides])
+    from hpr.refine.config import preset_overrides
+
+    preset = preset_overrides(args.preset, prefix="refine.")
+    config = load_config(RunConfig, args.config, [*preset, *option_overrides(args), *args.overrides])
     summary = run_dataset(args.dataset, args.out, config)
     print(format_summary(summary.table))
     print(

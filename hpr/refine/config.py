@@ -10,6 +10,14 @@ the epoch count. Everything it leaves open is a field here with a documented def
     cfg = load_config(RefineConfig, "refine.toml", ["schedule.epochs=50"])
 
 TOML tables mirror the nested dataclasses (``[physics]``, ``[weights]``, ...).
+
+Named presets (:data:`PRESETS`, ``--preset`` on the command line) are sets of such
+overrides. ``physical`` is hpr's recommendation when the learned forces matter (for
+``hpr validate`` or for using the forces at all): the paper's mean of per-vertex forces
+bounded by 5 N cannot reach m g for any object of the benchmark, so at the paper's
+settings the learned forces collapse to about zero, while ``physical`` learns forces
+with a median cosine of 0.98 to the force the motion needs and the same pose quality
+(``reports/refine_quality.md``).
 """
 
 from __future__ import annotations
@@ -115,10 +123,19 @@ class ForceNetConfig:
         Hidden width (hpr: 16). The MLP dominates the arithmetic (about 0.25 us per
         point forward + backward at 16 on 2 CPU cores, 0.5 us at 32); 16 is ample for
         a field that mostly saturates.
+    normal_bias : float
+        Initial bias of the normal activation f_na (hpr: 0, PyTorch's initialisation
+        otherwise). Every vertex then starts at about sigmoid(normal_bias) of its
+        bound: half of it at 0. With bounds that can carry the object
+        (``physics.aggregate="area_sum"``) half the bound is far more than the
+        object needs, and the quickest way down is to move the hand away, after
+        which p_c and its gradient vanish; a negative bias (the ``physical`` preset:
+        -4, 1.8 %) starts from small forces that grow to what the motion needs.
     """
 
     layers: int = 6
     width: int = 16
+    normal_bias: float = 0.0
 
 
 @dataclass
@@ -273,3 +290,36 @@ class RefineConfig:
     dtype: Literal["float32", "float64"] = "float32"
     reference: bool = False
     reference_search: Literal["bruteforce", "exact"] = "bruteforce"
+
+
+#: Named override sets for :func:`preset_config` and ``--preset``. ``paper``: the
+#: defaults. ``physical``: contact forces summed over the vertices' areas (each bounded
+#: by ``max_pressure``) instead of the paper's mean, the contact width annealed to 5 mm
+#: instead of 2 mm, and forces that start small (``force.normal_bias``). Why and what
+#: each part does, measured on the benchmark: ``reports/refine_quality.md``. In short:
+#: the paper's mean cannot carry any benchmark object, so its forces collapse to about
+#: zero; the area sum alone collapses as z reaches 2 mm, where only the few vertices
+#: still inside the hand keep any p_c; without the small start a toy lift pushed the
+#: hand away from the box (tests/test_refine_refiner.py).
+PRESETS: dict[str, tuple[str, ...]] = {
+    "paper": (),
+    "physical": ("physics.aggregate=area_sum", "schedule.z_end=0.005", "force.normal_bias=-4"),
+}
+
+
+def preset_overrides(name: str | None, prefix: str = "") -> list[str]:
+    """The ``key=value`` overrides of preset ``name`` (None: none), keys prefixed by ``prefix``."""
+    from hpr.errors import HprError
+
+    if name is None:
+        return []
+    if name not in PRESETS:
+        raise HprError(f"unknown refiner preset '{name}' (known: {', '.join(PRESETS)})")
+    return [prefix + item for item in PRESETS[name]]
+
+
+def preset_config(name: str) -> RefineConfig:
+    """The :class:`RefineConfig` of preset ``name`` (``"paper"`` or ``"physical"``)."""
+    from hpr.config import apply_overrides
+
+    return apply_overrides(RefineConfig(), preset_overrides(name))

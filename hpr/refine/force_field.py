@@ -84,14 +84,21 @@ class ForceField(nn.Module):
         Positions are divided by it (bounding radius), metres.
     num_frames : int
         Frame ``t`` is encoded as ``2 t / (num_frames - 1) - 1``.
+    normal_bias : float
+        Added to the initial bias of the ``f_na`` output (0: PyTorch's initialisation).
     """
 
-    def __init__(self, *, layers: int, width: int, center, radius: float, num_frames: int) -> None:
+    def __init__(
+        self, *, layers: int, width: int, center, radius: float, num_frames: int, normal_bias: float = 0.0
+    ) -> None:
         super().__init__()
         if layers < 2:
             raise ValueError(f"the force network needs at least 2 layers, not {layers}")
         sizes = [4] + [width] * (layers - 1) + [4]
         self.linears = nn.ModuleList(nn.Linear(a, b) for a, b in zip(sizes[:-1], sizes[1:]))
+        if normal_bias:
+            with torch.no_grad():
+                self.linears[-1].bias[0] += normal_bias
         self.register_buffer("center", torch.as_tensor(np.asarray(center, dtype=np.float64), dtype=torch.float32))
         self.radius = float(radius)
         self.time_scale = 2.0 / max(num_frames - 1, 1)

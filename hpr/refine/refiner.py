@@ -200,7 +200,7 @@ class Refiner:
             torch.manual_seed(self.seed)
             self.net = ForceField(
                 layers=cfg.force.layers, width=cfg.force.width, center=0.5 * (lo + hi),
-                radius=self.obj_radius, num_frames=T,
+                radius=self.obj_radius, num_frames=T, normal_bias=cfg.force.normal_bias,
             ).to(device=dev, dtype=dt_)  # fmt: skip
         self.times = self.net.encode_time(torch.arange(T, device=dev))
         o = cfg.optim
