@@ -76,9 +76,8 @@ class ReplayConfig:
         it relative to every hand body; then the replay continues with every pair.
         Exact (same contacts). None: off. Default 6 mm: a held grasp slips 1 to 3 mm
         (the benchmark's ground truth), so it stays culled, while a 2 cm margin keeps
-        almost every pair of a hand wrapped round a handle (a drill replayed 16.6x
-        real time with 2 cm, 24.3x with 6 mm, 16.3x unculled; CPU time, the two cores
-        shared with another job; reports/replay_speed.md).
+        almost every pair of a hand wrapped round a handle (the drill of
+        reports/replay_speed.md replayed 18.9x real time with 2 cm, 22.9x with 6 mm).
     target_lead : float or None
         Seconds by which the mocap targets run ahead of the poses. A weld pulls its
         body towards a mocap target whose velocity MuJoCo takes as zero, so its damping
