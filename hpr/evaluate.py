@@ -9,11 +9,15 @@ the ground truth with :mod:`hpr.metrics`:
   final z, averaged over frames) against the ground-truth map thresholded at 0.4;
   the *initial* map is p_c of the initial poses at the same z, as in the paper;
 - max penetration depth (mm) and intersection volume (cm^3) of the hand and object.
+- for the refined result, how well the learned hand force explains the refined motion:
+  the medians of the learned and the needed force ``m (a - g)`` (N) and of their cosine
+  and relative error (:func:`learned_force_metrics`).
 
 Outputs (all written atomically) in the output folder: ``per_sequence.csv`` (one row
 per grasp, initial and refined value of each metric, units in the column names),
 ``summary.csv`` (the paper's Table 1: rows Initial and Refined, columns MPJPE (mm),
-PR-AUC (%), ROC-AUC (%), plus penetration and the share of sequences improved) and
+PR-AUC (%), ROC-AUC (%), plus penetration, the share of sequences improved and the
+median learned-force agreement) and
 ``histogram.png`` (the paper's Fig. 3: distributions of the change in MPJPE and in
 PR-AUC).
 """
@@ -121,6 +125,27 @@ def result_metrics(result, which: str = "refined", *, hand_faces: np.ndarray | N
     return {f"{stem}_{which}": got[key] for key, stem in METRICS if not math.isnan(got[key])}
 
 
+def learned_force_metrics(result) -> dict[str, float]:
+    """How well the learned hand force explains the refined motion (Newton's law).
+
+    Keys (units in the names): the median over frames of the learned and of the needed
+    hand force ``m (a - g)``, and the median cosine and relative error of the learned
+    against the needed force (frames where both exceed 0.05 N; NaN if none does, as
+    when the learned forces have collapsed).
+    """
+    from hpr.metrics import force_agreement
+
+    learned, needed = np.asarray(result.hand_force, dtype=np.float64), result.needed_hand_force
+    inner = slice(1, -1)
+    cosine, rel_error, _ = force_agreement(learned[inner], needed[inner])
+    return {
+        "learned_hand_force_n_median": float(np.median(np.linalg.norm(learned[inner], axis=1))),
+        "needed_hand_force_n_median": float(np.median(np.linalg.norm(needed[inner], axis=1))),
+        "learned_force_cosine_median": cosine,
+        "learned_force_rel_error_median": rel_error,
+    }
+
+
 @dataclass
 class SequenceEvaluation:
     """Initial and refined metrics of one grasp (a row of ``per_sequence.csv``)."""
@@ -173,6 +198,7 @@ def evaluate_sequence(
         )
         for key, stem in METRICS:
             row[f"{stem}_{which}"] = got[key]
+    row.update(learned_force_metrics(result))
     row["epochs"] = result.epochs_completed
     row["refine_s"] = result.timings.get("total_s", math.nan)
     row["error"] = ""
@@ -214,6 +240,10 @@ def summarise(per_sequence) -> Any:
     rows[1]["MPJPE improved (%)"] = 100.0 * float((ok["mpjpe_mm_refined"] < ok["mpjpe_mm_initial"]).sum()) / n
     rows[1]["PR-AUC improved (%)"] = 100.0 * float((ok["pr_auc_pct_refined"] > ok["pr_auc_pct_initial"]).sum()) / n
     rows[1]["ROC-AUC improved (%)"] = 100.0 * float((ok["roc_auc_pct_refined"] > ok["roc_auc_pct_initial"]).sum()) / n
+    if "learned_force_cosine_median" in ok:
+        # NaN for a grasp whose learned force never reaches 0.05 N (collapsed forces).
+        rows[1]["Force cosine learned/needed (median)"] = float(np.nanmedian(ok["learned_force_cosine_median"])) if ok["learned_force_cosine_median"].notna().any() else math.nan
+        rows[1]["Learned / needed force (median)"] = float(np.median(ok["learned_hand_force_n_median"] / ok["needed_hand_force_n_median"]))
     return pd.DataFrame(rows)
 
 

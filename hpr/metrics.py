@@ -27,6 +27,9 @@ Definitions
   resolve the small overlaps of refined grasps. Pass ``voxel=0.005`` to compare.
 - **Force residual**: root mean square over frames of the norm of (learned net force -
   observed net force), newtons.
+- **Force agreement**: per frame, the cosine similarity and relative magnitude error of
+  one net force against a reference, medians over the frames where both exceed a floor
+  (a force near zero has no direction).
 
 The hand mesh may be open at the wrist (real MANO): openings are closed with a fan
 (:func:`hpr.geometry.distances.fill_holes`) before inside/outside tests.
@@ -313,6 +316,37 @@ def force_residual(learned_net, observed_net) -> float:
     """
     errors = _vector_errors(learned_net, observed_net, ("learned net force", "observed net force"), "force arrays", "(T, 3)")
     return float(np.sqrt(np.mean(errors**2)))
+
+
+def force_agreement(simulated: np.ndarray, reference: np.ndarray, *, min_force: float = 0.05) -> tuple[float, float, np.ndarray]:
+    """Per-frame cosine similarity and medians of it and of the relative magnitude error.
+
+    Parameters
+    ----------
+    simulated, reference : (T, 3) float
+        Net hand force on the object, newtons (simulated against learned in
+        validation; learned against the force the motion needs in evaluation).
+        Non-finite frames are skipped.
+    min_force : float
+        Frames where either force is smaller (N) have no defined direction and are skipped.
+
+    Returns
+    -------
+    cosine_median, relative_error_median : float
+        NaN if no frame qualifies.
+    cosine : (T,) float
+        Per-frame cosine (NaN where skipped).
+    """
+    sim = np.asarray(simulated, dtype=np.float64)
+    ref = np.asarray(reference, dtype=np.float64)
+    ns, nr = np.linalg.norm(sim, axis=1), np.linalg.norm(ref, axis=1)
+    ok = (ns > min_force) & (nr > min_force) & np.isfinite(ns) & np.isfinite(nr)
+    cosine = np.full(sim.shape[0], math.nan)
+    if not ok.any():
+        return math.nan, math.nan, cosine
+    cosine[ok] = np.einsum("ij,ij->i", sim[ok], ref[ok]) / (ns[ok] * nr[ok])
+    rel = np.abs(ns[ok] - nr[ok]) / nr[ok]
+    return float(np.median(cosine[ok])), float(np.median(rel)), cosine
 
 
 # ----------------------------------------------------------------------------- internals

@@ -48,10 +48,15 @@ def test_evaluate_dataset_writes_the_paper_tables(dataset, tmp_path):
     assert per["mpjpe_mm_refined"][0] == pytest.approx(recomputed, abs=1e-3)
     # The paper's noise moved the fingers: the initial MPJPE is not zero.
     assert np.all(per["mpjpe_mm_initial"] > 0.01)
+    # Force agreement: the saved result's learned force against the motion's m (a - g).
+    need = np.linalg.norm(res.needed_hand_force[1:-1], axis=1)
+    assert per["needed_hand_force_n_median"][0] == pytest.approx(np.median(need), rel=1e-3)
+    assert per["needed_hand_force_n_median"][0] > 0.1  # the box is carried
+    assert per["learned_hand_force_n_median"][0] == pytest.approx(np.median(np.linalg.norm(res.hand_force[1:-1], axis=1)), rel=1e-3, abs=1e-4)
 
     summary = pd.read_csv(tmp_path / "ev" / "summary.csv")
     assert list(summary.iloc[:, 0]) == ["Initial", "Refined"]
-    for column in (*SUMMARY_COLUMNS, "MPJPE improved (%)", "PR-AUC improved (%)", "ROC-AUC improved (%)"):
+    for column in (*SUMMARY_COLUMNS, "MPJPE improved (%)", "PR-AUC improved (%)", "ROC-AUC improved (%)", "Learned / needed force (median)"):
         assert column in summary.columns
     assert summary["MPJPE (mm)"][0] == pytest.approx(per["mpjpe_mm_initial"].mean(), rel=1e-3)
     assert summary["ROC-AUC (%)"][1] == pytest.approx(per["roc_auc_pct_refined"].mean(), rel=1e-3)

@@ -15,6 +15,7 @@ from hpr.geometry.rotations import axis_angle_to_matrix_np
 from hpr.metrics import (
     ContactAUC,
     contact_auc,
+    force_agreement,
     force_residual,
     intersection_volume,
     max_penetration_depth,
@@ -197,3 +198,22 @@ def test_force_residual():
     assert force_residual(torch.ones(5, 3), torch.ones(5, 3)) == 0.0
     with pytest.raises(ValueError):
         force_residual(np.zeros((3, 3)), np.zeros((4, 3)))
+
+
+def test_force_agreement():
+    rng = np.random.default_rng(0)
+    ref = rng.normal(size=(50, 3))
+    cos, rel, per = force_agreement(ref * 1.5, ref)
+    assert cos == pytest.approx(1.0) and rel == pytest.approx(0.5)
+    cos, rel, per = force_agreement(-ref, ref)
+    assert cos == pytest.approx(-1.0) and rel == pytest.approx(0.0)
+    # Orthogonal forces of equal size.
+    a = np.tile([1.0, 0, 0], (10, 1))
+    b = np.tile([0, 2.0, 0], (10, 1))
+    cos, rel, per = force_agreement(a, b)
+    assert cos == pytest.approx(0.0) and rel == pytest.approx(0.5)
+    # Frames without force have no direction: skipped, NaN in the per-frame cosine.
+    a[:4] = 0.0
+    cos, _, per = force_agreement(a, b, min_force=0.05)
+    assert np.isnan(per[:4]).all() and np.allclose(per[4:], 0.0)
+    assert math.isnan(force_agreement(np.zeros((5, 3)), b[:5])[0])

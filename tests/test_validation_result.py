@@ -1,4 +1,4 @@
-"""ValidationResult rows (units in column names) and force agreement."""
+"""ValidationResult rows (units in column names)."""
 
 from __future__ import annotations
 
@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from validation.result import ValidationResult, force_agreement
+from validation.result import ValidationResult
 
 
 def test_row_converts_units_only_in_named_columns():
@@ -46,20 +46,3 @@ def test_row_converts_units_only_in_named_columns():
         assert key.rsplit("_", 1)[-1] in {"mm", "cm", "deg", "cm3", "s"}, key
 
 
-def test_force_agreement():
-    rng = np.random.default_rng(0)
-    ref = rng.normal(size=(50, 3))
-    cos, rel, per = force_agreement(ref * 1.5, ref)
-    assert cos == pytest.approx(1.0) and rel == pytest.approx(0.5)
-    cos, rel, per = force_agreement(-ref, ref)
-    assert cos == pytest.approx(-1.0) and rel == pytest.approx(0.0)
-    # Orthogonal forces of equal size.
-    a = np.tile([1.0, 0, 0], (10, 1))
-    b = np.tile([0, 2.0, 0], (10, 1))
-    cos, rel, per = force_agreement(a, b)
-    assert cos == pytest.approx(0.0) and rel == pytest.approx(0.5)
-    # Frames without force have no direction: skipped, NaN in the per-frame cosine.
-    a[:4] = 0.0
-    cos, _, per = force_agreement(a, b, min_force=0.05)
-    assert np.isnan(per[:4]).all() and np.allclose(per[4:], 0.0)
-    assert math.isnan(force_agreement(np.zeros((5, 3)), b[:5])[0])

@@ -189,32 +189,3 @@ class ValidationResult:
             "realtime_factor": self.realtime_factor,
             "mujoco_warnings": ";".join(f"{k}={v}" for k, v in sorted(self.warnings.items())),
         }
-
-
-def force_agreement(simulated: np.ndarray, reference: np.ndarray, *, min_force: float = 0.05) -> tuple[float, float, np.ndarray]:
-    """Per-frame cosine similarity and medians of it and of the relative magnitude error.
-
-    Parameters
-    ----------
-    simulated, reference : (T, 3) float
-        Net hand force on the object, newtons.
-    min_force : float
-        Frames where either force is smaller (N) have no defined direction and are skipped.
-
-    Returns
-    -------
-    cosine_median, relative_error_median : float
-        NaN if no frame qualifies.
-    cosine : (T,) float
-        Per-frame cosine (NaN where skipped).
-    """
-    sim = np.asarray(simulated, dtype=np.float64)
-    ref = np.asarray(reference, dtype=np.float64)
-    ns, nr = np.linalg.norm(sim, axis=1), np.linalg.norm(ref, axis=1)
-    ok = (ns > min_force) & (nr > min_force) & np.isfinite(ns) & np.isfinite(nr)
-    cosine = np.full(sim.shape[0], NAN)
-    if not ok.any():
-        return NAN, NAN, cosine
-    cosine[ok] = np.einsum("ij,ij->i", sim[ok], ref[ok]) / (ns[ok] * nr[ok])
-    rel = np.abs(ns[ok] - nr[ok]) / nr[ok]
-    return float(np.median(cosine[ok])), float(np.median(rel)), cosine

@@ -21,8 +21,9 @@ from typing import Any, Callable, Iterable
 import numpy as np
 
 from hpr.errors import HprError
+from hpr.metrics import force_agreement
 from validation.replay import ReplayConfig, initial_penetration, replay, static_hold_test
-from validation.result import ValidationResult, force_agreement
+from validation.result import ValidationResult
 from validation.scene import SceneConfig, build_scene
 
 #: Ground-truth contact values at or above this count as contact (the paper's threshold).

@@ -118,6 +118,18 @@ class RefinementResult:
         p0 = float(self.config.get("physics", {}).get("p0", 0.5))
         return contact_map_from_distance(self.contact_distance, self.contact_z, p0)
 
+    @property
+    def needed_hand_force(self) -> np.ndarray:
+        """(T, 3) float64, ``m a - m g``: the hand force the refined motion needs, newtons.
+
+        What the learned ``hand_force`` should equal if Newton's law holds exactly;
+        NaN at the first and last frame, where the acceleration is not defined.
+        """
+        gravity_force = np.asarray(self.net_force, dtype=np.float64) - np.asarray(self.hand_force, dtype=np.float64)
+        needed = np.asarray(self.fd_force, dtype=np.float64) - gravity_force
+        needed[[0, -1]] = np.nan
+        return needed
+
     def final_energies(self) -> dict[str, float]:
         """Last epoch's value of each energy term."""
         return {k: float(v[-1]) for k, v in self.energy_history.items() if len(v)}
