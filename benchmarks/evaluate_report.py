@@ -40,9 +40,44 @@ def markdown_table(frame: pd.DataFrame, digits: int = 2) -> str:
     return "\n".join(lines)
 
 
+FORCE_COLUMNS = ("learned_hand_force_n_median", "needed_hand_force_n_median", "learned_force_cosine_median")
+
+
+def with_force_columns(per: pd.DataFrame, folder: Path) -> pd.DataFrame:
+    """Fill the learned-force columns from ``folder/results/`` for runs made before hpr wrote them."""
+    if all(c in per.columns for c in FORCE_COLUMNS) or not (folder / "results").is_dir():
+        return per
+    from hpr.evaluate import learned_force_metrics
+    from hpr.refine.result import RefinementResult
+
+    rows = []
+    for name in per["sequence"]:
+        path = folder / "results" / str(name)
+        rows.append(learned_force_metrics(RefinementResult.load(path)) if path.is_dir() else {})
+    return pd.concat([per.reset_index(drop=True), pd.DataFrame(rows)], axis=1)
+
+
+def force_line(per: pd.DataFrame) -> str:
+    """One sentence on the learned forces against the force the refined motion needs."""
+    if not all(c in per.columns for c in FORCE_COLUMNS):
+        return ""
+    ratio = per["learned_hand_force_n_median"] / per["needed_hand_force_n_median"]
+    cos = per["learned_force_cosine_median"]
+    defined = int(cos.notna().sum())
+    text = (
+        f"Learned hand force against the m (a - g) the refined motion needs: median ratio {ratio.median():.3f} "
+        f"(range {ratio.min():.3f} to {ratio.max():.3f})"
+    )
+    if defined:
+        text += f", median cosine {cos.median():.2f} over the {defined} grasps whose forces exceed 0.05 N"
+    if defined < len(per):
+        text += f"; {len(per) - defined} grasp(s) with no frame above 0.05 N (cosine undefined)"
+    return text + "."
+
+
 def run_section(label: str, folder: Path) -> list[str]:
     summary = pd.read_csv(folder / "summary.csv", index_col=0)
-    per = pd.read_csv(folder / "per_sequence.csv")
+    per = with_force_columns(pd.read_csv(folder / "per_sequence.csv"), folder)
     table = summary.reset_index().rename(columns={"index": ""})
     lines = [f"## {label}", "", markdown_table(table), ""]
     initial, refined = summary.loc["Initial"], summary.loc["Refined"]
@@ -53,8 +88,10 @@ def run_section(label: str, folder: Path) -> list[str]:
         f"mean refined max penetration {refined['Max penetration (mm)']:.2f} mm.",
         "",
     ]
+    if force_line(per):
+        lines += [force_line(per), ""]
     keep = ["sequence", "mpjpe_mm_initial", "mpjpe_mm_refined", "pr_auc_pct_initial", "pr_auc_pct_refined",
-            "roc_auc_pct_initial", "roc_auc_pct_refined", "max_penetration_mm_initial", "max_penetration_mm_refined", "refine_s"]  # fmt: skip
+            "roc_auc_pct_initial", "roc_auc_pct_refined", "max_penetration_mm_initial", "max_penetration_mm_refined", *FORCE_COLUMNS, "refine_s"]  # fmt: skip
     lines += ["<details><summary>per sequence</summary>", "", markdown_table(per[[c for c in keep if c in per.columns]]), "", "</details>", ""]
     return lines
 
