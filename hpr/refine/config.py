@@ -16,7 +16,7 @@ overrides. ``physical`` is hpr's recommendation when the learned forces matter (
 ``hpr validate`` or for using the forces at all): the paper's mean of per-vertex forces
 bounded by 5 N cannot reach m g for any object of the benchmark, so at the paper's
 settings the learned forces collapse to about zero, while ``physical`` learns forces
-with a median cosine of 0.98 to the force the motion needs and the same pose quality
+with a median cosine of 0.99 to the force the motion needs and slightly better poses
 (``reports/refine_quality.md``).
 """
 
@@ -300,7 +300,10 @@ class RefineConfig:
 #: the paper's mean cannot carry any benchmark object, so its forces collapse to about
 #: zero; the area sum alone collapses as z reaches 2 mm, where only the few vertices
 #: still inside the hand keep any p_c; without the small start a toy lift pushed the
-#: hand away from the box (tests/test_refine_refiner.py).
+#: hand away from the box (tests/test_refine_refiner.py). On the benchmark (16 grasps,
+#: paper noise, seed 0) ``physical`` refined MPJPE 1.80 -> 1.70 mm (paper settings:
+#: 1.72) and learned a hand force of median 0.95 times the needed m (a - g) at a median
+#: cosine of 0.99 (paper settings: 0.0016 N, cosine undefined).
 PRESETS: dict[str, tuple[str, ...]] = {
     "paper": (),
     "physical": ("physics.aggregate=area_sum", "schedule.z_end=0.005", "force.normal_bias=-4"),
