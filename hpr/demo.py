@@ -2,8 +2,8 @@
 
 :func:`run_demo` makes the built-in sample (a small benchmark of one bundled YCB
 object: a few grasps held through short trajectories, :mod:`hpr.bench.make`), then
-runs :func:`hpr.pipeline.run_dataset` on it with the paper's noise protocol, a rerun
-recording per grasp, and prints the summary table. Both steps resume: a second call
+runs :func:`hpr.pipeline.run_dataset` on it with the paper's noise protocol and the
+``physical`` refiner preset, a rerun recording per grasp, and prints the summary table. Both steps resume: a second call
 with the same folder reuses the sample and skips finished grasps.
 """
 
@@ -33,6 +33,11 @@ class DemoConfig:
         Seed of the sample and of the run.
     workers : int
         Grasps refined at once.
+    preset : str
+        Refiner preset (:data:`hpr.refine.config.PRESETS`): ``"physical"``, so that
+        the demo's comparison of learned and simulated forces has forces to compare
+        (at the paper's settings the learned forces collapse to about zero on every
+        benchmark object; ``reports/refine_quality.md``).
     """
 
     object_name: str = "013_apple"
@@ -41,6 +46,7 @@ class DemoConfig:
     epochs: int = 100
     seed: int = 0
     workers: int = 1
+    preset: str = "physical"
 
 
 @dataclass
@@ -87,17 +93,14 @@ def run_demo(out_dir: str | Path = "demo_output", config: DemoConfig | None = No
         Progress bars.
     """
     from hpr.pipeline.runner import RunConfig, run_dataset
+    from hpr.refine.config import preset_config
 
     cfg = config or DemoConfig()
     out = Path(out_dir)
     sample = make_sample(out / "sample_data", cfg, progress=progress)
-    run_cfg = RunConfig(noise="paper", seed=cfg.seed, record=True, workers=cfg.workers, progress=progress)
-    run_cfg = dataclasses.replace(
-        run_cfg,
-        refine=dataclasses.replace(
-            run_cfg.refine, schedule=dataclasses.replace(run_cfg.refine.schedule, epochs=cfg.epochs)
-        ),
-    )
+    refine = preset_config(cfg.preset)
+    refine = dataclasses.replace(refine, schedule=dataclasses.replace(refine.schedule, epochs=cfg.epochs))
+    run_cfg = RunConfig(noise="paper", seed=cfg.seed, record=True, workers=cfg.workers, progress=progress, refine=refine)
     summary = run_dataset(sample, out / "run", run_cfg)
     run_dir = Path(summary.out_dir)
     return DemoOutputs(
