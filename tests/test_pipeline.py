@@ -362,13 +362,16 @@ def test_hpr_run_end_to_end(cli_run):
     assert "annotations.json" in report.loc[2, "error"] and pd.isna(report.loc[0, "error"])
     for col in ("mpjpe_initial_mm", "mpjpe_refined_mm", "pr_auc_initial_pct", "roc_auc_refined_pct",
                 "initial_held", "refined_held", "refined_max_drift_mm", "refined_force_cosine_median",
-                "initial_gt_force_cosine_median", "refined_static_displacement_cm"):  # fmt: skip
+                "initial_gt_force_cosine_median", "refined_static_displacement_cm", "learned_force_cosine_median",
+                "needed_hand_force_n_median"):  # fmt: skip
         assert col in report.columns, col
     assert list(report["epochs"][:2]) == [2, 2]
     table = pd.read_csv(run / "summary.csv")
     assert list(table["Poses"]) == ["Initial", "Refined"]
     assert list(table["Grasps"]) == [2, 2] and list(table["Failed"]) == [1, 1]
-    assert {"MPJPE (mm)", "PR-AUC (%)", "ROC-AUC (%)", "Held (%)", "Force cosine sim/learned"} <= set(table.columns)
+    assert {"MPJPE (mm)", "PR-AUC (%)", "ROC-AUC (%)", "Held (%)", "Force cosine sim/learned", "Force cosine learned/needed"} <= set(table.columns)
+    # The tiny boxes are carried: the motion needs a hand force.
+    assert (report.loc[:1, "needed_hand_force_n_median"] > 0.1).all()
     assert sorted(p.name for p in (run / "plots").iterdir()) == ["force_agreement.png", "held_rate.png", "histogram.png"]
 
     grasp = run / "full1_use_boxa"
@@ -393,7 +396,6 @@ def test_hpr_run_metrics_match_the_saved_result(cli_run):
     """MPJPE in report.csv is that of the saved refined joints against the ground truth."""
     from hpr.refine.result import RefinementResult
 
-    pytest.importorskip("hpr.metrics")
     run, _, _ = cli_run
     report = pd.read_csv(run / "report.csv")
     res = RefinementResult.load(run / "full1_use_boxa" / "refinement")

@@ -8,6 +8,10 @@
   ``refine_seed``, ``epochs``, ``device``;
 - pose and contact metrics (:mod:`hpr.metrics`): ``mpjpe_{initial,refined}_mm``,
   ``pr_auc_{initial,refined}_pct``, ``roc_auc_{initial,refined}_pct``;
+- learned forces against Newton's law on the refined motion
+  (:func:`hpr.evaluate.learned_force_metrics`): ``learned_hand_force_n_median``,
+  ``needed_hand_force_n_median``, ``learned_force_cosine_median``,
+  ``learned_force_rel_error_median``;
 - ``energy_total_final``: the refiner's last-epoch total energy;
 - validation (:meth:`validation.result.ValidationResult.to_row`) of the initial and
   of the refined poses, prefixed ``initial_`` and ``refined_`` (``refined_held``,
@@ -29,6 +33,9 @@ grasps with status "ok":
   median over grasps (Refined only: the initial poses have no learned force);
 - ``Force cosine sim/GT``, ``Force rel. error sim/GT``: the simulated force against
   the data set's ground-truth hand force (where it has one), medians likewise;
+- ``Force cosine learned/needed``: per grasp the median over frames of the learned
+  hand force against the m (a - g) of the refined motion, then the median over grasps
+  (Refined only; NaN when the learned forces have collapsed below 0.05 N);
 - ``Improved MPJPE (%)``, ``Improved PR-AUC (%)``, ``Improved ROC-AUC (%)``: share of
   grasps where the refined value is better than the initial (Refined row);
 - ``Grasps`` (ok), ``Failed``.
@@ -132,6 +139,7 @@ def summary_table(rows: list[dict[str, Any]]):
             "Force rel. error sim/GT": _median(_values(ok, f"{poses}_gt_force_rel_error_median")),
         }
         refined = poses == "refined"
+        entry["Force cosine learned/needed"] = _median(_values(ok, "learned_force_cosine_median")) if refined else math.nan
         entry["Improved MPJPE (%)"] = _improved(ok, "mpjpe_initial_mm", "mpjpe_refined_mm", False) if refined else math.nan
         entry["Improved PR-AUC (%)"] = _improved(ok, "pr_auc_initial_pct", "pr_auc_refined_pct", True) if refined else math.nan
         entry["Improved ROC-AUC (%)"] = _improved(ok, "roc_auc_initial_pct", "roc_auc_refined_pct", True) if refined else math.nan

@@ -269,19 +269,11 @@ def load_run_sequence(ref, config: RunConfig):
     return apply_noise(seq, config.noise, config.seed, config.noise_params), hand
 
 
-def _metrics_module():
-    try:
-        from hpr import metrics
-    except ImportError:
-        return None
-    return metrics
-
-
-def pose_metrics(result, sequence) -> dict[str, float]:
+def grasp_pose_metrics(result, sequence) -> dict[str, float]:
     """MPJPE (mm) and contact PR-/ROC-AUC (%) of a refinement state against ground truth.
 
-    Uses :mod:`hpr.metrics` (``mpjpe``, ``contact_auc`` at the paper's 0.4 threshold);
-    a value is NaN when the sequence lacks that ground truth or the module is absent.
+    :func:`hpr.evaluate.pose_metrics` (contact at the paper's 0.4 threshold), under the
+    report's key names; a value is NaN when the sequence lacks that ground truth.
 
     Parameters
     ----------
@@ -294,17 +286,15 @@ def pose_metrics(result, sequence) -> dict[str, float]:
     -------
     dict with ``mpjpe_mm``, ``pr_auc_pct``, ``roc_auc_pct``.
     """
-    out = {"mpjpe_mm": math.nan, "pr_auc_pct": math.nan, "roc_auc_pct": math.nan}
-    metrics = _metrics_module()
-    if metrics is None:
-        return out
-    if sequence.gt_joints is not None and hasattr(metrics, "mpjpe"):
-        out["mpjpe_mm"] = 1e3 * float(metrics.mpjpe(np.asarray(result.hand_joints), sequence.gt_joints))
-    if sequence.gt_contact is not None and hasattr(metrics, "contact_auc"):
-        auc = metrics.contact_auc(np.asarray(result.contact_map), sequence.gt_contact, threshold=0.4)
-        pr, roc = (auc.pr_auc, auc.roc_auc) if hasattr(auc, "pr_auc") else auc
-        out["pr_auc_pct"], out["roc_auc_pct"] = 100.0 * float(pr), 100.0 * float(roc)
-    return out
+    from hpr.evaluate import pose_metrics
+
+    got = pose_metrics(
+        joints=np.asarray(result.hand_joints),
+        gt_joints=sequence.gt_joints,
+        contact_map=np.asarray(result.contact_map) if sequence.gt_contact is not None else None,
+        gt_contact=sequence.gt_contact,
+    )
+    return {"mpjpe_mm": got["mpjpe"], "pr_auc_pct": got["pr_auc"], "roc_auc_pct": got["roc_auc"]}
 
 
 def refine_with_initial(sequence, config: RunConfig, *, seed: int, hand_model, device: str = "cpu", progress: bool = False):
@@ -363,7 +353,7 @@ def process_grasp(ref, out_dir: str | Path, config: RunConfig) -> dict[str, Any]
     if result.interrupted:
         # Ctrl-C inside the refiner: stop the run, and do not mark a half-refined grasp done.
         raise KeyboardInterrupt
-    before, after = pose_metrics(init, seq), pose_metrics(result, seq)
+    before, after = grasp_pose_metrics(init, seq), grasp_pose_metrics(result, seq)
     result.metrics = {"initial": before, "refined": after}
     result.save(out_dir / REFINEMENT_DIR)
     t_refine = time.perf_counter()
@@ -400,6 +390,9 @@ def process_grasp(ref, out_dir: str | Path, config: RunConfig) -> dict[str, Any]
         stem, unit = key.rsplit("_", 1)
         row[f"{stem}_initial_{unit}"] = before[key]
         row[f"{stem}_refined_{unit}"] = after[key]
+    from hpr.evaluate import learned_force_metrics
+
+    row.update(learned_force_metrics(result))
     finals = result.final_energies()
     row["energy_total_final"] = finals.get("total", math.nan)
     for poses, v in val_rows:
