@@ -76,6 +76,8 @@ def test_cli_run_writes_a_loadable_result_and_is_reproducible(tmp_path, tiny_fil
     assert "refined 'toy'" in capsys.readouterr().out
     a, b = RefinementResult.load(tmp_path / "a"), RefinementResult.load(tmp_path / "b")
     assert a.epochs_completed == 2 and a.seed == 5 and a.config["schedule"]["object_samples"] == 40
+    # The summary scores the input too: the noisy initial fingers against the truth.
+    assert a.metrics["mpjpe_mm_initial"] > 0.01 and "mpjpe_mm_refined" in a.metrics
     for key in ("hand_joints", "contact_prob", "normal_force", "friction_force", "hand_force"):
         np.testing.assert_array_equal(getattr(a, key), getattr(b, key), err_msg=key)
     np.testing.assert_array_equal(a.sequence.hand_pose, b.sequence.hand_pose)

@@ -88,8 +88,11 @@ def _run(args: argparse.Namespace) -> int:
     hand_model = resolve_hand_model(args.hand_model)
     sequence = load_sequence(args.sequence, hand_model=hand_model, noise=args.noise, seed=args.seed)
     refiner = Refiner(sequence, cfg, seed=args.seed, device=args.device, hand_model=hand_model)
+    has_truth = sequence.gt_joints is not None or sequence.gt_contact is not None
+    # The input scored the same way as the output (the paper's Initial row), for the summary.
+    initial = refiner.finalise({}, 0, False) if has_truth else None
     result = refiner.run(progress=not args.quiet)
-    result.metrics = sequence_metrics(result)
+    result.metrics = sequence_metrics(result, initial)
     out = result.save(args.out)
     t = result.timings
     line = f"refined '{sequence.name}' ({sequence.num_frames} frames, {result.epochs_completed} epochs) in {t['total_s']:.1f} s -> {out}"
@@ -102,8 +105,12 @@ def _run(args: argparse.Namespace) -> int:
     return 0
 
 
-def sequence_metrics(result) -> dict:
-    """Refined metrics against the sequence's ground truth, when it has some."""
+def sequence_metrics(result, initial=None) -> dict:
+    """Refined (and initial) metrics against the sequence's ground truth, when it has some.
+
+    ``initial`` is the refiner's output before any epoch (``Refiner.finalise``), or None.
+    """
     from hpr.evaluate import result_metrics
 
-    return result_metrics(result, which="refined")
+    out = result_metrics(initial, which="initial") if initial is not None else {}
+    return {**out, **result_metrics(result, which="refined")}
