@@ -3,8 +3,9 @@
 :func:`run_demo` makes the built-in sample (a small benchmark of one bundled YCB
 object: a few grasps held through short trajectories, :mod:`hpr.bench.make`), then
 runs :func:`hpr.pipeline.run_dataset` on it with the paper's noise protocol and the
-``physical`` refiner preset, a rerun recording per grasp, and prints the summary table. Both steps resume: a second call
-with the same folder reuses the sample and skips finished grasps.
+``physical`` refiner preset, a rerun recording per grasp, and prints the summary
+table. Both steps resume: a second call with the same folder reuses the sample and
+skips finished grasps.
 """
 
 from __future__ import annotations

@@ -241,8 +241,8 @@ def summarise(per_sequence) -> Any:
     rows[1]["PR-AUC improved (%)"] = 100.0 * float((ok["pr_auc_pct_refined"] > ok["pr_auc_pct_initial"]).sum()) / n
     rows[1]["ROC-AUC improved (%)"] = 100.0 * float((ok["roc_auc_pct_refined"] > ok["roc_auc_pct_initial"]).sum()) / n
     if "learned_force_cosine_median" in ok:
-        # NaN for a grasp whose learned force never reaches 0.05 N (collapsed forces).
-        rows[1]["Force cosine learned/needed (median)"] = float(np.nanmedian(ok["learned_force_cosine_median"])) if ok["learned_force_cosine_median"].notna().any() else math.nan
+        # Median over the grasps whose learned force reaches 0.05 N (NaN if none does).
+        rows[1]["Force cosine learned/needed"] = float(ok["learned_force_cosine_median"].median())
         rows[1]["Learned / needed force (median)"] = float(np.median(ok["learned_hand_force_n_median"] / ok["needed_hand_force_n_median"]))
     return pd.DataFrame(rows)
 

@@ -165,7 +165,7 @@ def test_presets_are_override_sets_of_the_defaults():
 
 def _force_ratio_and_cosine(res):
     """Median |learned hand force| / |m (a - g)| and median cosine, frames 1..T-2."""
-    need = (res.fd_force - res.net_force + res.hand_force)[1:-1]
+    need = res.needed_hand_force[1:-1]
     got = res.hand_force[1:-1]
     norm_need, norm_got = np.linalg.norm(need, axis=1), np.linalg.norm(got, axis=1)
     cosine = (got * need).sum(1) / np.maximum(norm_got * norm_need, 1e-12)

@@ -62,7 +62,7 @@ def build_config(args: argparse.Namespace):
 
     if args.config is not None and not Path(args.config).is_file():
         raise HprError(f"config file {args.config} does not exist")
-    cfg = load_config(RefineConfig, args.config, [*preset_overrides(getattr(args, "preset", None)), *args.overrides])
+    cfg = load_config(RefineConfig, args.config, [*preset_overrides(args.preset), *args.overrides])
     if args.epochs is not None:
         if args.epochs < 0:
             raise HprError(f"--epochs must be >= 0, not {args.epochs}")
