@@ -236,3 +236,14 @@ def test_regenerating_reproduces_the_shipped_model(model):
     for key in ("v_template", "shapedirs", "posedirs", "J_regressor", "weights", "joint_axes", "joint_limits",
                 "hands_mean", "hands_components"):  # fmt: skip
         np.testing.assert_allclose(getattr(fresh, key), getattr(model, key), atol=1e-9, err_msg=key)
+
+
+def test_distal_joints_and_segments_follow_the_kinematic_tree():
+    model = load_hand_model("builtin")
+    assert model.distal_joints.tolist() == [3, 6, 9, 12, 15]  # MANO's fingertip segments
+    owner = model.segment_of_vertex
+    assert owner.shape == (model.num_vertices,)
+    for joint in range(16):
+        assert (owner == joint).sum() > 10
+    assert (model.weights[np.arange(model.num_vertices), owner] >= model.weights.max(1) - 1e-12).all()
+

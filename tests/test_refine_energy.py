@@ -69,3 +69,20 @@ def test_angular_kinematics_and_torque_term_of_a_steady_spin():
     gyro = torch.cross(w, (i1 @ w[..., None])[..., 0], dim=-1)
     assert float(E.torque_term(i1, w, torch.zeros_like(w), gyro)) == pytest.approx(0.0, abs=1e-20)
     assert float(E.torque_term(i1, w, torch.zeros_like(w), torch.zeros_like(w))) == pytest.approx(float((gyro**2).sum()))
+
+
+def test_attraction_pulls_only_within_reach():
+    s = torch.tensor([-0.001, 0.0, 0.004, 0.009, 0.012])
+    assert float(E.attraction_term(s, reach=0.01, target=0.0)) == pytest.approx(0.013)
+    assert float(E.attraction_term(s, reach=0.01, target=-0.001)) == pytest.approx(0.016)
+    assert float(E.attraction_term(s, reach=0.001, target=0.0)) == 0.0
+
+
+def test_attraction_falloff_weakens_the_pull_with_the_gap():
+    gap = torch.tensor([3e-9, 0.003, 0.006], dtype=torch.float64, requires_grad=True)
+    E.attraction_term(gap, reach=0.01, target=0.0, falloff=0.003).backward()
+    torch.testing.assert_close(gap.grad, torch.exp(-torch.tensor([1e-6, 1.0, 2.0], dtype=torch.float64)))
+    # Small gaps are pulled as by the hinge.
+    tiny = torch.tensor([1e-6])
+    assert float(E.attraction_term(tiny, 0.01, 0.0, falloff=0.003)) == pytest.approx(1e-6, rel=1e-3)
+

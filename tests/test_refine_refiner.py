@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 import torch
@@ -158,6 +160,9 @@ def test_presets_are_override_sets_of_the_defaults():
     physical = preset_config("physical")
     assert physical.physics.aggregate == "area_sum" and physical.schedule.z_end == 0.005
     assert physical.force.normal_bias < 0
+    contact = preset_config("contact")
+    assert contact.weights.attraction > 0 and physical.weights.attraction == 0
+    assert replace(contact, weights=physical.weights) == physical  # contact = physical + the prior
     assert preset_overrides("physical", prefix="refine.")[0].startswith("refine.physics.")
     with pytest.raises(HprError, match="unknown refiner preset"):
         preset_overrides("fast")
@@ -199,3 +204,57 @@ def test_normal_bias_starts_the_forces_small():
         plain, small = torch.sigmoid(plain(pos, t)[0]), torch.sigmoid(biased(pos, t)[0])
     assert 0.3 < float(plain.mean()) < 0.7
     assert float(small.max()) < 0.05
+
+
+def _distal_distances_mm(res, model) -> np.ndarray:
+    """(T, 5) signed distance of each fingertip segment's closest vertex to the box, mm."""
+    from hpr.refine.refiner import segment_vertex_index
+
+    rows = segment_vertex_index(model, "distal")
+    seq = res.sequence
+    obj = seq.object
+    lo, hi = obj.vertices.min(0), obj.vertices.max(0)
+    r = torch.as_tensor(seq.object_rotvec)
+    from hpr.geometry.rotations import axis_angle_to_matrix
+
+    rot = axis_angle_to_matrix(r).numpy()
+    local = np.einsum("tji,tvj->tvi", rot, res.hand_vertices - seq.object_transl[:, None])  # box frame
+    centre, half = 0.5 * (lo + hi), 0.5 * (hi - lo)
+    q = np.abs(local - centre) - half
+    outside = np.linalg.norm(np.maximum(q, 0.0), axis=-1) + np.minimum(q.max(-1), 0.0)  # box SDF
+    return outside[:, rows].min(-1) * 1e3
+
+
+def test_segment_vertex_index_covers_each_fingertip_segment():
+    from hpr.refine.refiner import segment_vertex_index
+
+    rows = segment_vertex_index(MODEL, "distal")
+    owner = MODEL.segment_of_vertex
+    assert rows.shape[0] == 5
+    for row, joint in zip(rows, MODEL.distal_joints):
+        assert set(row.tolist()) == set(np.flatnonzero(owner == joint).tolist())
+    assert segment_vertex_index(MODEL, "fingers").shape[0] == 15
+
+
+def test_attraction_pulls_lifted_fingertips_back_onto_the_object(toy):
+    lifted = _hand_into_box(toy, -0.003)  # the whole hand 3 mm away from the box
+    run = ("schedule.epochs=30", "schedule.batch_frames=4")
+    start = Refiner(lifted, _cfg("schedule.epochs=0"), hand_model=MODEL).run()
+    before = _mpjpe_mm(start.hand_joints, toy.gt_joints)
+    plain = refine(lifted, _cfg(*run), seed=0, hand_model=MODEL)
+    pulled = refine(lifted, _cfg(*run, "weights.attraction=1e7"), seed=0, hand_model=MODEL)
+    assert before == pytest.approx(3.0, abs=0.05)
+    within_reach = _distal_distances_mm(start, MODEL)[0] < 10.0  # the thumb's tip is 15 mm away
+    assert 2 <= within_reach.sum() < 5
+    # Without the prior nothing asks for contact: the fingers stay where they were.
+    assert _mpjpe_mm(plain.hand_joints, toy.gt_joints) > 0.9 * before
+    assert _distal_distances_mm(plain, MODEL)[:, within_reach].min() > 1.5
+    # With it every fingertip within reach comes back towards the box (by at least half
+    # the 3 mm), none goes deeper than the 2 mm the penetration hinge allows, the
+    # thumb's stays away, and the joints come closer to the truth.
+    pulled_d, plain_d = _distal_distances_mm(pulled, MODEL), _distal_distances_mm(plain, MODEL)
+    assert (pulled_d[:, within_reach] < plain_d[:, within_reach] - 1.5).all()
+    assert pulled_d.min() > -2.2
+    assert pulled_d[:, ~within_reach].min() > 10.0
+    assert _mpjpe_mm(pulled.hand_joints, toy.gt_joints) < 0.7 * before
+    assert pulled.energy_history["attraction"][-1] < 0.5 * pulled.energy_history["attraction"][0]

@@ -134,7 +134,7 @@ def build_hand_parts(
     """
     from validation.coacd_cache import MeshDistance, _cap_hull, collision_fidelity, hull_undercut
 
-    owner = np.argmax(np.asarray(hand.weights), axis=1)
+    owner = hand.segment_of_vertex
     faces = np.asarray(hand.f, dtype=np.int64)
     skin = MeshDistance(vertices, faces) if measure else None
     parts = []

@@ -365,7 +365,7 @@ class HandFrame:
         # cross(index1 - wrist, pinky1 - wrist) points out of a right palm (hpr.hand.poses).
         palmar = np.cross(j[1] - j[0], j[7] - j[0]) * (1.0 if model.side == "right" else -1.0)
         palm_normal = _unit(palmar - palmar.dot(finger_axis) * finger_axis)
-        owner = model.weights.argmax(1)
+        owner = model.segment_of_vertex
         normals = _rest_normals(model)
         along = (model.v_template - j[0]) @ finger_axis
         reach = (j[[1, 4, 7, 10]] - j[0]).mean(0) @ finger_axis

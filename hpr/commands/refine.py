@@ -11,14 +11,15 @@ from hpr.errors import HprError
 
 #: The keys of hpr.refine.config.PRESETS (not imported here: that loads torch, and the
 #: parser is built for every command; tests check that the two agree).
-PRESET_NAMES = ("paper", "physical")
+PRESET_NAMES = ("paper", "physical", "contact")
 
 
 def add_preset_option(p: argparse.ArgumentParser) -> None:
     """``--preset``: a named set of refiner settings (hpr.refine.config.PRESETS)."""
     p.add_argument("--preset", choices=PRESET_NAMES, default=None,
                    help="refiner settings applied over --config and under --set: paper (the defaults) or "
-                   "physical (learned forces that can carry the object; hpr.refine.config.PRESETS)")  # fmt: skip
+                   "physical (learned forces that can carry the object) or contact (physical, and fingertips "
+                   "near the object pulled onto it; hpr.refine.config.PRESETS)")  # fmt: skip
 
 
 def add_refine_options(p: argparse.ArgumentParser) -> None:

@@ -99,6 +99,17 @@ class HandModel:
     def parents(self) -> np.ndarray:
         return np.asarray(self.kintree_table[0], dtype=np.int64)
 
+    @property
+    def segment_of_vertex(self) -> np.ndarray:
+        """(V,) int: the joint whose segment each vertex belongs to (its largest skinning weight)."""
+        return np.asarray(self.weights).argmax(axis=1)
+
+    @property
+    def distal_joints(self) -> np.ndarray:
+        """(k,) int: joints no other joint hangs from, the fingertip segments (MANO: 3, 6, 9, 12, 15)."""
+        parents = self.parents
+        return np.array([j for j in range(1, len(parents)) if j not in parents[1:]], dtype=np.int64)
+
     def validate(self) -> None:
         """Check shapes and values; raise :class:`HprError` naming the first problem."""
         where = self.source or "hand model"

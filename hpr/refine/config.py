@@ -91,6 +91,8 @@ class WeightsConfig:
     ``torque`` is used only when ``physics.torque`` is on (hpr: the physics weight).
     ``rotation_smoothness`` penalises the per-frame angular acceleration (rad/frame^2)
     of object and hand; the paper has no such term (hpr default 0).
+    ``attraction`` weighs hpr's fingertip contact prior (:class:`AttractionConfig`);
+    the paper has none (default 0, off; the ``contact`` preset: 1e7).
     """
 
     physics: float = 5.0e2
@@ -103,6 +105,50 @@ class WeightsConfig:
     hand_smoothness: float = 1.0e5
     torque: float = 5.0e2
     rotation_smoothness: float = 0.0
+    attraction: float = 0.0
+
+
+@dataclass
+class AttractionConfig:
+    """hpr's fingertip contact prior, used when ``weights.attraction > 0`` (not in the paper).
+
+    The paper's only pull towards contact is the physics term through p_c, and it acts
+    only while the forces are at their bound: once the object is carried, a fingertip
+    that the pose estimate lifted off stays lifted. This term pulls each chosen hand
+    segment whose closest vertex lies within ``reach`` of the object towards touching
+    it (``target``): the idea of the attraction term of Hasson et al., "Learning joint
+    reconstruction of hands and manipulated objects" (CVPR 2019), applied per segment,
+    summed over segments and frames (:func:`hpr.refine.energy.attraction_term`).
+
+    Attributes
+    ----------
+    reach : float
+        Metres. Segments farther away are taken as not in contact and left alone
+        (hpr: 15 mm).
+    target : float
+        Signed distance the pull stops at, metres (hpr: 0, touching).
+    falloff : float
+        Metres. The pull on a segment a gap g away from ``target`` has strength
+        ``exp(-g / falloff)`` (0: constant, a plain hinge). hpr: 3 mm, about the lift
+        that the paper's 10 % finger-pose noise gives a fingertip, so a fingertip lifted
+        that much is pulled back while one that rests 5 to 8 mm away in truth (a thumb
+        over a scissors handle, a finger above a bowl's rim) is pulled only weakly
+        against the deviation term. The constant hinge (reach 10 mm) made those two
+        grasps of the benchmark worse (MPJPE 2.05 -> 2.57 and 2.01 -> 2.35 mm); 3 mm
+        (reach 15 mm) gave 2.00 and 2.07 and kept the gains of the others
+        (``reports/refine_quality.md``).
+    segments : {"distal", "fingers"}
+        Which segments (by each vertex's strongest skinning joint): the five distal
+        ones (fingertips: the kinematic tree's leaves), or all fifteen finger segments.
+        On the benchmark's ``full2_use_011_banana`` (paper noise) ``fingers`` pulled
+        the middle phalanges onto the object and made MPJPE worse (2.14 -> 3.35 mm),
+        ``distal`` better (2.14 -> 1.38 mm).
+    """
+
+    reach: float = 0.015
+    target: float = 0.0
+    falloff: float = 0.003
+    segments: Literal["distal", "fingers"] = "distal"
 
 
 @dataclass
@@ -282,6 +328,7 @@ class RefineConfig:
 
     physics: PhysicsConfig = field(default_factory=PhysicsConfig)
     weights: WeightsConfig = field(default_factory=WeightsConfig)
+    attraction: AttractionConfig = field(default_factory=AttractionConfig)
     force: ForceNetConfig = field(default_factory=ForceNetConfig)
     schedule: ScheduleConfig = field(default_factory=ScheduleConfig)
     optim: OptimConfig = field(default_factory=OptimConfig)
@@ -307,6 +354,7 @@ class RefineConfig:
 PRESETS: dict[str, tuple[str, ...]] = {
     "paper": (),
     "physical": ("physics.aggregate=area_sum", "schedule.z_end=0.005", "force.normal_bias=-4"),
+    "contact": ("physics.aggregate=area_sum", "schedule.z_end=0.005", "force.normal_bias=-4", "weights.attraction=1e7"),
 }
 
 

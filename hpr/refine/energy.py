@@ -20,6 +20,7 @@ TERM_NAMES = (
     "smoothness",
     "hand_smoothness",
     "rotation_smoothness",
+    "attraction",
 )
 
 
@@ -45,6 +46,21 @@ def force_reg_term(f_n: torch.Tensor, f_s: torch.Tensor) -> torch.Tensor:
 def penetration_term(distance: torch.Tensor, d_pen: float) -> torch.Tensor:
     """Sum of the hinge ``max(0, -(d + d_pen))`` over signed distances ``distance`` (...)."""
     return torch.relu(-(distance + d_pen)).sum()
+
+
+def attraction_term(segment_distance: torch.Tensor, reach: float, target: float, falloff: float = 0.0) -> torch.Tensor:
+    """Pull of hand segments towards the object: summed over segment distances ``s`` (...).
+
+    ``s`` is the signed distance of a hand segment's closest vertex to the object
+    (positive outside). A segment within ``reach`` is pulled until it touches
+    (``target``), one farther away is left alone. With ``falloff = 0`` the pull is the
+    hinge ``max(0, s - target)`` (constant strength); with ``falloff = L > 0`` it is
+    ``L (1 - exp(-max(0, s - target) / L))``, whose strength decays as ``exp(-g / L)``
+    with the gap ``g``. hpr's contact prior, not the paper's.
+    """
+    gap = torch.relu(segment_distance - target)
+    pull = gap if falloff <= 0 else falloff * (1.0 - torch.exp(-gap / falloff))
+    return torch.where(segment_distance < reach, pull, torch.zeros_like(pull)).sum()
 
 
 def deviation_term(vertices: torch.Tensor, initial: torch.Tensor) -> torch.Tensor:

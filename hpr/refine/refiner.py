@@ -45,7 +45,8 @@ from hpr.refine.result import RefinementResult
 
 #: Short names for the progress bar.
 _SHORT = {"physics": "phy", "force_reg": "fr", "penetration": "pen", "hand_penetration": "hpen", "deviation": "dev",
-          "hand_deviation": "hdev", "smoothness": "sm", "hand_smoothness": "hsm", "torque": "tq", "rotation_smoothness": "rsm"}  # fmt: skip
+          "hand_deviation": "hdev", "smoothness": "sm", "hand_smoothness": "hsm", "torque": "tq", "rotation_smoothness": "rsm",
+          "attraction": "att"}  # fmt: skip
 
 
 @dataclass
@@ -75,6 +76,22 @@ def _vertex_areas(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
     for k in range(3):
         np.add.at(out, faces[:, k], area / 3.0)
     return out
+
+
+def segment_vertex_index(model: HandModel, segments: str) -> np.ndarray:
+    """(S, K) int: the vertices of each attracted segment, rows padded with their first vertex.
+
+    ``segments`` is ``"distal"`` (the kinematic tree's leaves) or ``"fingers"`` (every
+    joint but the wrist). Padding repeats a real vertex, so a row's minimum is unchanged.
+    """
+    joints = model.distal_joints if segments == "distal" else np.arange(1, len(model.parents))
+    owner = model.segment_of_vertex
+    rows = [np.flatnonzero(owner == j) for j in joints]
+    rows = [r for r in rows if r.size]
+    if not rows:
+        raise HprError(f"attraction: the hand model has no vertices on its {segments} segments")
+    k = max(r.size for r in rows)
+    return np.stack([np.concatenate([r, np.full(k - r.size, r[0])]) for r in rows])
 
 
 class _HandToObject:
@@ -156,6 +173,9 @@ class Refiner:
         with torch.no_grad():
             probe = self.layer(hand_pose=tens(sequence.finger_pose_per_frame()[:1]), betas=self.betas)
         self.wrist = probe.joints16[0, 0].clone()  # rest wrist joint: the global rotation's centre
+        self.attract_index = None
+        if cfg.weights.attraction > 0:
+            self.attract_index = torch.as_tensor(segment_vertex_index(model, cfg.attraction.segments), device=dev)
 
         obj = sequence.object
         self.num_frames = T = sequence.num_frames
@@ -257,6 +277,8 @@ class Refiner:
             problems.append(f"schedule.object_samples must be >= 1, not {s.object_samples}")
         if p.f_max < 0 or p.mu_s < 0 or p.max_pressure < 0:
             problems.append("physics.f_max, physics.mu_s and physics.max_pressure must be >= 0")
+        if cfg.weights.attraction < 0 or cfg.attraction.reach <= 0:
+            problems.append("weights.attraction must be >= 0 and attraction.reach > 0")
         if cfg.force.width < 1 or cfg.force.layers < 2:
             problems.append("force.width must be >= 1 and force.layers >= 2")
         if problems:
@@ -364,10 +386,14 @@ class Refiner:
 
         # Hand-to-object: the hand's analogues of the penetration and deviation terms.
         hsel = self._hand_sample()
+        # Local hand -> object frame: p = a u + shift, a = R_o^T R_h, shift = R_o^T (w + t_h - x_o - R_h w).
+        a = r_obj.transpose(-1, -2) @ r_hand
+        shift = torch.einsum("bji,bj->bi", r_obj, self.wrist + t_hand - x_obj) - a @ self.wrist
+        if self.attract_index is not None:
+            terms["attraction"] = w.attraction * self._attraction(a, shift, local.vertices)
+        else:
+            terms["attraction"] = a.new_zeros(())
         if self.hand_pen is not None and hsel is None:
-            # Local hand -> object frame: p = R_o^T R_h u + R_o^T (w + t_h - x_o - R_h w).
-            a = r_obj.transpose(-1, -2) @ r_hand
-            shift = torch.einsum("bji,bj->bi", r_obj, self.wrist + t_hand - x_obj) - a @ self.wrist
             hand_pen = self.hand_pen.hinge_sum(batch.index, a, shift, local.vertices, p.d_pen)
             hw = None
         else:
@@ -451,6 +477,14 @@ class Refiner:
         else:
             terms["rotation_smoothness"] = f_net.new_zeros(())
         return {k: terms[k] for k in E.TERM_NAMES}
+
+    def _attraction(self, a: torch.Tensor, shift: torch.Tensor, local: torch.Tensor) -> torch.Tensor:
+        """:func:`~hpr.refine.energy.attraction_term` of the attracted segments (unweighted)."""
+        u = local[:, self.attract_index].expand(a.shape[0], -1, -1, -1)  # (b, S, K, 3)
+        pts = torch.einsum("bij,bskj->bski", a, u) + shift[:, None, None]
+        closest = self.hand_to_object(pts).amin(dim=-1)  # (b, S)
+        a_cfg = self.cfg.attraction
+        return E.attraction_term(closest, a_cfg.reach, a_cfg.target, a_cfg.falloff)
 
     def _forces(self, d, fr, vid, frames_t, r_obj, z):
         """Normal and friction forces (world) for chunk distances d (b_g, M)."""
