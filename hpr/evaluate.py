@@ -182,7 +182,7 @@ def evaluate_sequence(
     from hpr.refine import Refiner
 
     refiner = Refiner(sequence, config, seed=seed, device=device, hand_model=hand_model)
-    initial = refiner.finalise({}, 0, False)
+    initial = refiner.initial_state()
     result = refiner.run(progress=progress)
     faces = refiner.layer.model.f
     row: dict[str, Any] = {"sequence": sequence.name, "object": sequence.object.name, "frames": sequence.num_frames}

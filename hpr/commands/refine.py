@@ -91,7 +91,7 @@ def _run(args: argparse.Namespace) -> int:
     refiner = Refiner(sequence, cfg, seed=args.seed, device=args.device, hand_model=hand_model)
     has_truth = sequence.gt_joints is not None or sequence.gt_contact is not None
     # The input scored the same way as the output (the paper's Initial row), for the summary.
-    initial = refiner.finalise({}, 0, False) if has_truth else None
+    initial = refiner.initial_state() if has_truth else None
     result = refiner.run(progress=not args.quiet)
     result.metrics = sequence_metrics(result, initial)
     out = result.save(args.out)

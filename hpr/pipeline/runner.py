@@ -311,7 +311,7 @@ def refine_with_initial(sequence, config: RunConfig, *, seed: int, hand_model, d
     from hpr.refine import Refiner
 
     refiner = Refiner(sequence, config.refine, seed=seed, device=device, hand_model=hand_model)
-    initial = refiner.finalise({}, 0, False)
+    initial = refiner.initial_state()
     return initial, refiner.run(progress=progress)
 
 

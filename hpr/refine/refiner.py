@@ -601,6 +601,14 @@ class Refiner:
 
     # -------------------------------------------------------------- outputs
     @torch.no_grad()
+    def initial_state(self) -> RefinementResult:
+        """The input scored as a result, before any step (the paper's "Initial" row).
+
+        Call it before :meth:`run`: it evaluates the current variables, which are the
+        input's until the first step (no epochs, energies empty).
+        """
+        return self.finalise({}, 0, False)
+
     def finalise(self, history: dict[str, list[float]], epochs_done: int, interrupted: bool) -> RefinementResult:
         """Refined sequence, hand meshes, per-vertex forces and p_c at the final z."""
         cfg, p = self.cfg, self.cfg.physics
