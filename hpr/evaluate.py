@@ -253,6 +253,7 @@ def plot_histograms(per_sequence, path: str | Path) -> Path:
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    from matplotlib.ticker import MaxNLocator
 
     from hpr.io import atomic_path
 
@@ -269,6 +270,7 @@ def plot_histograms(per_sequence, path: str | Path) -> Path:
         ax.axvline(0.0, color="k", lw=0.8)
         ax.set_xlabel(label)
         ax.set_ylabel("sequences")
+        ax.yaxis.set_major_locator(MaxNLocator(integer=True))  # counts: no 1.5 sequences
         ax.set_title(f"mean {np.mean(finite):+.2f} ({good})" if len(finite) else "no data", fontsize=9)
     fig.tight_layout()
     path = Path(path)

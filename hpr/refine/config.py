@@ -342,15 +342,18 @@ class RefineConfig:
 #: Named override sets for :func:`preset_config` and ``--preset``. ``paper``: the
 #: defaults. ``physical``: contact forces summed over the vertices' areas (each bounded
 #: by ``max_pressure``) instead of the paper's mean, the contact width annealed to 5 mm
-#: instead of 2 mm, and forces that start small (``force.normal_bias``). Why and what
-#: each part does, measured on the benchmark: ``reports/refine_quality.md``. In short:
-#: the paper's mean cannot carry any benchmark object, so its forces collapse to about
-#: zero; the area sum alone collapses as z reaches 2 mm, where only the few vertices
-#: still inside the hand keep any p_c; without the small start a toy lift pushed the
-#: hand away from the box (tests/test_refine_refiner.py). On the benchmark (16 grasps,
-#: paper noise, seed 0) ``physical`` refined MPJPE 1.80 -> 1.70 mm (paper settings:
-#: 1.72) and learned a hand force of median 0.95 times the needed m (a - g) at a median
-#: cosine of 0.99 (paper settings: 0.0016 N, cosine undefined).
+#: instead of 2 mm, and forces that start small (``force.normal_bias``). ``contact``:
+#: ``physical`` plus hpr's fingertip contact prior (:class:`AttractionConfig`). Why and
+#: what each part does, measured on the benchmark: ``reports/refine_quality.md``. In
+#: short: the paper's mean cannot carry any benchmark object, so its forces collapse to
+#: about zero; the area sum alone collapses as z reaches 2 mm, where only the few
+#: vertices still inside the hand keep any p_c; without the small start a toy lift
+#: pushed the hand away from the box (tests/test_refine_refiner.py). Once the forces
+#: carry the object nothing in the paper's energy asks a lifted fingertip to come
+#: back; the prior does. On the benchmark (16 grasps, paper noise, seed 0)
+#: ``physical`` refined MPJPE 1.80 -> 1.70 mm (paper settings: 1.72) and learned a hand
+#: force of median 0.95 times the needed m (a - g) at a median cosine of 0.99 (paper
+#: settings: 0.0016 N, cosine undefined).
 PRESETS: dict[str, tuple[str, ...]] = {
     "paper": (),
     "physical": ("physics.aggregate=area_sum", "schedule.z_end=0.005", "force.normal_bias=-4"),
