@@ -353,7 +353,8 @@ class RefineConfig:
 #: back; the prior does. On the benchmark (16 grasps, paper noise, seed 0)
 #: ``physical`` refined MPJPE 1.80 -> 1.70 mm (paper settings: 1.72) and learned a hand
 #: force of median 0.95 times the needed m (a - g) at a median cosine of 0.99 (paper
-#: settings: 0.0016 N, cosine undefined).
+#: settings: 0.0016 N, cosine undefined); ``contact`` refined MPJPE to 1.48 mm and
+#: PR-AUC 83.7 -> 91.6 % (physical: 86.6 %) with the same forces.
 PRESETS: dict[str, tuple[str, ...]] = {
     "paper": (),
     "physical": ("physics.aggregate=area_sum", "schedule.z_end=0.005", "force.normal_bias=-4"),
