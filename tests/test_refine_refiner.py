@@ -122,6 +122,9 @@ def test_bad_config_values_are_hpr_errors(toy):
         Refiner(toy, _cfg("physics.p0=1.5"), hand_model=MODEL)
     with pytest.raises(HprError, match="batch_frames"):
         Refiner(toy, _cfg("schedule.batch_frames=0"), hand_model=MODEL)
+    for bad in ("weights.attraction=-1", "attraction.reach=0", "attraction.falloff=-0.001"):
+        with pytest.raises(HprError, match="attraction"):
+            Refiner(toy, _cfg(bad), hand_model=MODEL)
 
 
 @pytest.mark.skipif(not torch.cuda.is_available(), reason="no CUDA device")

@@ -277,8 +277,8 @@ class Refiner:
             problems.append(f"schedule.object_samples must be >= 1, not {s.object_samples}")
         if p.f_max < 0 or p.mu_s < 0 or p.max_pressure < 0:
             problems.append("physics.f_max, physics.mu_s and physics.max_pressure must be >= 0")
-        if cfg.weights.attraction < 0 or cfg.attraction.reach <= 0:
-            problems.append("weights.attraction must be >= 0 and attraction.reach > 0")
+        if cfg.weights.attraction < 0 or cfg.attraction.reach <= 0 or cfg.attraction.falloff < 0:
+            problems.append("weights.attraction and attraction.falloff must be >= 0 and attraction.reach > 0")
         if cfg.force.width < 1 or cfg.force.layers < 2:
             problems.append("force.width must be >= 1 and force.layers >= 2")
         if problems:
