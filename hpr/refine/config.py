@@ -355,10 +355,11 @@ class RefineConfig:
 #: force of median 0.95 times the needed m (a - g) at a median cosine of 0.99 (paper
 #: settings: 0.0016 N, cosine undefined); ``contact`` refined MPJPE to 1.48 mm and
 #: PR-AUC 83.7 -> 91.6 % (physical: 86.6 %) with the same forces.
+_PHYSICAL = ("physics.aggregate=area_sum", "schedule.z_end=0.005", "force.normal_bias=-4")
 PRESETS: dict[str, tuple[str, ...]] = {
     "paper": (),
-    "physical": ("physics.aggregate=area_sum", "schedule.z_end=0.005", "force.normal_bias=-4"),
-    "contact": ("physics.aggregate=area_sum", "schedule.z_end=0.005", "force.normal_bias=-4", "weights.attraction=1e7"),
+    "physical": _PHYSICAL,
+    "contact": _PHYSICAL + ("weights.attraction=1e7",),
 }
 
 
