@@ -261,3 +261,14 @@ def test_attraction_pulls_lifted_fingertips_back_onto_the_object(toy):
     assert pulled_d[:, ~within_reach].min() > 10.0
     assert _mpjpe_mm(pulled.hand_joints, toy.gt_joints) < 0.7 * before
     assert pulled.energy_history["attraction"][-1] < 0.5 * pulled.energy_history["attraction"][0]
+
+
+def test_scoring_a_state_builds_no_autograd_graph(toy):
+    # finalise (run's last step) and initial_state only evaluate: no tensor may be saved
+    # for a backward pass.
+    refiner = Refiner(toy, _cfg("schedule.epochs=0"), hand_model=MODEL)
+    for score in (lambda: refiner.finalise({}, 0, False), refiner.initial_state):
+        saved = []
+        with torch.autograd.graph.saved_tensors_hooks(lambda t: saved.append(t.shape) or t, lambda t: t):
+            score()
+        assert saved == []

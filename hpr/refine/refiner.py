@@ -600,7 +600,6 @@ class Refiner:
         return result
 
     # -------------------------------------------------------------- outputs
-    @torch.no_grad()
     def initial_state(self) -> RefinementResult:
         """The input scored as a result, before any step (the paper's "Initial" row).
 
@@ -609,6 +608,7 @@ class Refiner:
         """
         return self.finalise({}, 0, False)
 
+    @torch.no_grad()
     def finalise(self, history: dict[str, list[float]], epochs_done: int, interrupted: bool) -> RefinementResult:
         """Refined sequence, hand meshes, per-vertex forces and p_c at the final z."""
         cfg, p = self.cfg, self.cfg.physics
