@@ -26,16 +26,15 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from hpr.data.loading import iter_dataset, load_grasp  # noqa: E402
 from hpr.geometry.distances import MeshTopology, signed_distance  # noqa: E402
 from hpr.geometry.rotations import axis_angle_to_matrix_np  # noqa: E402
+from hpr.hand.builtin import CHAINS, TIP_ORDER  # noqa: E402
 from hpr.hand.layer import pose_sequence_hand  # noqa: E402
 from hpr.hand.model import OPENPOSE_ORDER, load_hand_model  # noqa: E402
 
 
-def finger_joints(distal_joint: int) -> np.ndarray:
-    """OpenPose joints (21) of the finger whose distal native joint is ``distal_joint``: its 3 joints and its tip."""
-    native = [distal_joint - 2, distal_joint - 1, distal_joint]
-    # The layer appends the tips after the 16 native joints as thumb, index, middle, ring, pinky.
-    tip_slot = {15: 16, 3: 17, 6: 18, 12: 19, 9: 20}[distal_joint]
-    return np.array([int(np.flatnonzero(OPENPOSE_ORDER == j)[0]) for j in native + [tip_slot]])
+def finger_joints21(digit: str) -> np.ndarray:
+    """OpenPose joints (of 21) of one digit: its three joints and its tip."""
+    native = [*CHAINS[digit], 16 + TIP_ORDER.index(digit)]  # the layer appends the tips in TIP_ORDER
+    return np.array([int(np.flatnonzero(OPENPOSE_ORDER == j)[0]) for j in native])
 
 
 def main(argv=None) -> int:
@@ -58,8 +57,8 @@ def main(argv=None) -> int:
         with torch.no_grad():
             d = signed_distance(torch.from_numpy(local), torch.from_numpy(obj.vertices), MeshTopology(obj.faces, num_vertices=obj.num_vertices)).distance.numpy()
         err = np.linalg.norm(pose_sequence_hand(model, noisy, [0]).joints21.numpy()[0] - truth.gt_joints[0], axis=1)
-        free = [j for j in model.distal_joints if d[owner == j].min() > args.gap]
-        share = sum(err[finger_joints(j)].sum() for j in free) / err.size
+        free = [digit for digit in TIP_ORDER if d[owner == CHAINS[digit][-1]].min() > args.gap]
+        share = sum(err[finger_joints21(digit)].sum() for digit in free) / err.size
         total.append(err.mean())
         unseen.append(share)
         print(f"{ref.name:32s} MPJPE {1e3 * err.mean():5.2f} mm, on {len(free)} free finger(s) {1e3 * share:5.2f} mm")

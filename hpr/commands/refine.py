@@ -109,7 +109,7 @@ def _run(args: argparse.Namespace) -> int:
 def sequence_metrics(result, initial=None) -> dict:
     """Refined (and initial) metrics against the sequence's ground truth, when it has some.
 
-    ``initial`` is the refiner's output before any epoch (``Refiner.finalise``), or None.
+    ``initial`` is the refiner's output before any epoch (``Refiner.initial_state``), or None.
     """
     from hpr.evaluate import result_metrics
 

@@ -16,7 +16,9 @@ overrides. ``physical`` is hpr's recommendation when the learned forces matter (
 ``hpr validate`` or for using the forces at all): the paper's mean of per-vertex forces
 bounded by 5 N cannot reach m g for any object of the benchmark, so at the paper's
 settings the learned forces collapse to about zero, while ``physical`` learns forces
-with a median cosine of 0.99 to the force the motion needs and slightly better poses
+with a median cosine of 0.99 to the force the motion needs and slightly better poses.
+``contact`` adds hpr's fingertip contact prior (:class:`AttractionConfig`) to
+``physical``, for the best poses and contact maps on the benchmark
 (``reports/refine_quality.md``).
 """
 
