@@ -211,19 +211,15 @@ def test_normal_bias_starts_the_forces_small():
 
 def _distal_distances_mm(res, model) -> np.ndarray:
     """(T, 5) signed distance of each fingertip segment's closest vertex to the box, mm."""
+    from hpr.geometry.rotations import axis_angle_to_matrix_np
     from hpr.refine.refiner import segment_vertex_index
 
     rows = segment_vertex_index(model, "distal")
     seq = res.sequence
-    obj = seq.object
-    lo, hi = obj.vertices.min(0), obj.vertices.max(0)
-    r = torch.as_tensor(seq.object_rotvec)
-    from hpr.geometry.rotations import axis_angle_to_matrix
-
-    rot = axis_angle_to_matrix(r).numpy()
+    rot = axis_angle_to_matrix_np(seq.object_rotvec)
     local = np.einsum("tji,tvj->tvi", rot, res.hand_vertices - seq.object_transl[:, None])  # box frame
-    centre, half = 0.5 * (lo + hi), 0.5 * (hi - lo)
-    q = np.abs(local - centre) - half
+    lo, hi = seq.object.vertices.min(0), seq.object.vertices.max(0)
+    q = np.abs(local - 0.5 * (lo + hi)) - 0.5 * (hi - lo)
     outside = np.linalg.norm(np.maximum(q, 0.0), axis=-1) + np.minimum(q.max(-1), 0.0)  # box SDF
     return outside[:, rows].min(-1) * 1e3
 
@@ -249,13 +245,13 @@ def test_attraction_pulls_lifted_fingertips_back_onto_the_object(toy):
     assert before == pytest.approx(3.0, abs=0.05)
     within_reach = _distal_distances_mm(start, MODEL)[0] < 10.0  # the thumb's tip is 15 mm away
     assert 2 <= within_reach.sum() < 5
+    pulled_d, plain_d = _distal_distances_mm(pulled, MODEL), _distal_distances_mm(plain, MODEL)
     # Without the prior nothing asks for contact: the fingers stay where they were.
     assert _mpjpe_mm(plain.hand_joints, toy.gt_joints) > 0.9 * before
-    assert _distal_distances_mm(plain, MODEL)[:, within_reach].min() > 1.5
+    assert plain_d[:, within_reach].min() > 1.5
     # With it every fingertip within reach comes back towards the box (by at least half
     # the 3 mm), none goes deeper than the 2 mm the penetration hinge allows, the
     # thumb's stays away, and the joints come closer to the truth.
-    pulled_d, plain_d = _distal_distances_mm(pulled, MODEL), _distal_distances_mm(plain, MODEL)
     assert (pulled_d[:, within_reach] < plain_d[:, within_reach] - 1.5).all()
     assert pulled_d.min() > -2.2
     assert pulled_d[:, ~within_reach].min() > 10.0
