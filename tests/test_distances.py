@@ -309,3 +309,18 @@ def test_cuda_matches_cpu():
         np.testing.assert_allclose(gpu.distance.cpu().numpy(), cpu.distance.numpy(), atol=tol)
         ref = signed_distance_bruteforce(_t(pts, dtype).cuda(), _t(mesh.vertices, dtype).cuda(), topo)
         np.testing.assert_allclose(ref.distance.cpu().numpy(), cpu.distance.numpy(), atol=tol)
+
+
+def test_vertices_no_face_uses_do_not_bound_the_search():
+    # The search starts from the distance to the nearest vertex; a vertex no face uses
+    # is not on the mesh, so one sitting on a query point must not cut the search short.
+    mesh = trimesh.creation.icosphere(subdivisions=2, radius=0.04)
+    pts = _t(_near_and_far(mesh, 50, 50, seed=8))
+    verts = torch.cat([_t(mesh.vertices), pts[:10]])
+    topo = MeshTopology(mesh.faces, num_vertices=verts.shape[0])
+    exact = signed_distance_bruteforce(pts, _t(mesh.vertices), MeshTopology(mesh.faces)).distance
+    got = signed_distance(pts, verts, topo).distance
+    np.testing.assert_allclose(got.numpy(), exact.numpy(), atol=1e-12)
+    near = signed_distance(pts, verts, topo, max_distance=0.01).distance
+    close = exact.abs() <= 0.01
+    np.testing.assert_allclose(near[close].numpy(), exact[close].numpy(), atol=1e-12)

@@ -361,10 +361,12 @@ def find_candidates(
         else:
             bidx = torch.zeros(flat.shape[0], dtype=torch.long, device=pts.device)
         out = torch.empty(flat.shape[0], k, dtype=torch.long, device=pts.device)
+        start = _nearest_vertex_sq_dist(pts, verts, topology)
         for s in range(0, flat.shape[0], _POINT_CHUNK):
             out[s : s + _POINT_CHUNK] = _tree_candidates(
-                flat[s : s + _POINT_CHUNK], bidx[s : s + _POINT_CHUNK], tri, tree, levels, k, max_distance, soa
-            )
+                flat[s : s + _POINT_CHUNK], bidx[s : s + _POINT_CHUNK], tri, tree, levels, k, max_distance, soa,
+                start=start[s : s + _POINT_CHUNK],
+            )  # fmt: skip
     return out.reshape(*points.shape[:-1], k)
 
 
@@ -766,15 +768,49 @@ def _pair_sq_dist(p: torch.Tensor, soa: torch.Tensor, n_faces: int, bidx: torch.
     return out
 
 
+def _nearest_vertex_sq_dist(pts: torch.Tensor, verts: torch.Tensor, topology: MeshTopology) -> torch.Tensor:
+    """(B * P,) squared distance of each point to the nearest vertex used by a face.
+
+    That vertex lies on the mesh, so this bounds the squared distance to the mesh from
+    above; it starts the tree search with a tight bound, which prunes most boxes at the
+    first levels. A k-d tree per mesh on the CPU, chunked brute force elsewhere.
+    """
+    faces, _ = topology.on(pts.device)
+    used = torch.unique(faces)
+    batch = pts.shape[0]
+    out = []
+    for b in range(batch):
+        v = verts[b if verts.shape[0] > 1 else 0, used]
+        q = pts[b]
+        if q.device.type == "cpu":
+            from scipy.spatial import cKDTree
+
+            d, _ = cKDTree(v.double().numpy()).query(q.double().numpy())
+            out.append(torch.as_tensor(d * d, dtype=q.dtype))
+        else:
+            rows = max(1, _EVAL_BUDGET // max(v.shape[0], 1))
+            out.append(torch.cat([torch.cdist(q[s : s + rows], v).amin(dim=1) ** 2 for s in range(0, q.shape[0], rows)]))
+    return torch.cat(out)
+
+
 def _tree_candidates(
-    p: torch.Tensor, bidx: torch.Tensor, tri: torch.Tensor, tree: _FaceTree, levels, k: int, max_distance, soa=None
+    p: torch.Tensor,
+    bidx: torch.Tensor,
+    tri: torch.Tensor,
+    tree: _FaceTree,
+    levels,
+    k: int,
+    max_distance,
+    soa=None,
+    start: torch.Tensor | None = None,
 ) -> torch.Tensor:
     """k nearest faces of points p (N, 3) (batch bidx (N,)), proven to include the nearest.
 
     Level by level from the root, each point keeps the boxes that may hold a face closer
-    than its upper bound ``ub`` and expands them; ``ub`` shrinks with the farthest-corner
-    distance of every kept box (each box holds a vertex, so the mesh is no farther than
-    that). At the leaves, the faces of the nearest box are evaluated exactly first,
+    than its upper bound ``ub`` and expands them; ``ub`` starts at ``start`` (an upper
+    bound of each point's squared distance to the mesh, such as that to its nearest
+    vertex) and shrinks with the farthest-corner distance of every kept box (each box
+    holds a vertex, so the mesh is no farther than that). At the leaves, the faces of the nearest box are evaluated exactly first,
     which brings ``ub`` to (nearly) the true distance, then the other leaves still nearer
     than ``ub``. A box nearer than ``ub`` is never dropped, so the nearest face is always
     evaluated.
@@ -792,6 +828,9 @@ def _tree_candidates(
     scale = float(p.abs().max()) + float(tri.abs().max()) + 1e-30
     rel, absolute = 1 + 1e3 * eps, (1e3 * eps * scale) ** 2
     ub = p.new_full((n,), limit)
+    if start is not None:
+        # Widened by the rounding slack below, so the true nearest face is never pruned.
+        ub = torch.minimum(ub, start.to(p.dtype) * rel + absolute)
     pid = torch.arange(n, device=device)
     nodes = torch.zeros(n, dtype=torch.long, device=device)
     lb = p.new_zeros(n)

@@ -14,6 +14,7 @@ Fast path, object to hand (:class:`NearVertexCache`), per batch:
    :func:`motion_bound` (object vertices relative to the hand, plus the hand's
    deformation) since the search exceeds twice ``fast.margin``, so that the far
    vertices stay provably beyond the cut-off (the signed distance is 1-Lipschitz).
+   Only the groups of frames past that bound are searched again.
 2. *Refresh* (occasional). Exact distances of the near vertices with those candidates,
    redone when the bound since the last refresh exceeds ``fast.margin``. A vertex whose
    refreshed distance minus the bound exceeds the current cut-off (where p_c <
@@ -289,20 +290,21 @@ class NearVertexCache:
     def _bound(self, c, e, hand, group: _Group) -> torch.Tensor:
         return motion_bound(c, e, hand, group.c, group.e, group.hand, self.center, self.radius)
 
-    def _rebuild(self, c, e, hand, cutoff: float) -> list[_Group]:
-        """New groups for a batch: c (b, 3, 3), e (b, 3), hand (b, V', 3) closed local meshes."""
+    def _rebuild(self, c, e, hand, cutoff: float, frames: torch.Tensor) -> list[_Group]:
+        """New groups for the batch positions ``frames``: c (b, 3, 3), e (b, 3), hand (b or 1, V', 3)."""
         t0 = time.perf_counter()
         try:
-            return self._search(c, e, hand, cutoff)
+            return self._search(c, e, hand, cutoff, frames)
         finally:
             self.rebuild_seconds += time.perf_counter() - t0
 
-    def _search(self, c, e, hand, cutoff: float) -> list[_Group]:
+    def _search(self, c, e, hand, cutoff: float, frames: torch.Tensor) -> list[_Group]:
         self.rebuilds += 1
         # Far vertices must stay beyond the cut-off for up to 2 margins of motion.
         r_q = max(cutoff + 3.0 * self.margin, self.inside_radius)
         groups = []
-        for rep, members in _partition(c, e, hand, self.center, self.radius, 0.5 * self.margin):
+        for rep, members in _partition(c[frames], e[frames], _rows(hand, frames), self.center, self.radius, 0.5 * self.margin):
+            rep, members = int(frames[rep]), frames[members]
             q = self.vertices @ c[rep].T + e[rep]
             mesh = _row(hand, rep)
             cand = find_candidates(q, mesh, self.surface.topology, k=self.k, max_distance=r_q)
@@ -371,18 +373,20 @@ class NearVertexCache:
             hand_b = hand_d[None] if hand_d.dim() == 2 else hand_d  # (1 or b, V', 3)
             c_d, e_d = c.detach(), e.detach()
             groups = self._groups.get(batch_id)
-            valid = groups is not None
-            if valid:
-                # The candidate search stays usable while everything moved less than
-                # twice the margin since, and its far set stays beyond the cut-off.
+            if groups is None:
+                groups = self._rebuild(c_d, e_d, hand_b, cutoff, torch.arange(c_d.shape[0], device=c_d.device))
+            else:
+                # A group's candidate search stays usable while everything moved less
+                # than twice the margin since, and its far set stays beyond the
+                # cut-off. Only the groups past that are searched again (with jittered
+                # poses each frame is a group of its own, and few move that far at once).
+                kept, stale = [], []
                 for g in groups:
                     moved = float(motion_bound(c_d[g.frames], e_d[g.frames], _rows(hand_b, g.frames), g.c_search, g.e_search, g.hand_search, self.center, self.radius).max())
-                    if moved > 2.0 * self.margin or g.r_q - moved < cutoff + self.margin:
-                        valid = False
-                        break
-            if not valid:
-                groups = self._rebuild(c_d, e_d, hand_b, cutoff)
-                self._groups[batch_id] = groups
+                    (stale if moved > 2.0 * self.margin or g.r_q - moved < cutoff + self.margin else kept).append(g)
+                if stale:
+                    groups = kept + self._rebuild(c_d, e_d, hand_b, cutoff, torch.cat([g.frames for g in stale]).sort().values)
+            self._groups[batch_id] = groups
             bounds = []
             for g in groups:
                 bound = self._bound(c_d[g.frames], e_d[g.frames], _rows(hand_b, g.frames), g)
