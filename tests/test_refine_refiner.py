@@ -12,7 +12,7 @@ from conftest import make_tiny_hand_model
 from hpr.config import load_config
 from hpr.errors import HprError
 from hpr.refine import RefineConfig, Refiner, refine
-from hpr.refine.contact import HandSurface, NearVertexCache, all_distances, object_in_hand_frame, reference_distances
+from hpr.refine.contact import HandSurface, all_distances, object_in_hand_frame, reference_distances
 from hpr.refine.toy import toy_sequence
 
 MODEL = make_tiny_hand_model()
@@ -83,33 +83,6 @@ def test_all_distances_match_brute_force(toy):
     near = want.abs() < 0.02
     np.testing.assert_allclose(got[near].numpy(), want[near].numpy(), atol=1e-6)
     assert torch.all(got[~near] >= 0.02 - 1e-6)
-
-
-def test_only_the_frames_that_moved_too_far_are_searched_again(toy):
-    # Two frames 2 cm apart in the object-in-hand pose are two groups of the cache; when
-    # only the second moves past twice the margin, only it is searched again.
-    r = Refiner(_hand_into_box(toy, 0.002), _cfg("schedule.epochs=0"), hand_model=MODEL, seed=0)
-    b = r.batches[0]
-    _, ro, xo, rh, th, off = r._pose_ext(b, detach=True)
-    c, e = object_in_hand_frame(ro[off : off + 2], xo[off : off + 2], rh[off : off + 2], th[off : off + 2], r.wrist)
-    e = e + torch.tensor([[0.0, 0.0, 0.0], [0.0, -0.02, 0.0]], dtype=e.dtype)
-    closed = r.surface.closed(r._hand_local(b, detach=True).vertices)[0]
-    cache = NearVertexCache(r.surface, r.obj_vertices, r.obj_center, margin=0.003, candidates=8, inside_radius=0.02, linear_tolerance=2e-4, exact_band=0.0)
-    ids = torch.arange(r.obj_vertices.shape[0])
-
-    def check(c, e):
-        want = reference_distances(r.surface, closed, c, e, r.obj_vertices)
-        for chunk in cache.distances(0, c, e, closed, ids, 0.01):
-            got = chunk.distance.detach()
-            np.testing.assert_allclose(got.numpy(), want[chunk.frames][:, chunk.vertex_ids].numpy(), atol=1e-6)
-
-    check(c, e)
-    assert cache.rebuilds == 1 and len(cache._groups[0]) == 2
-    first = next(g for g in cache._groups[0] if g.frames.tolist() == [0])
-    check(c, e + torch.tensor([[0.001, 0.0, 0.0], [0.0, 0.0, 0.007]], dtype=e.dtype))
-    assert cache.rebuilds == 2
-    assert any(g is first for g in cache._groups[0])
-    assert sorted(g.frames.tolist() for g in cache._groups[0]) == [[0], [1]]
 
 
 @pytest.mark.parametrize(

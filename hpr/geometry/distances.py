@@ -167,6 +167,28 @@ class MeshTopology:
         self._device_cache: dict[torch.device, tuple[torch.Tensor, torch.Tensor]] = {}
         # Search tree grouping, made from the first geometry searched (see _FaceTree).
         self._face_tree: _FaceTree | None = None
+        self._memo: dict[str, tuple[torch.Tensor, tuple, object]] = {}
+
+    def memo(self, name: str, vertices: torch.Tensor, make):
+        """``make()``, reused while ``vertices`` is the same unchanged constant tensor.
+
+        A rigid object's mesh is one tensor for a whole refinement: its normals and
+        search structures are then made once. A view (such as the batch dimension added
+        in front) counts as its base tensor with the same view. The entry holds the
+        tensor itself, so its memory cannot be reused by another one; a tensor that
+        requires gradients, or has been modified in place since, is never served from
+        the memo.
+        """
+        if vertices.requires_grad:
+            return make()
+        base = vertices._base if vertices._base is not None else vertices
+        key = (base._version, tuple(vertices.shape), vertices.stride(), vertices.storage_offset())
+        entry = self._memo.get(name)
+        if entry is not None and entry[0] is base and entry[1] == key:
+            return entry[2]
+        value = make()
+        self._memo[name] = (base, key, value)
+        return value
 
     @property
     def num_faces(self) -> int:
@@ -196,6 +218,9 @@ class MeshTopology:
             ``face (B, F, 3)``, ``edge (B, E, 3)``, ``vertex (B, V, 3)`` (no batch
             dimension if ``vertices`` had none). Degenerate features get a zero vector.
         """
+        return self.memo("pseudonormals", vertices, lambda: self._pseudonormals(vertices))
+
+    def _pseudonormals(self, vertices: torch.Tensor) -> Pseudonormals:
         unbatched = vertices.dim() == 2
         v = vertices.unsqueeze(0) if unbatched else vertices
         faces, face_edges = self.on(v.device)
@@ -347,13 +372,9 @@ def find_candidates(
     if k < 1:
         raise ValueError("k must be >= 1")
     pts, verts, _ = _batched(points, vertices)
-    faces, _ = topology.on(pts.device)
     with torch.no_grad():
         pts, verts = pts.detach(), verts.detach()
-        tri = verts[:, faces]  # (B or 1, F, 3, 3)
-        tree = _face_tree(topology, tri[0])
-        levels = tree.boxes(tri)
-        soa = _face_soa(tri)
+        tri, tree, levels, soa, vertex_trees = topology.memo("search", vertices, lambda: _search_structures(verts, topology))
         batch, n_points = pts.shape[:2]
         flat = pts.reshape(-1, 3)
         if tri.shape[0] > 1:
@@ -361,7 +382,7 @@ def find_candidates(
         else:
             bidx = torch.zeros(flat.shape[0], dtype=torch.long, device=pts.device)
         out = torch.empty(flat.shape[0], k, dtype=torch.long, device=pts.device)
-        start = _nearest_vertex_sq_dist(pts, verts, topology)
+        start = _nearest_vertex_sq_dist(pts, verts, topology, vertex_trees)
         for s in range(0, flat.shape[0], _POINT_CHUNK):
             out[s : s + _POINT_CHUNK] = _tree_candidates(
                 flat[s : s + _POINT_CHUNK], bidx[s : s + _POINT_CHUNK], tri, tree, levels, k, max_distance, soa,
@@ -768,28 +789,45 @@ def _pair_sq_dist(p: torch.Tensor, soa: torch.Tensor, n_faces: int, bidx: torch.
     return out
 
 
-def _nearest_vertex_sq_dist(pts: torch.Tensor, verts: torch.Tensor, topology: MeshTopology) -> torch.Tensor:
+def _search_structures(verts: torch.Tensor, topology: MeshTopology):
+    """What a search of meshes ``verts`` (B or 1, V, 3) needs: triangles, tree and boxes.
+
+    Returns ``(tri, tree, levels, soa, vertex_trees)``; ``vertex_trees`` holds a k-d
+    tree per mesh of the vertices the faces use (on the CPU; ``None`` elsewhere).
+    """
+    faces, _ = topology.on(verts.device)
+    tri = verts[:, faces]  # (B or 1, F, 3, 3)
+    tree = _face_tree(topology, tri[0])
+    vertex_trees = None
+    if verts.device.type == "cpu":
+        from scipy.spatial import cKDTree
+
+        used = torch.unique(faces)
+        vertex_trees = [cKDTree(v[used].double().numpy()) for v in verts]
+    return tri, tree, tree.boxes(tri), _face_soa(tri), vertex_trees
+
+
+def _nearest_vertex_sq_dist(pts: torch.Tensor, verts: torch.Tensor, topology: MeshTopology, vertex_trees=None) -> torch.Tensor:
     """(B * P,) squared distance of each point to the nearest vertex used by a face.
 
     That vertex lies on the mesh, so this bounds the squared distance to the mesh from
     above; it starts the tree search with a tight bound, which prunes most boxes at the
-    first levels. A k-d tree per mesh on the CPU, chunked brute force elsewhere.
+    first levels. The k-d trees of :func:`_search_structures` on the CPU, chunked brute
+    force elsewhere.
     """
+    out = []
+    if vertex_trees is not None:
+        for b in range(pts.shape[0]):
+            d, _ = vertex_trees[b if len(vertex_trees) > 1 else 0].query(pts[b].double().numpy())
+            out.append(torch.as_tensor(d * d, dtype=pts.dtype))
+        return torch.cat(out)
     faces, _ = topology.on(pts.device)
     used = torch.unique(faces)
-    batch = pts.shape[0]
-    out = []
-    for b in range(batch):
+    for b in range(pts.shape[0]):
         v = verts[b if verts.shape[0] > 1 else 0, used]
         q = pts[b]
-        if q.device.type == "cpu":
-            from scipy.spatial import cKDTree
-
-            d, _ = cKDTree(v.double().numpy()).query(q.double().numpy())
-            out.append(torch.as_tensor(d * d, dtype=q.dtype))
-        else:
-            rows = max(1, _EVAL_BUDGET // max(v.shape[0], 1))
-            out.append(torch.cat([torch.cdist(q[s : s + rows], v).amin(dim=1) ** 2 for s in range(0, q.shape[0], rows)]))
+        rows = max(1, _EVAL_BUDGET // max(v.shape[0], 1))
+        out.append(torch.cat([torch.cdist(q[s : s + rows], v).amin(dim=1) ** 2 for s in range(0, q.shape[0], rows)]))
     return torch.cat(out)
 
 

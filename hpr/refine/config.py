@@ -271,9 +271,8 @@ class FastConfig:
         optimisation steps test. All of them by default: testing only the 4 nearest
         was 7 % faster but moved a 10-frame refinement 0.04 mm and 0.7 PR-AUC points
         away from the reference (with 8: 1e-5 mm and 0.00 points on that grasp, but
-        -0.05 mm and +0.68 points on the benchmark's ``full1_use_025_mug``, see
-        ``reports/refine_speed.md``: over 300 epochs small differences of the fast
-        path's other approximations grow, and PR-AUC is the most sensitive metric).
+        -0.05 mm and +0.68 points on the benchmark's ``full1_use_025_mug``; that gap
+        came from the grid-valued hand penetration, see ``exact_hand_penetration``).
     linear_tolerance : float
         Metres. Frames of a batch whose object-in-hand poses agree to this share one
         exact distance evaluation, transferred to the other frames to first order (a
@@ -293,6 +292,14 @@ class FastConfig:
     sdf_cell, sdf_band : float
         Cell size and narrow band (metres) of the object's signed distance grid used
         for hand-to-object distances.
+    exact_hand_penetration : bool
+        The hand's penetration hinge takes exact distances to the object's triangles at
+        the few hand vertices the grid selects (those that can be deeper than
+        ``physics.d_pen``), instead of the grid's interpolated values. On by default:
+        with the grid's values, the 10-frame agreement run of ``reports/refine_speed.md``
+        ended 0.047 mm and 0.68 PR-AUC points from the reference; with exact values
+        both agree to the reported digits (0.9915 mm, 91.88 %). A grid of 0.5 mm cells
+        also closes the gap (0.994 mm, 91.82 %) but takes 25 times longer.
     """
 
     p_tol: float = 1.0e-2
@@ -304,6 +311,7 @@ class FastConfig:
     inside_radius: float = 0.02
     sdf_cell: float = 0.0015
     sdf_band: float = 0.02
+    exact_hand_penetration: bool = True
 
 
 @dataclass

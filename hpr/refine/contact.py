@@ -460,26 +460,52 @@ class NearVertexCache:
 
 
 class HandPenetrationCache:
-    """Hand-to-object penetration hinge of the fast path, from the object's SDF grid.
+    """Hand-to-object penetration hinge of the fast path: grid to select, exact to evaluate.
 
     Only hand vertices that can lie deeper than ``d_pen`` in the object are evaluated;
     for the others the hinge ``max(0, -(s + d_pen))`` is exactly zero. A cached
-    evaluation of all vertices per batch and a motion bound (as for
-    :class:`NearVertexCache`, with the roles of hand and object swapped) decide which.
+    evaluation of all vertices per batch on the object's SDF grid and a motion bound (as
+    for :class:`NearVertexCache`, with the roles of hand and object swapped) decide
+    which. With ``mesh``, the selected vertices then get exact signed distances to the
+    object's triangles, with candidate triangles found at each refresh of the cache
+    (the nearest ``candidates`` of each vertex that can be selected before the next
+    one), so the term equals the reference's; with the grid's interpolated values, the
+    1.5 mm cells bias the hinge (see ``fast.exact_hand_penetration``).
 
     Parameters
     ----------
-    sdf : callable
-        ``sdf(points (..., 3)) -> (...)`` in the object frame (an ObjectSDF).
+    sdf : ObjectSDF
+        ``sdf(points (..., 3)) -> (...)`` in the object frame, with its ``cell`` size.
     margin : float
         Metres of motion before the cached values are refreshed.
+    mesh : (vertices (N, 3) tensor, MeshTopology), optional
+        The object mesh in its frame, for exact values. ``None``: the grid's values.
+    candidates : int
+        Candidate triangles kept per vertex at a refresh.
     """
 
-    def __init__(self, sdf, *, margin: float) -> None:
+    def __init__(self, sdf, *, margin: float, mesh=None, candidates: int = 8) -> None:
         self.sdf = sdf
         self.margin = float(margin)
+        self.mesh = mesh
+        self.k = int(candidates)
+        # Trilinear interpolation mixes node values that are exact to within the node's
+        # distance from the point, at most a cell diagonal; the selection widens by that.
+        self.slack = _SQRT3 * float(getattr(sdf, "cell", 0.0)) if mesh is not None else 0.0
         self._cache: dict[int, tuple] = {}
         self.refreshes = 0
+
+    def _refresh(self, p: torch.Tensor, d_pen: float) -> tuple:
+        """(points, grid values, candidates (f, V, k) or None) of a batch's hand points."""
+        self.refreshes += 1
+        grid = self.sdf(p)
+        if self.mesh is None:
+            return p, grid, None
+        cand = torch.zeros(*p.shape[:-1], self.k, dtype=torch.long, device=p.device)
+        frame, vertex = torch.nonzero(grid - _SQRT3 * self.margin - self.slack < -d_pen, as_tuple=True)
+        if frame.numel():
+            cand[frame, vertex] = find_candidates(p[frame, vertex], self.mesh[0], self.mesh[1], k=self.k)
+        return p, grid, cand
 
     def hinge_sum(self, batch_id: int, a: torch.Tensor, b: torch.Tensor, local: torch.Tensor, d_pen: float) -> torch.Tensor:
         """Sum over frames and vertices of ``max(0, -(s + d_pen))``.
@@ -503,17 +529,20 @@ class HandPenetrationCache:
             else:
                 cached = None
             if cached is None:
-                self.refreshes += 1
-                cached = (p, self.sdf(p))
+                cached = self._refresh(p, d_pen)
                 self._cache[batch_id] = cached
                 moved = torch.zeros(p.shape[:-1], dtype=p.dtype, device=p.device)
             # Trilinear interpolation of a 1-Lipschitz field is sqrt(3)-Lipschitz at worst.
-            frame, vertex = torch.nonzero(cached[1] - _SQRT3 * moved < -d_pen, as_tuple=True)
+            frame, vertex = torch.nonzero(cached[1] - _SQRT3 * moved - self.slack < -d_pen, as_tuple=True)
         if frame.numel() == 0:
             return a.new_zeros(())
         u = local[0][vertex] if local.shape[0] == 1 else local[frame, vertex]
         pts = torch.einsum("nij,nj->ni", a[frame], u) + b[frame]
-        return torch.relu(-(self.sdf(pts) + d_pen)).sum()
+        if cached[2] is None:
+            s = self.sdf(pts)
+        else:
+            s = signed_distance(pts, self.mesh[0], self.mesh[1], candidates=cached[2][frame, vertex]).distance
+        return torch.relu(-(s + d_pen)).sum()
 
 
 _SQRT3 = 3.0**0.5

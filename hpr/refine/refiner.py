@@ -256,7 +256,10 @@ class Refiner:
                 linear_tolerance=cfg.fast.linear_tolerance, exact_band=cfg.fast.exact_band,
                 step_candidates=cfg.fast.step_candidates,
             )  # fmt: skip
-            self.hand_pen = HandPenetrationCache(self.hand_to_object, margin=cfg.fast.margin)
+            h2o = self.hand_to_object
+            mesh = (h2o.vertices, h2o.topology) if cfg.fast.exact_hand_penetration else None
+            grid = h2o.sdf if h2o.sdf is not None else h2o
+            self.hand_pen = HandPenetrationCache(grid, margin=cfg.fast.margin, mesh=mesh, candidates=cfg.fast.candidates)
         self.scale_mean = cfg.physics.aggregate == "mean"
         self.setup_s = time.perf_counter() - t0
 
