@@ -30,8 +30,9 @@ Fast path, object to hand (:class:`NearVertexCache`), per batch:
    the exact work is per vertex, not per vertex and frame.
 
 Fast path, hand to object (:class:`HandPenetrationCache`): the object's signed distance
-grid at the hand's vertices, only for vertices that can be deeper than ``d_pen`` (the
-hinge is exactly zero for the others), found the same way from a cached evaluation.
+grid at the hand's vertices selects, from a cached evaluation, the vertices that can be
+deeper than ``d_pen`` (the hinge is exactly zero for the others); those get exact
+distances to the object's triangles (``fast.exact_hand_penetration``).
 
 Reference (:func:`reference_distances`): every sampled vertex, every frame, against
 every triangle; the hand's vertices against every object triangle.
