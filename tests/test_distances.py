@@ -324,3 +324,22 @@ def test_vertices_no_face_uses_do_not_bound_the_search():
     near = signed_distance(pts, verts, topo, max_distance=0.01).distance
     close = exact.abs() <= 0.01
     np.testing.assert_allclose(near[close].numpy(), exact[close].numpy(), atol=1e-12)
+
+
+def test_a_constant_mesh_is_prepared_once_and_again_after_an_in_place_change(monkeypatch):
+    mesh = trimesh.creation.icosphere(subdivisions=2, radius=0.04)
+    topo = MeshTopology(mesh.faces)
+    verts = _t(mesh.vertices)
+    pts = _t(_near_and_far(mesh, 40, 40, seed=9))
+    calls = []
+    original = MeshTopology._pseudonormals
+    monkeypatch.setattr(MeshTopology, "_pseudonormals", lambda self, v: calls.append(1) or original(self, v))
+    first = signed_distance(pts, verts, topo).distance
+    again = signed_distance(pts, verts, topo).distance
+    assert len(calls) == 1 and torch.equal(first, again)
+    verts += torch.tensor([0.01, 0.0, 0.0], dtype=verts.dtype)  # in place: a new version
+    moved = signed_distance(pts, verts, topo).distance
+    exact = signed_distance_bruteforce(pts, verts.clone(), topo).distance
+    assert len(calls) == 3  # the brute force on the clone is another tensor
+    np.testing.assert_allclose(moved.numpy(), exact.numpy(), atol=1e-12)
+    assert not torch.allclose(moved, first)
