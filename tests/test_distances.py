@@ -343,3 +343,18 @@ def test_a_constant_mesh_is_prepared_once_and_again_after_an_in_place_change(mon
     assert len(calls) == 3  # the brute force on the clone is another tensor
     np.testing.assert_allclose(moved.numpy(), exact.numpy(), atol=1e-12)
     assert not torch.allclose(moved, first)
+
+
+def test_the_brute_force_start_bound_off_the_cpu_equals_the_k_d_tree_one():
+    # The CUDA path takes the nearest-vertex bound by chunked brute force; run it on the
+    # CPU against the k-d tree (both only over the vertices a face uses).
+    from hpr.geometry.distances import _nearest_vertex_sq_dist, _search_structures
+
+    mesh = trimesh.creation.icosphere(subdivisions=2, radius=0.04)
+    verts = torch.cat([_t(mesh.vertices), _t([[0.0, 0.0, 0.0]])])[None]  # + an unused vertex
+    topo = MeshTopology(mesh.faces, num_vertices=verts.shape[1])
+    pts = torch.cat([_t(_near_and_far(mesh, 60, 60, seed=10)), _t([[0.001, 0.0, 0.0]])])[None]
+    trees = _search_structures(verts, topo)[4]
+    brute = _nearest_vertex_sq_dist(pts, verts, topo, None)
+    np.testing.assert_allclose(brute.numpy(), _nearest_vertex_sq_dist(pts, verts, topo, trees).numpy(), rtol=1e-12, atol=1e-15)
+    assert float(brute[-1]) > 0.03**2  # not the unused centre vertex 1 mm away
