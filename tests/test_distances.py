@@ -354,7 +354,7 @@ def test_the_brute_force_start_bound_off_the_cpu_equals_the_k_d_tree_one():
     verts = torch.cat([_t(mesh.vertices), _t([[0.0, 0.0, 0.0]])])[None]  # + an unused vertex
     topo = MeshTopology(mesh.faces, num_vertices=verts.shape[1])
     pts = torch.cat([_t(_near_and_far(mesh, 60, 60, seed=10)), _t([[0.001, 0.0, 0.0]])])[None]
-    trees = _search_structures(verts, topo)[4]
-    brute = _nearest_vertex_sq_dist(pts, verts, topo, None)
-    np.testing.assert_allclose(brute.numpy(), _nearest_vertex_sq_dist(pts, verts, topo, trees).numpy(), rtol=1e-12, atol=1e-15)
+    surface, trees = _search_structures(verts, topo)[4:]
+    brute = _nearest_vertex_sq_dist(pts, surface, None)
+    np.testing.assert_allclose(brute.numpy(), _nearest_vertex_sq_dist(pts, surface, trees).numpy(), rtol=1e-12, atol=1e-15)
     assert float(brute[-1]) > 0.03**2  # not the unused centre vertex 1 mm away

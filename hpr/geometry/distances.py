@@ -374,7 +374,7 @@ def find_candidates(
     pts, verts, _ = _batched(points, vertices)
     with torch.no_grad():
         pts, verts = pts.detach(), verts.detach()
-        tri, tree, levels, soa, vertex_trees = topology.memo("search", vertices, lambda: _search_structures(verts, topology))
+        tri, tree, levels, soa, surface_vertices, vertex_trees = topology.memo("search", vertices, lambda: _search_structures(verts, topology))
         batch, n_points = pts.shape[:2]
         flat = pts.reshape(-1, 3)
         if tri.shape[0] > 1:
@@ -382,7 +382,7 @@ def find_candidates(
         else:
             bidx = torch.zeros(flat.shape[0], dtype=torch.long, device=pts.device)
         out = torch.empty(flat.shape[0], k, dtype=torch.long, device=pts.device)
-        start = _nearest_vertex_sq_dist(pts, verts, topology, vertex_trees)
+        start = _nearest_vertex_sq_dist(pts, surface_vertices, vertex_trees)
         for s in range(0, flat.shape[0], _POINT_CHUNK):
             out[s : s + _POINT_CHUNK] = _tree_candidates(
                 flat[s : s + _POINT_CHUNK], bidx[s : s + _POINT_CHUNK], tri, tree, levels, k, max_distance, soa,
@@ -792,40 +792,38 @@ def _pair_sq_dist(p: torch.Tensor, soa: torch.Tensor, n_faces: int, bidx: torch.
 def _search_structures(verts: torch.Tensor, topology: MeshTopology):
     """What a search of meshes ``verts`` (B or 1, V, 3) needs: triangles, tree and boxes.
 
-    Returns ``(tri, tree, levels, soa, vertex_trees)``; ``vertex_trees`` holds a k-d
-    tree per mesh of the vertices the faces use (on the CPU; ``None`` elsewhere).
+    Returns ``(tri, tree, levels, soa, surface_vertices, vertex_trees)``:
+    ``surface_vertices`` (B or 1, U, 3) are the vertices the faces use (those on the
+    mesh) and ``vertex_trees`` a k-d tree of each mesh's (on the CPU; ``None`` elsewhere).
     """
     faces, _ = topology.on(verts.device)
     tri = verts[:, faces]  # (B or 1, F, 3, 3)
     tree = _face_tree(topology, tri[0])
+    surface_vertices = verts[:, torch.unique(faces)]
     vertex_trees = None
     if verts.device.type == "cpu":
         from scipy.spatial import cKDTree
 
-        used = torch.unique(faces)
-        vertex_trees = [cKDTree(v[used].double().numpy()) for v in verts]
-    return tri, tree, tree.boxes(tri), _face_soa(tri), vertex_trees
+        vertex_trees = [cKDTree(v.double().numpy()) for v in surface_vertices]
+    return tri, tree, tree.boxes(tri), _face_soa(tri), surface_vertices, vertex_trees
 
 
-def _nearest_vertex_sq_dist(pts: torch.Tensor, verts: torch.Tensor, topology: MeshTopology, vertex_trees=None) -> torch.Tensor:
-    """(B * P,) squared distance of each point to the nearest vertex used by a face.
+def _nearest_vertex_sq_dist(pts: torch.Tensor, surface_vertices: torch.Tensor, vertex_trees=None) -> torch.Tensor:
+    """(B * P,) squared distance of each point to the nearest of ``surface_vertices``.
 
-    That vertex lies on the mesh, so this bounds the squared distance to the mesh from
+    Those vertices lie on the mesh, so this bounds the squared distance to the mesh from
     above; it starts the tree search with a tight bound, which prunes most boxes at the
     first levels. The k-d trees of :func:`_search_structures` on the CPU, chunked brute
     force elsewhere.
     """
     out = []
-    if vertex_trees is not None:
-        for b in range(pts.shape[0]):
-            d, _ = vertex_trees[b if len(vertex_trees) > 1 else 0].query(pts[b].double().numpy())
-            out.append(torch.as_tensor(d * d, dtype=pts.dtype))
-        return torch.cat(out)
-    faces, _ = topology.on(pts.device)
-    used = torch.unique(faces)
     for b in range(pts.shape[0]):
-        v = verts[b if verts.shape[0] > 1 else 0, used]
         q = pts[b]
+        if vertex_trees is not None:
+            d, _ = vertex_trees[b if len(vertex_trees) > 1 else 0].query(q.double().numpy())
+            out.append(torch.as_tensor(d * d, dtype=pts.dtype))
+            continue
+        v = surface_vertices[b if surface_vertices.shape[0] > 1 else 0]
         rows = max(1, _EVAL_BUDGET // max(v.shape[0], 1))
         out.append(torch.cat([torch.cdist(q[s : s + rows], v).amin(dim=1) ** 2 for s in range(0, q.shape[0], rows)]))
     return torch.cat(out)
@@ -848,10 +846,10 @@ def _tree_candidates(
     than its upper bound ``ub`` and expands them; ``ub`` starts at ``start`` (an upper
     bound of each point's squared distance to the mesh, such as that to its nearest
     vertex) and shrinks with the farthest-corner distance of every kept box (each box
-    holds a vertex, so the mesh is no farther than that). At the leaves, the faces of the nearest box are evaluated exactly first,
-    which brings ``ub`` to (nearly) the true distance, then the other leaves still nearer
-    than ``ub``. A box nearer than ``ub`` is never dropped, so the nearest face is always
-    evaluated.
+    holds a vertex, so the mesh is no farther than that). At the leaves, the faces of
+    the nearest box are evaluated exactly first, which brings ``ub`` to (nearly) the
+    true distance, then the other leaves still nearer than ``ub``. A box nearer than
+    ``ub`` is never dropped, so the nearest face is always evaluated.
     """
     n = p.shape[0]
     device = p.device

@@ -496,6 +496,15 @@ class HandPenetrationCache:
         self._cache: dict[int, tuple] = {}
         self.refreshes = 0
 
+    def _may_be_deeper(self, grid: torch.Tensor, moved, d_pen: float) -> tuple[torch.Tensor, torch.Tensor]:
+        """(frame, vertex) indices of the points whose depth can exceed ``d_pen``.
+
+        ``grid`` holds the cached values and ``moved`` how far each point (or any point)
+        went since; trilinear interpolation of a 1-Lipschitz field is sqrt(3)-Lipschitz
+        at worst.
+        """
+        return torch.nonzero(grid - _SQRT3 * moved - self.slack < -d_pen, as_tuple=True)
+
     def _refresh(self, p: torch.Tensor, d_pen: float) -> tuple:
         """(points, grid values, candidates (f, V, k) or None) of a batch's hand points."""
         self.refreshes += 1
@@ -503,7 +512,7 @@ class HandPenetrationCache:
         if self.mesh is None:
             return p, grid, None
         cand = torch.zeros(*p.shape[:-1], self.k, dtype=torch.long, device=p.device)
-        frame, vertex = torch.nonzero(grid - _SQRT3 * self.margin - self.slack < -d_pen, as_tuple=True)
+        frame, vertex = self._may_be_deeper(grid, self.margin, d_pen)  # any step until the next refresh
         if frame.numel():
             cand[frame, vertex] = find_candidates(p[frame, vertex], self.mesh[0], self.mesh[1], k=self.k)
         return p, grid, cand
@@ -533,8 +542,7 @@ class HandPenetrationCache:
                 cached = self._refresh(p, d_pen)
                 self._cache[batch_id] = cached
                 moved = torch.zeros(p.shape[:-1], dtype=p.dtype, device=p.device)
-            # Trilinear interpolation of a 1-Lipschitz field is sqrt(3)-Lipschitz at worst.
-            frame, vertex = torch.nonzero(cached[1] - _SQRT3 * moved - self.slack < -d_pen, as_tuple=True)
+            frame, vertex = self._may_be_deeper(cached[1], moved, d_pen)
         if frame.numel() == 0:
             return a.new_zeros(())
         u = local[0][vertex] if local.shape[0] == 1 else local[frame, vertex]
