@@ -44,6 +44,10 @@ METRICS = (
     ("intersection_volume", "intersection_volume_cm3"),
 )
 
+#: The column stems that need no hand mesh (what ``hpr run`` reports; it measures
+#: penetration in the simulator instead).
+POSE_CONTACT_STEMS = tuple(stem for _, stem in METRICS[:3])
+
 SUMMARY_COLUMNS = ("MPJPE (mm)", "PR-AUC (%)", "ROC-AUC (%)")
 
 
@@ -114,15 +118,48 @@ def result_metrics(result, which: str = "refined", *, hand_faces: np.ndarray | N
     """
     seq = result.sequence
     got = pose_metrics(
-        joints=result.hand_joints,
+        joints=np.asarray(result.hand_joints),
         gt_joints=seq.gt_joints,
-        contact_map=result.contact_map if seq.gt_contact is not None else None,
+        contact_map=np.asarray(result.contact_map) if seq.gt_contact is not None else None,
         gt_contact=seq.gt_contact,
-        hand_vertices=result.hand_vertices if hand_faces is not None else None,
+        hand_vertices=np.asarray(result.hand_vertices) if hand_faces is not None else None,
         hand_faces=hand_faces,
         sequence=seq,
     )
     return {f"{stem}_{which}": got[key] for key, stem in METRICS if not math.isnan(got[key])}
+
+
+def metric_columns(refined, initial=None, *, hand_faces: np.ndarray | None = None) -> dict[str, float]:
+    """The initial and refined metrics as ``hpr evaluate`` and ``hpr run`` tabulate them.
+
+    One naming everywhere (``per_sequence.csv``, ``report.csv``, ``RefinementResult.metrics``):
+    the metric, its unit, then which poses, e.g. ``mpjpe_mm_initial``, ``pr_auc_pct_refined``.
+
+    Parameters
+    ----------
+    refined : RefinementResult
+    initial : RefinementResult, optional
+        The refiner's state before any epoch (``Refiner.initial_state``): the input
+        poses scored the same way (the paper's Initial row).
+    hand_faces : (F, 3) int, optional
+        Adds max penetration and intersection volume.
+
+    Returns
+    -------
+    dict of str -> float, without the metrics whose ground truth is missing.
+    """
+    out = result_metrics(initial, "initial", hand_faces=hand_faces) if initial is not None else {}
+    return {**out, **result_metrics(refined, "refined", hand_faces=hand_faces)}
+
+
+def improved_share(initial, refined, *, higher_is_better: bool) -> float:
+    """Percentage of the pairs (both finite) whose refined value beats the initial one; NaN if none."""
+    a, b = np.asarray(initial, dtype=np.float64), np.asarray(refined, dtype=np.float64)
+    both = np.isfinite(a) & np.isfinite(b)
+    if not both.any():
+        return math.nan
+    better = b[both] > a[both] if higher_is_better else b[both] < a[both]
+    return 100.0 * float(np.mean(better))
 
 
 def learned_force_metrics(result) -> dict[str, float]:
@@ -184,25 +221,14 @@ def evaluate_sequence(
     refiner = Refiner(sequence, config, seed=seed, device=device, hand_model=hand_model)
     initial = refiner.initial_state()
     result = refiner.run(progress=progress)
-    faces = refiner.layer.model.f
     row: dict[str, Any] = {"sequence": sequence.name, "object": sequence.object.name, "frames": sequence.num_frames}
-    for which, res in (("initial", initial), ("refined", result)):
-        got = pose_metrics(
-            joints=res.hand_joints,
-            gt_joints=sequence.gt_joints,
-            contact_map=res.contact_map if sequence.gt_contact is not None else None,
-            gt_contact=sequence.gt_contact,
-            hand_vertices=res.hand_vertices,
-            hand_faces=faces,
-            sequence=res.sequence,
-        )
-        for key, stem in METRICS:
-            row[f"{stem}_{which}"] = got[key]
+    result.metrics = metric_columns(result, initial, hand_faces=refiner.layer.model.f)
+    row.update({f"{stem}_{which}": math.nan for _, stem in METRICS for which in ("initial", "refined")})  # the table's columns
+    row.update(result.metrics)
     row.update(learned_force_metrics(result))
     row["epochs"] = result.epochs_completed
     row["refine_s"] = result.timings.get("total_s", math.nan)
     row["error"] = ""
-    result.metrics = {k: v for k, v in row.items() if k.endswith("_initial") or k.endswith("_refined")}
     return SequenceEvaluation(row, result)
 
 
@@ -236,10 +262,8 @@ def summarise(per_sequence) -> Any:
                 "Sequences": len(ok),
             }
         )
-    n = max(len(ok), 1)
-    rows[1]["MPJPE improved (%)"] = 100.0 * float((ok["mpjpe_mm_refined"] < ok["mpjpe_mm_initial"]).sum()) / n
-    rows[1]["PR-AUC improved (%)"] = 100.0 * float((ok["pr_auc_pct_refined"] > ok["pr_auc_pct_initial"]).sum()) / n
-    rows[1]["ROC-AUC improved (%)"] = 100.0 * float((ok["roc_auc_pct_refined"] > ok["roc_auc_pct_initial"]).sum()) / n
+    for label, stem, higher in (("MPJPE", "mpjpe_mm", False), ("PR-AUC", "pr_auc_pct", True), ("ROC-AUC", "roc_auc_pct", True)):
+        rows[1][f"{label} improved (%)"] = improved_share(ok[f"{stem}_initial"], ok[f"{stem}_refined"], higher_is_better=higher)
     if "learned_force_cosine_median" in ok:
         # Median over the grasps whose learned force reaches 0.05 N (NaN if none does).
         rows[1]["Force cosine learned/needed"] = float(ok["learned_force_cosine_median"].median())

@@ -72,7 +72,7 @@ def counting_job(ref, grasp_dir, config):
     with open(_log(grasp_dir), "a") as fh:
         fh.write(ref.name + "\n")
     rng = np.random.default_rng(grasp_seed(config.seed, ref.name))
-    return {"value": float(rng.normal()), "mpjpe_initial_mm": 10.0, "mpjpe_refined_mm": 5.0}
+    return {"value": float(rng.normal()), "mpjpe_mm_initial": 10.0, "mpjpe_mm_refined": 5.0}
 
 
 def torch_job(ref, grasp_dir, config):
@@ -260,13 +260,13 @@ def test_summary_table_from_rows():
     from hpr.pipeline.report import summary_table
 
     rows = [
-        {"status": "ok", "mpjpe_initial_mm": 10.0, "mpjpe_refined_mm": 5.0, "pr_auc_initial_pct": 60.0, "pr_auc_refined_pct": 70.0,
+        {"status": "ok", "mpjpe_mm_initial": 10.0, "mpjpe_mm_refined": 5.0, "pr_auc_pct_initial": 60.0, "pr_auc_pct_refined": 70.0,
          "initial_held": False, "refined_held": True, "refined_status": "ok", "initial_status": "ok",
          "refined_force_cosine_median": 0.5, "initial_max_drift_mm": 80.0, "refined_max_drift_mm": 2.0},
-        {"status": "ok", "mpjpe_initial_mm": 8.0, "mpjpe_refined_mm": 9.0, "pr_auc_initial_pct": 50.0, "pr_auc_refined_pct": 40.0,
+        {"status": "ok", "mpjpe_mm_initial": 8.0, "mpjpe_mm_refined": 9.0, "pr_auc_pct_initial": 50.0, "pr_auc_pct_refined": 40.0,
          "initial_held": True, "refined_held": True, "refined_status": "failed", "initial_status": "ok",
          "refined_force_cosine_median": math.nan, "initial_max_drift_mm": 1.0, "refined_max_drift_mm": 4.0},
-        {"status": "failed", "error": "boom", "mpjpe_initial_mm": 1000.0},
+        {"status": "failed", "error": "boom", "mpjpe_mm_initial": 1000.0},
     ]  # fmt: skip
     rows.insert(2, dict(rows[1], initial_max_drift_mm=2.0, refined_force_cosine_median=0.9))
     t = summary_table(rows).set_index("Poses")
@@ -275,7 +275,7 @@ def test_summary_table_from_rows():
     assert t.loc["Refined", "Held (%)"] == pytest.approx(100 / 3)  # a grasp whose validation failed is not held
     assert t.loc["Refined", "Force cosine sim/learned"] == pytest.approx(0.7)  # median; NaN grasps left out
     assert math.isnan(t.loc["Initial", "Force cosine sim/learned"])
-    assert t.loc["Refined", "Improved MPJPE (%)"] == pytest.approx(100 / 3)
+    assert t.loc["Refined", "MPJPE improved (%)"] == pytest.approx(100 / 3)
     assert t.loc["Initial", "Median max drift (mm)"] == 2.0  # the median, not the mean 27.7 a drop would make
     assert t.loc["Refined", "Grasps"] == 3 and t.loc["Refined", "Failed"] == 1
 
@@ -285,8 +285,8 @@ def test_plots_are_written(tmp_path):
 
     rng = np.random.default_rng(0)
     rows = [
-        {"status": "ok", "mpjpe_initial_mm": 9 + rng.normal(), "mpjpe_refined_mm": 4 + rng.normal(),
-         "pr_auc_initial_pct": 70 + rng.normal(), "pr_auc_refined_pct": 78 + rng.normal(), "initial_held": False,
+        {"status": "ok", "mpjpe_mm_initial": 9 + rng.normal(), "mpjpe_mm_refined": 4 + rng.normal(),
+         "pr_auc_pct_initial": 70 + rng.normal(), "pr_auc_pct_refined": 78 + rng.normal(), "initial_held": False,
          "refined_held": True, "refined_force_cosine_median": rng.uniform(), "initial_gt_force_cosine_median": rng.uniform()}
         for _ in range(12)
     ]  # fmt: skip
@@ -360,7 +360,7 @@ def test_hpr_run_end_to_end(cli_run):
     assert list(report["grasp"]) == ["full1_use_boxa", "full1_use_boxb", "full2_use_boxc"]
     assert list(report["status"]) == ["ok", "ok", "failed"]
     assert "annotations.json" in report.loc[2, "error"] and pd.isna(report.loc[0, "error"])
-    for col in ("mpjpe_initial_mm", "mpjpe_refined_mm", "pr_auc_initial_pct", "roc_auc_refined_pct",
+    for col in ("mpjpe_mm_initial", "mpjpe_mm_refined", "pr_auc_pct_initial", "roc_auc_pct_refined",
                 "initial_held", "refined_held", "refined_max_drift_mm", "refined_force_cosine_median",
                 "initial_gt_force_cosine_median", "refined_static_displacement_cm", "learned_force_cosine_median",
                 "needed_hand_force_n_median"):  # fmt: skip
@@ -389,7 +389,7 @@ def test_hpr_run_end_to_end(cli_run):
     res = RefinementResult.load(grasp / "refinement")
     assert res.epochs_completed == 2
     assert res.config["physics"]["aggregate"] == "area_sum"  # --preset physical reached the refiner
-    assert res.metrics["refined"]["mpjpe_mm"] == pytest.approx(report.loc[0, "mpjpe_refined_mm"], nan_ok=True)
+    assert res.metrics["mpjpe_mm_refined"] == pytest.approx(report.loc[0, "mpjpe_mm_refined"], nan_ok=True)
 
 
 def test_hpr_run_metrics_match_the_saved_result(cli_run):
@@ -400,9 +400,9 @@ def test_hpr_run_metrics_match_the_saved_result(cli_run):
     report = pd.read_csv(run / "report.csv")
     res = RefinementResult.load(run / "full1_use_boxa" / "refinement")
     err = 1e3 * np.linalg.norm(res.hand_joints - res.sequence.gt_joints, axis=-1).mean()
-    assert report.loc[0, "mpjpe_refined_mm"] == pytest.approx(err, rel=1e-6)
+    assert report.loc[0, "mpjpe_mm_refined"] == pytest.approx(err, rel=1e-6)
     first = 1e3 * np.linalg.norm(res.initial.gt_joints - res.initial.gt_joints, axis=-1).mean()
-    assert first == 0.0 and report.loc[0, "mpjpe_initial_mm"] > 0.0  # the noise moved the joints
+    assert first == 0.0 and report.loc[0, "mpjpe_mm_initial"] > 0.0  # the noise moved the joints
 
 
 def test_run_counts_and_noise_seed(tmp_path):

@@ -83,6 +83,7 @@ def resolve_hand_model(spec: str | None, side: str = "right"):
 
 def _run(args: argparse.Namespace) -> int:
     from hpr.data.loading import load_sequence
+    from hpr.evaluate import metric_columns
     from hpr.refine import Refiner
 
     cfg = build_config(args)
@@ -93,7 +94,7 @@ def _run(args: argparse.Namespace) -> int:
     # The input scored the same way as the output (the paper's Initial row), for the summary.
     initial = refiner.initial_state() if has_truth else None
     result = refiner.run(progress=not args.quiet)
-    result.metrics = sequence_metrics(result, initial)
+    result.metrics = metric_columns(result, initial)
     out = result.save(args.out)
     t = result.timings
     line = f"refined '{sequence.name}' ({sequence.num_frames} frames, {result.epochs_completed} epochs) in {t['total_s']:.1f} s -> {out}"
@@ -104,14 +105,3 @@ def _run(args: argparse.Namespace) -> int:
         print(f"hpr: interrupted; saved the state after epoch {result.epochs_completed} to {out}", file=sys.stderr)
         return 130
     return 0
-
-
-def sequence_metrics(result, initial=None) -> dict:
-    """Refined (and initial) metrics against the sequence's ground truth, when it has some.
-
-    ``initial`` is the refiner's output before any epoch (``Refiner.initial_state``), or None.
-    """
-    from hpr.evaluate import result_metrics
-
-    out = result_metrics(initial, which="initial") if initial is not None else {}
-    return {**out, **result_metrics(result, which="refined")}

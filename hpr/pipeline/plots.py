@@ -67,8 +67,8 @@ def plot_histograms(rows: list[dict[str, Any]], path: str | Path) -> Path:
     ok = [r for r in rows if r.get("status") == "ok"]
     fig = new_figure(10, 4)
     a, b = fig.subplots(1, 2)
-    _hist(a, _column(ok, "mpjpe_refined_mm") - _column(ok, "mpjpe_initial_mm"), title="Change in MPJPE", xlabel="refined - initial (mm)", better="< 0 is better")
-    _hist(b, _column(ok, "pr_auc_refined_pct") - _column(ok, "pr_auc_initial_pct"), title="Change in PR-AUC", xlabel="refined - initial (points)", better="> 0 is better")
+    _hist(a, _column(ok, "mpjpe_mm_refined") - _column(ok, "mpjpe_mm_initial"), title="Change in MPJPE", xlabel="refined - initial (mm)", better="< 0 is better")
+    _hist(b, _column(ok, "pr_auc_pct_refined") - _column(ok, "pr_auc_pct_initial"), title="Change in PR-AUC", xlabel="refined - initial (points)", better="> 0 is better")
     return save_figure(fig, path)
 
 

@@ -6,8 +6,9 @@
   ``status`` ("ok" or "failed"), ``error`` (one line, empty when ok);
 - the grasp: ``object_name``, ``object_mass_kg``, ``num_frames``, ``noise``,
   ``refine_seed``, ``epochs``, ``device``;
-- pose and contact metrics (:mod:`hpr.metrics`): ``mpjpe_{initial,refined}_mm``,
-  ``pr_auc_{initial,refined}_pct``, ``roc_auc_{initial,refined}_pct``;
+- pose and contact metrics (:func:`hpr.evaluate.metric_columns`, the names of
+  ``hpr evaluate``): ``mpjpe_mm_{initial,refined}``, ``pr_auc_pct_{initial,refined}``,
+  ``roc_auc_pct_{initial,refined}``;
 - learned forces against Newton's law on the refined motion
   (:func:`hpr.evaluate.learned_force_metrics`): ``learned_hand_force_n_median``,
   ``needed_hand_force_n_median``, ``learned_force_cosine_median``,
@@ -36,7 +37,7 @@ grasps with status "ok":
 - ``Force cosine learned/needed``: per grasp the median over frames of the learned
   hand force against the m (a - g) of the refined motion, then the median over grasps
   (Refined only; NaN when the learned forces have collapsed below 0.05 N);
-- ``Improved MPJPE (%)``, ``Improved PR-AUC (%)``, ``Improved ROC-AUC (%)``: share of
+- ``MPJPE improved (%)``, ``PR-AUC improved (%)``, ``ROC-AUC improved (%)``: share of
   grasps where the refined value is better than the initial (Refined row);
 - ``Grasps`` (ok), ``Failed``.
 """
@@ -48,6 +49,8 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from hpr.evaluate import improved_share
 
 REPORT_CSV = "report.csv"
 SUMMARY_CSV = "summary.csv"
@@ -100,15 +103,6 @@ def _share(flags: np.ndarray) -> float:
     return 100.0 * float(np.mean(flags)) if flags.size else math.nan
 
 
-def _improved(rows, initial: str, refined: str, higher_is_better: bool) -> float:
-    a, b = _values(rows, initial), _values(rows, refined)
-    both = np.isfinite(a) & np.isfinite(b)
-    if not both.any():
-        return math.nan
-    better = b[both] > a[both] if higher_is_better else b[both] < a[both]
-    return _share(better)
-
-
 def _held(rows, poses: str) -> float:
     key = f"{poses}_held"
     present = [r for r in rows if key in r]
@@ -126,9 +120,9 @@ def summary_table(rows: list[dict[str, Any]]):
     for poses, label in (("initial", "Initial"), ("refined", "Refined")):
         entry: dict[str, Any] = {
             "Poses": label,
-            "MPJPE (mm)": _mean(_values(ok, f"mpjpe_{poses}_mm")),
-            "PR-AUC (%)": _mean(_values(ok, f"pr_auc_{poses}_pct")),
-            "ROC-AUC (%)": _mean(_values(ok, f"roc_auc_{poses}_pct")),
+            "MPJPE (mm)": _mean(_values(ok, f"mpjpe_mm_{poses}")),
+            "PR-AUC (%)": _mean(_values(ok, f"pr_auc_pct_{poses}")),
+            "ROC-AUC (%)": _mean(_values(ok, f"roc_auc_pct_{poses}")),
             "Held (%)": _held(ok, poses),
             "Median max drift (mm)": _median(_values(ok, f"{poses}_max_drift_mm")),
             "Median static displacement (cm)": _median(_values(ok, f"{poses}_static_displacement_cm")),
@@ -140,9 +134,9 @@ def summary_table(rows: list[dict[str, Any]]):
         }
         refined = poses == "refined"
         entry["Force cosine learned/needed"] = _median(_values(ok, "learned_force_cosine_median")) if refined else math.nan
-        entry["Improved MPJPE (%)"] = _improved(ok, "mpjpe_initial_mm", "mpjpe_refined_mm", False) if refined else math.nan
-        entry["Improved PR-AUC (%)"] = _improved(ok, "pr_auc_initial_pct", "pr_auc_refined_pct", True) if refined else math.nan
-        entry["Improved ROC-AUC (%)"] = _improved(ok, "roc_auc_initial_pct", "roc_auc_refined_pct", True) if refined else math.nan
+        for label, stem, higher in (("MPJPE", "mpjpe_mm", False), ("PR-AUC", "pr_auc_pct", True), ("ROC-AUC", "roc_auc_pct", True)):
+            share = improved_share(_values(ok, f"{stem}_initial"), _values(ok, f"{stem}_refined"), higher_is_better=higher)
+            entry[f"{label} improved (%)"] = share if refined else math.nan
         entry["Grasps"] = len(ok)
         entry["Failed"] = failed
         table.append(entry)

@@ -269,34 +269,6 @@ def load_run_sequence(ref, config: RunConfig):
     return apply_noise(seq, config.noise, config.seed, config.noise_params), hand
 
 
-def grasp_pose_metrics(result, sequence) -> dict[str, float]:
-    """MPJPE (mm) and contact PR-/ROC-AUC (%) of a refinement state against ground truth.
-
-    :func:`hpr.evaluate.pose_metrics` (contact at the paper's 0.4 threshold), under the
-    report's key names; a value is NaN when the sequence lacks that ground truth.
-
-    Parameters
-    ----------
-    result : RefinementResult
-        ``hand_joints`` (T, 21, 3) and ``contact_map`` (N,).
-    sequence : Sequence
-        Holds ``gt_joints`` and ``gt_contact``.
-
-    Returns
-    -------
-    dict with ``mpjpe_mm``, ``pr_auc_pct``, ``roc_auc_pct``.
-    """
-    from hpr.evaluate import pose_metrics
-
-    got = pose_metrics(
-        joints=np.asarray(result.hand_joints),
-        gt_joints=sequence.gt_joints,
-        contact_map=np.asarray(result.contact_map) if sequence.gt_contact is not None else None,
-        gt_contact=sequence.gt_contact,
-    )
-    return {"mpjpe_mm": got["mpjpe"], "pr_auc_pct": got["pr_auc"], "roc_auc_pct": got["roc_auc"]}
-
-
 def refine_with_initial(sequence, config: RunConfig, *, seed: int, hand_model, device: str = "cpu", progress: bool = False):
     """Refine a sequence; also return the refiner's outputs at the initial poses.
 
@@ -341,6 +313,7 @@ def process_grasp(ref, out_dir: str | Path, config: RunConfig) -> dict[str, Any]
         The grasp's report row (without the identity and status columns the runner
         adds): metrics initial and refined, validation of both, timings.
     """
+    from hpr.evaluate import POSE_CONTACT_STEMS, learned_force_metrics, metric_columns
     from validation.validate import write_csv
 
     out_dir = Path(out_dir)
@@ -353,8 +326,7 @@ def process_grasp(ref, out_dir: str | Path, config: RunConfig) -> dict[str, Any]
     if result.interrupted:
         # Ctrl-C inside the refiner: stop the run, and do not mark a half-refined grasp done.
         raise KeyboardInterrupt
-    before, after = grasp_pose_metrics(init, seq), grasp_pose_metrics(result, seq)
-    result.metrics = {"initial": before, "refined": after}
+    result.metrics = metric_columns(result, init)
     result.save(out_dir / REFINEMENT_DIR)
     t_refine = time.perf_counter()
 
@@ -386,12 +358,8 @@ def process_grasp(ref, out_dir: str | Path, config: RunConfig) -> dict[str, Any]
         "epochs": result.epochs_completed,
         "device": device,
     }
-    for key in ("mpjpe_mm", "pr_auc_pct", "roc_auc_pct"):
-        stem, unit = key.rsplit("_", 1)
-        row[f"{stem}_initial_{unit}"] = before[key]
-        row[f"{stem}_refined_{unit}"] = after[key]
-    from hpr.evaluate import learned_force_metrics
-
+    row.update({f"{stem}_{which}": math.nan for stem in POSE_CONTACT_STEMS for which in ("initial", "refined")})  # the report's columns
+    row.update(result.metrics)
     row.update(learned_force_metrics(result))
     finals = result.final_energies()
     row["energy_total_final"] = finals.get("total", math.nan)
