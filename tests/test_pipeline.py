@@ -102,6 +102,16 @@ def test_grasp_seed_depends_on_seed_and_name_only():
     assert all(0 <= s < 2**31 for s in seeds)
 
 
+def test_a_grasp_done_under_the_old_column_names_is_read_under_the_new(tmp_path):
+    from hpr.pipeline.report import summary_table
+    from hpr.pipeline.runner import DONE_JSON, read_marker
+
+    (tmp_path / DONE_JSON).write_text(json.dumps({"status": "ok", "mpjpe_initial_mm": 2.0, "mpjpe_refined_mm": 1.5, "roc_auc_refined_pct": 99.0}))
+    row = read_marker(tmp_path)
+    assert row == {"status": "ok", "mpjpe_mm_initial": 2.0, "mpjpe_mm_refined": 1.5, "roc_auc_pct_refined": 99.0}
+    assert summary_table([row]).loc[1, "MPJPE (mm)"] == 1.5
+
+
 def test_select_grasps(tmp_path):
     from hpr.pipeline.runner import select_grasps
 

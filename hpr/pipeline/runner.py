@@ -382,6 +382,15 @@ def _identity(ref) -> dict[str, Any]:
     return {"grasp": ref.name, "participant": ref.participant, "intent": ref.intent, "object": ref.object_name}
 
 
+#: Metric columns as runs made before hpr adopted ``hpr evaluate``'s names stored them
+#: (``mpjpe_initial_mm``), so that resuming such a run still summarises every grasp.
+_LEGACY_COLUMNS = {
+    f"{metric}_{which}_{unit}": f"{metric}_{unit}_{which}"
+    for metric, unit in (("mpjpe", "mm"), ("pr_auc", "pct"), ("roc_auc", "pct"))
+    for which in ("initial", "refined")
+}
+
+
 def read_marker(grasp_dir: Path) -> dict[str, Any] | None:
     """The report row stored in a grasp's ``done.json``, or None if not done."""
     path = grasp_dir / DONE_JSON
@@ -391,7 +400,9 @@ def read_marker(grasp_dir: Path) -> dict[str, Any] | None:
         row = json.loads(path.read_text())
     except (OSError, json.JSONDecodeError):
         return None  # cannot happen with atomic writes; redo rather than trust it
-    return row if isinstance(row, dict) and row.get("status") == "ok" else None
+    if not isinstance(row, dict) or row.get("status") != "ok":
+        return None
+    return {_LEGACY_COLUMNS.get(key, key): value for key, value in row.items()}
 
 
 def run_grasp(job: Callable, ref, run_dir: str | Path, config: RunConfig) -> dict[str, Any]:
