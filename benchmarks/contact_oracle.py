@@ -49,10 +49,11 @@ from hpr.geometry.distances import MeshTopology, signed_distance  # noqa: E402
 from hpr.geometry.rotations import axis_angle_to_matrix_np  # noqa: E402
 from hpr.hand.layer import HandLayer  # noqa: E402
 from hpr.hand.model import load_hand_model  # noqa: E402
+from hpr.metrics import mpjpe  # noqa: E402
 
 
-def oracle_finger_pose(layer, truth, noisy, *, mode: str, weight: float, gap: float) -> tuple[float, float]:
-    """MPJPE (metres, frame 0) of the noisy input and of the oracle's finger pose."""
+def oracle_errors(layer, truth, noisy, *, mode: str, weights, gap: float) -> tuple[float, np.ndarray]:
+    """MPJPE (metres, frame 0) of the noisy input, and of the oracle's finger pose per weight."""
     f64 = torch.float64
 
     def tensor(a):
@@ -82,23 +83,26 @@ def oracle_finger_pose(layer, truth, noisy, *, mode: str, weight: float, gap: fl
         deeper = torch.relu(d_gt[~touching].clamp(max=0.0) - d[~touching])
         return ((d[touching] - d_gt[touching]) ** 2).sum() + (deeper**2).sum()
 
-    theta = theta0.clone().requires_grad_(True)
-    opt = torch.optim.LBFGS([theta], lr=1, max_iter=200, line_search_fn="strong_wolfe", tolerance_grad=1e-12, tolerance_change=1e-15)
+    def refine(weight: float) -> torch.Tensor:
+        theta = theta0.clone().requires_grad_(True)
+        opt = torch.optim.LBFGS([theta], lr=1, max_iter=200, line_search_fn="strong_wolfe", tolerance_grad=1e-12, tolerance_change=1e-15)
 
-    def closure():
-        opt.zero_grad()
-        v = pose(theta).vertices
-        # Scaled to about 1 so that L-BFGS's tolerances mean something in metres^2.
-        energy = 1e6 * (((v - start.vertices) ** 2).sum() + weight * geometry(distance(v)))
-        energy.backward()
-        return energy
+        def closure():
+            opt.zero_grad()
+            v = pose(theta).vertices
+            # Scaled to about 1 so that L-BFGS's tolerances mean something in metres^2.
+            energy = 1e6 * (((v - start.vertices) ** 2).sum() + weight * geometry(distance(v)))
+            energy.backward()
+            return energy
 
-    for _ in range(3):  # restarts: the distance's closest triangles change as the fingers move
-        opt.step(closure)
-    with torch.no_grad():
-        refined = pose(theta).joints21[0]
-    err = lambda j: float((j - gt.joints21[0]).norm(dim=1).mean())  # noqa: E731
-    return err(start.joints21[0]), err(refined)
+        for _ in range(3):  # restarts: the distance's closest triangles change as the fingers move
+            opt.step(closure)
+        with torch.no_grad():
+            return pose(theta).joints21[0]
+
+    truth_joints = gt.joints21[0].numpy()
+    refined = np.array([mpjpe(refine(w).numpy(), truth_joints) for w in weights])
+    return mpjpe(start.joints21[0].numpy(), truth_joints), refined
 
 
 def main(argv=None) -> int:
@@ -113,25 +117,24 @@ def main(argv=None) -> int:
     if args.noise == "jitter":
         ap.error("jitter moves the global poses; the oracle keeps them at the ground truth")
     model = load_hand_model("builtin")
-    rows = []
+    initial, refined = [], []  # (grasps,) and (grasps, weights), metres
     for ref in iter_dataset(args.dataset):
         truth, noisy = load_grasp(ref), load_grasp(ref, noise=args.noise, seed=args.seed)
         layer = HandLayer(model, ncomps=truth.ncomps, flat_hand_mean=truth.flat_hand_mean, pose_space=truth.pose_space, dtype=torch.float64)
-        for weight in args.weights:
-            before, after = oracle_finger_pose(layer, truth, noisy, mode=args.mode, weight=weight, gap=args.gap)
-            rows.append((weight, before, after))
-            print(f"{ref.name:32s} lam {weight:8g}: MPJPE {1e3 * before:5.2f} -> {1e3 * after:5.2f} mm", flush=True)
+        before, after = oracle_errors(layer, truth, noisy, mode=args.mode, weights=args.weights, gap=args.gap)
+        initial.append(before)
+        refined.append(after)
+        for weight, err in zip(args.weights, after):
+            print(f"{ref.name:32s} lam {weight:8g}: MPJPE {1e3 * before:5.2f} -> {1e3 * err:5.2f} mm", flush=True)
+    initial, refined = np.array(initial), np.array(refined)
     print(f"\nmode {args.mode}, gap {1e3 * args.gap:g} mm, {args.noise} noise, seed {args.seed}:")
-    for weight in args.weights:
-        before = np.array([b for w, b, _ in rows if w == weight])
-        after = np.array([a for w, _, a in rows if w == weight])
+    for weight, after in zip(args.weights, refined.T):
         print(
-            f"lam {weight:8g}: {1e3 * before.mean():.2f} -> {1e3 * after.mean():.2f} mm "
-            f"({100 * after.mean() / before.mean():.1f} % of the initial), improved {int((after < before).sum())} of {after.size}"
+            f"lam {weight:8g}: {1e3 * initial.mean():.2f} -> {1e3 * after.mean():.2f} mm "
+            f"({100 * after.mean() / initial.mean():.1f} % of the initial), improved {int((after < initial).sum())} of {after.size}"
         )
-    per_grasp = np.array([a for _, _, a in rows]).reshape(-1, len(args.weights)).min(axis=1)
-    initial = np.array([b for _, b, _ in rows]).reshape(-1, len(args.weights))[:, 0]
-    print(f"best weight per grasp: {1e3 * per_grasp.mean():.2f} mm ({100 * per_grasp.mean() / initial.mean():.1f} % of the initial)")
+    best = refined.min(axis=1)
+    print(f"best weight per grasp: {1e3 * best.mean():.2f} mm ({100 * best.mean() / initial.mean():.1f} % of the initial)")
     return 0
 
 
