@@ -93,7 +93,7 @@ def synthesised_sequence(object_name: str, seed: int, cache_dir: Path):
         raise SystemExit(f"no accepted grasp of {object_name} with seed {seed}; try another --seed")
     traj = make_trajectory(30, seed, pivot=obj.center_of_mass)
     seq = grasp_sequence(obj, model, grasps[0], traj, name=f"{object_name}_{seed}", fps=traj.fps)
-    seq = seq.replace(gt_contact=grasp_contact_map(obj, model, grasps[0]))
+    seq = seq.replace(gt_contact=grasp_contact_map(obj, model, grasps[0], np.random.default_rng(seed)))
     cache_dir.mkdir(parents=True, exist_ok=True)
     return Sequence.load(seq.save(path))
 

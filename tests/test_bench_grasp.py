@@ -94,7 +94,8 @@ def hand():
 
 @pytest.fixture(scope="module")
 def power_synth(hand, cache_dir):
-    cfg = GraspConfig(strategies=("power",), candidates=8, refine_candidates=2, refine_iterations=20)
+    # The default 60 polish steps: with the wrap term, 20 left penetrations just over the 2 mm limit.
+    cfg = GraspConfig(strategies=("power",), candidates=8, refine_candidates=2)
     return GraspSynthesizer(hand, cfg)
 
 
@@ -233,6 +234,30 @@ def test_power_grasps_of_a_cylinder_meet_the_contact_and_penetration_rules(hand,
         assert "thumb" in touching and len(touching) >= 3
         # MuJoCo needs some squeeze: the grasp is not merely touching.
         assert max(-d_hand.min(), -d_obj.min()) >= 0.0003
+
+
+def _segment_gaps(hand, obj, grasp, reach=0.02) -> np.ndarray:
+    """(16,) each hand segment's gap to the object (its nearest skin sample's exact
+    distance, clipped to [0, reach]), metres."""
+    d_hand, _, _ = _exact_contacts(hand, obj, grasp)
+    segment = HandSamples(hand).segment.numpy()
+    return np.array([np.clip(d_hand[segment == k].min(), 0.0, reach) for k in range(16)])
+
+
+@pytest.mark.slow
+def test_the_wrap_term_closes_the_gaps_of_nearby_segments(hand, power_synth, cylinder_grasps):
+    from dataclasses import replace
+
+    obj, sdf, grasps, _ = cylinder_grasps
+    assert power_synth.cfg.wrap_reach > 0
+    unwrapped = GraspSynthesizer(hand, replace(power_synth.cfg, wrap_reach=0.0)).synthesize(obj, sdf, np.random.default_rng(0))
+    # The same closed candidates are polished with and without the term, in the same order.
+    assert len(unwrapped) == len(grasps)
+    for wrapped, plain in zip(grasps, unwrapped):
+        w, p = _segment_gaps(hand, obj, wrapped), _segment_gaps(hand, obj, plain)
+        near = p < 0.02
+        assert w[near].sum() < 0.7 * p[near].sum(), (w, p)
+        assert (w <= 0.0005).sum() >= (p <= 0.0005).sum()
 
 
 @pytest.mark.slow

@@ -61,7 +61,7 @@ def _config(env, **changes) -> BenchConfig:
         seed=3,
         rounds=2,
         trajectory_tries=2,
-        grasp=GraspConfig(strategies=("power",), candidates=8, refine_candidates=2, refine_iterations=20),
+        grasp=GraspConfig(strategies=("power",), candidates=8, refine_candidates=2),  # 60 polish steps, as by default
         scene=SceneConfig(cache_dir=str(env / "cache" / "coacd")),
         sdf_band=0.01,
     )
@@ -85,7 +85,7 @@ def test_dataset_is_complete_and_passes_the_check(made):
     assert report.ok, report.format()
     assert len(report.grasps) == 1
     meta = json.loads((out / "hpr_dataset.json").read_text())
-    assert meta["hand_model"] == "builtin" and meta["contact_encoding"] == "raw" and meta["ncomps"] == 15
+    assert meta["hand_model"] == "builtin" and meta["contact_encoding"] == "contactpose" and meta["ncomps"] == 15
     assert meta["object_masses"] == {"cylinder": 0.2}
     gen = meta["generator"]
     assert gen["version"] == GENERATOR_VERSION and gen["seed"] == 3 and gen["config"]["frames"] == 31
@@ -110,9 +110,19 @@ def test_written_grasp_reads_back_and_holds_in_mujoco(made, env):
     seq = read_contactpose_grasp(out / result.grasps[0].path)
     assert seq.num_frames == 31 and seq.hand_pose.shape == (15,) and seq.fps == 30.0
     assert np.allclose(seq.gravity, [0.0, -9.8, 0.0])
-    # Ground-truth contact: thermal-like values in [0, 1], saturated where the hand touches.
+    # Ground-truth contact: a thermal capture, as ContactPose stores one (0: unobserved),
+    # through ContactPose's processing: observed values span [0.05, 0.95].
+    from hpr.data.contactpose import read_contact_ply
+
+    _, raw = read_contact_ply(out / result.grasps[0].path / "cylinder.ply", "cylinder")
     c = seq.gt_contact
-    assert c.shape == (seq.object.num_vertices,) and c.min() >= 0.0 and c.max() == 1.0 and (c == 0).mean() > 0.5
+    assert c.shape == (seq.object.num_vertices,) and np.all(c[raw == 0] == 0)
+    seen = c[raw > 0]
+    assert seen.min() == pytest.approx(0.05) and seen.max() == pytest.approx(0.95)
+    # Contact is a patch of the surface, and the underside of the upright cylinder is unobserved.
+    assert 0.005 < (c >= 0.4).mean() < 0.5
+    bottom = seq.object.vertices[:, 2] < seq.object.vertices[:, 2].min() + 1e-4
+    assert np.all(raw[bottom] == 0)
     assert seq.gt_hand_force.shape == (31, 3) and seq.gt_joints.shape == (31, 21, 3)
     # The hand's force on the object is what carries it: m (a - g), here near m |g| at rest.
     rest = seq.gt_hand_force[:5]
@@ -134,6 +144,20 @@ def test_same_seed_gives_identical_files(made, env):
     assert files_a == files_b and len(files_a) >= 7
     for rel in files_a:
         assert (out_a / rel).read_bytes() == (out_b / rel).read_bytes(), rel
+
+
+def test_grasps_alternate_power_and_precision_where_both_exist():
+    from hpr.bench.grasp import Grasp
+    from hpr.bench.make import next_grasp
+
+    def g(strategy):
+        return Grasp(np.zeros(3), np.zeros(3), np.zeros(15), strategy, (), np.zeros(5), 0.0, 0.0, 0.0, 0.0, 0.0, True)
+
+    ranked = [g("tripod"), g("prismatic"), g("power"), g("spherical")]
+    assert next_grasp(ranked, 0) == 2  # the best power grasp comes first ...
+    assert next_grasp(ranked, 1) == 0  # ... then the best precision grasp
+    only_pinch = [g("tripod"), g("prismatic")]
+    assert next_grasp(only_pinch, 0) == 0  # no power grasp in this round: the best of any
 
 
 def test_object_seed_depends_on_seed_and_name_only():

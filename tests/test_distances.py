@@ -283,6 +283,15 @@ def test_fill_holes_closes_an_open_mesh():
     assert fill.vertices(_t(np.stack([sphere.vertices] * 2))).shape == (2, len(sphere.vertices) + 1, 3)
     same = fill_holes(sphere.faces)
     assert same.loops == [] and same.faces.shape == sphere.faces.shape
+    # Per-vertex labels reach every face, the cap taking those of its rim.
+    label = (sphere.vertices[:, 0] > 0).astype(int)
+    per_face = fill.face_labels(label)
+    assert per_face.shape == (len(fill.faces),)
+    np.testing.assert_array_equal(per_face[: len(faces)], label[faces[:, 0]])
+    rim = fill.loops[0].numpy()
+    assert set(per_face[len(faces) :].tolist()) <= set(label[rim].tolist())
+    with pytest.raises(ValueError, match="one label per vertex"):
+        fill.face_labels(label[:-1])
 
 
 def test_input_validation():

@@ -16,11 +16,15 @@ For each object (a mesh in metres, with its mass):
    (:func:`validation.replay.replay`, hand driven along the poses, object free) holds
    the object within ``max_drift`` and ``max_rotation_drift_deg`` of the trajectory for
    every frame; otherwise up to ``trajectory_tries`` other trajectories are drawn.
-4. **Ground truth**: the contact map per object vertex from the exact hand-object
-   distances (:mod:`hpr.bench.contact_gt`), the hand's net force on the object per
+4. **Ground truth**: the contact map per object vertex as a simulated thermal capture
+   of the true hand behind the stored one (:mod:`hpr.bench.true_hand`,
+   :mod:`hpr.bench.contact_gt`), stored as ContactPose stores its captures (0 where
+   unobserved, read back through ContactPose's ``texture_proc``); the hand's net force on the object per
    frame from the replay (impulse-averaged contact force, ``ReplayResult.hand_force_impulse``;
    the summary reports its RMS difference from Newton's ``m (a - g)`` along the planned
-   trajectory), the 21 joints per frame from the hand layer.
+   trajectory), the 21 joints per frame from the hand layer. Grasps alternate between
+   the two top classes of Feix et al.'s GRASP taxonomy, power (palm opposition) first,
+   then precision (pad opposition), where the round found both (:func:`next_grasp`).
 5. **Output** in the ContactPose layout (:func:`hpr.data.contactpose.write_contactpose_grasp`),
    one session ``full{k}_{intent}`` per grasp index ``k``, so the same reader loads it;
    ``hpr_dataset.json`` (hand model, object masses, generator version, seed and
@@ -47,14 +51,15 @@ from pathlib import Path
 import numpy as np
 
 from hpr.bench.contact_gt import ContactMapParams
-from hpr.bench.grasp import Grasp, GraspConfig, GraspSynthesizer
+from hpr.bench.grasp import PRESHAPES, Grasp, GraspConfig, GraspSynthesizer
 from hpr.bench.trajectory import TrajectoryConfig, make_trajectory
+from hpr.bench.true_hand import TrueHandParams
 from hpr.errors import HprError
 from validation.replay import ReplayConfig
 from validation.scene import SceneConfig
 
 GENERATOR_NAME = "hpr bench make"
-GENERATOR_VERSION = "hpr-bench/2"
+GENERATOR_VERSION = "hpr-bench/3"  # 3: wrapped grasps, power and precision in turn, thermal capture of a true hand
 SUMMARY_CSV = "bench_summary.csv"
 OBJECTS_CSV = "bench_objects.csv"
 
@@ -102,7 +107,7 @@ class BenchConfig:
         Node spacing and padding of each object's signed distance grid, metres (the
         defaults are :class:`~hpr.geometry.sdf.ObjectSDF`'s, so grids cached by other
         stages are reused).
-    grasp, trajectory, scene, replay, contact
+    grasp, trajectory, scene, replay, contact, true_hand
         Configurations of the stages (their own documented defaults). The replay's
         ``hold_translation`` / ``hold_rotation`` are set from ``max_drift`` /
         ``max_rotation_drift_deg``.
@@ -127,6 +132,7 @@ class BenchConfig:
     scene: SceneConfig = field(default_factory=SceneConfig)
     replay: ReplayConfig = field(default_factory=ReplayConfig)
     contact: ContactMapParams = field(default_factory=ContactMapParams)
+    true_hand: TrueHandParams = field(default_factory=TrueHandParams)
 
     def validate(self) -> None:
         if self.grasps_per_object < 1:
@@ -283,28 +289,99 @@ def grasp_sequence(obj, model, grasp: Grasp, trajectory, *, name: str, fps: floa
     )
 
 
-def grasp_contact_map(obj, model, grasp: Grasp, params: ContactMapParams | None = None) -> np.ndarray:
-    """Ground-truth contact per object vertex (N,) in [0, 1], from exact hand distances.
-
-    The hand mesh is closed first (MANO is open at the wrist) so the sign is defined.
-    """
+def grasp_contact_capture(
+    obj,
+    model,
+    grasp: Grasp,
+    rng: np.random.Generator,
+    *,
+    sdf=None,
+    params: ContactMapParams | None = None,
+    true_hand: TrueHandParams | None = None,
+) -> np.ndarray:
+    """The simulated thermal capture of ``grasp`` per object vertex, (N,) float:
+    :func:`hand_contact_capture` of the grasp's hand mesh (same keyword arguments)."""
     import torch
 
-    from hpr.bench.contact_gt import contact_map
-    from hpr.geometry.distances import fill_holes, signed_distance
     from hpr.hand.layer import HandLayer
 
     layer = HandLayer(model, ncomps=15, flat_hand_mean=False, dtype=torch.float64)
-    fill = fill_holes(model.f, num_vertices=model.v_template.shape[0])
     with torch.no_grad():
         out = layer(
             hand_pose=torch.as_tensor(grasp.hand_pose)[None],
             global_orient=torch.as_tensor(grasp.global_orient)[None],
             transl=torch.as_tensor(grasp.transl)[None],
         )
-        hand = fill.vertices(out.vertices[0])
-        d = signed_distance(torch.as_tensor(obj.vertices), hand, fill.topology()).distance
-    return contact_map(obj.vertices, obj.faces, d.numpy(), params=params)
+    return hand_contact_capture(obj, model, out.vertices[0].numpy(), rng, sdf=sdf, params=params, true_hand=true_hand)
+
+
+def hand_contact_capture(
+    obj,
+    model,
+    hand_vertices: np.ndarray,
+    rng: np.random.Generator,
+    *,
+    sdf=None,
+    params: ContactMapParams | None = None,
+    true_hand: TrueHandParams | None = None,
+) -> np.ndarray:
+    """The simulated thermal capture of a stored hand's grasp, per object vertex.
+
+    Made from the true hand behind the stored one (:mod:`hpr.bench.true_hand`: the fit
+    error drawn from ``rng``, tangential where a segment presses, then the soft tissue),
+    through :func:`hpr.bench.contact_gt.thermal_capture` (0 where no camera sees the
+    vertex). ``contactpose_texture_proc`` of it is the ground-truth map.
+
+    Parameters
+    ----------
+    obj : ObjectMesh
+    model : HandModel
+    hand_vertices : (V, 3) float
+        The stored hand's mesh in the object's frame, metres.
+    rng : numpy.random.Generator
+    sdf : ObjectSDF, optional
+        The object's distance grid (for the cameras' rays); built when not given.
+    params : ContactMapParams, optional
+    true_hand : TrueHandParams, optional
+
+    Returns
+    -------
+    (N,) float
+        0 where unobserved, else in (0, 1].
+    """
+    import torch
+
+    from hpr.bench.contact_gt import observed_vertices, thermal_capture
+    from hpr.bench.true_hand import effective_distance, fit_error_offsets, segment_contact_normals
+    from hpr.geometry.distances import MeshTopology, fill_holes, signed_distance
+    from hpr.geometry.sdf import ObjectSDF
+
+    params = params or ContactMapParams()
+    fill = fill_holes(model.f, num_vertices=model.v_template.shape[0])
+    topology = fill.topology()
+    stored = torch.as_tensor(np.asarray(hand_vertices, dtype=np.float64))
+    with torch.no_grad():
+        to_object = signed_distance(stored, torch.as_tensor(obj.vertices), MeshTopology(obj.faces, num_vertices=obj.num_vertices))
+        normals = segment_contact_normals(
+            to_object.distance.numpy(), to_object.normal.numpy(), model.segment_of_vertex, model.weights.shape[1]
+        )
+        true = stored + torch.as_tensor(fit_error_offsets(model.weights, rng, true_hand, contact_normals=normals))
+        sd = signed_distance(torch.as_tensor(obj.vertices), fill.vertices(true), topology)
+    face_segment = fill.face_labels(model.segment_of_vertex)
+    distance = effective_distance(sd.distance.numpy(), face_segment[sd.face.numpy()], true_hand)
+    if sdf is None:
+        sdf = ObjectSDF.from_mesh(obj.vertices, obj.faces)
+    seen = observed_vertices(obj.vertices, obj.faces, sdf, params)
+    return thermal_capture(obj.vertices, obj.faces, distance, rng, observed=seen, params=params)
+
+
+def grasp_contact_map(obj, model, grasp: Grasp, rng: np.random.Generator, **kwargs) -> np.ndarray:
+    """The ground-truth contact map of ``grasp``, (N,) in [0, 1]: ContactPose's processing
+    (:func:`~hpr.data.contactpose.contactpose_texture_proc`) of :func:`grasp_contact_capture`
+    (same arguments)."""
+    from hpr.data.contactpose import contactpose_texture_proc
+
+    return contactpose_texture_proc(grasp_contact_capture(obj, model, grasp, rng, **kwargs))
 
 
 def _prepare_output(out: Path, overwrite: bool) -> None:
@@ -410,9 +487,9 @@ def _make(objects, out, cfg, model, label, replay_cfg, synth, say, progress) -> 
             stats: dict = {}
             candidates = synth.synthesize(obj, sdf, rng, stats=stats)
             report.candidates_polished += stats.get("polished", 0)
-            for grasp in candidates:
-                if len(kept) >= cfg.grasps_per_object or not grasp.accepted:
-                    break
+            pending = [g for g in candidates if g.accepted]
+            while pending and len(kept) < cfg.grasps_per_object:
+                grasp = pending.pop(next_grasp(pending, len(kept)))
                 report.geometric_accepted += 1
                 if not all(grasp.is_distinct_from(k, cfg.grasp) for k in kept):
                     report.not_distinct += 1
@@ -426,12 +503,15 @@ def _make(objects, out, cfg, model, label, replay_cfg, synth, say, progress) -> 
                 if trial.status == "trajectory":
                     report.trajectory_failed += 1
                     continue
-                seq = trial.sequence.replace(
-                    gt_contact=grasp_contact_map(obj, model, grasp, cfg.contact), gt_hand_force=trial.replay.hand_force_impulse
-                )
+                capture = grasp_contact_capture(
+                    obj, model, grasp, np.random.default_rng(object_seed(cfg.seed, f"{name}/contact")),
+                    sdf=sdf, params=cfg.contact, true_hand=cfg.true_hand,
+                )  # fmt: skip
+                seq = trial.sequence.replace(gt_hand_force=trial.replay.hand_force_impulse)
                 path = write_contactpose_grasp(
-                    out, participant, cfg.intent, obj.name, seq, model, hand_model_name=label, update_metadata=False
-                )
+                    out, participant, cfg.intent, obj.name, seq, model,
+                    hand_model_name=label, update_metadata=False, contact_capture=capture,
+                )  # fmt: skip
                 made.append(_summary_row(obj, grasp, participant, trial, Path(path).relative_to(out), check_trajectory_limits))
                 kept.append(grasp)
                 report.grasps_written += 1
@@ -449,7 +529,7 @@ def _make(objects, out, cfg, model, label, replay_cfg, synth, say, progress) -> 
             "ncomps": 15,
             "fps": float(cfg.trajectory.fps),
             "gravity": [0.0, -9.8, 0.0],
-            "contact_encoding": "raw",
+            "contact_encoding": "contactpose",
             "object_masses": {o.name: float(o.mass) for o in objects},
             "generator": {
                 "name": GENERATOR_NAME,
@@ -473,6 +553,23 @@ def _make(objects, out, cfg, model, label, replay_cfg, synth, say, progress) -> 
         )
         raise HprError(f"benchmark incomplete: {detail}; wrote {len(made)} grasps to {out} (see {OBJECTS_CSV})")
     return result
+
+
+#: Feix et al.'s top-level classes of the GRASP taxonomy (IEEE THMS 46(1), 2016), by
+#: how a pre-shape is placed: palm opposition (power) or pad opposition (precision).
+GRASP_CLASSES = {"palm": "power", "pinch": "precision"}
+
+
+def next_grasp(pending: list[Grasp], index: int) -> int:
+    """Position in ``pending`` (rank order) of the grasp to try as an object's grasp
+    number ``index`` (from 0): power grasps (palm placements) at even indices and
+    precision grasps (pinches) at odd ones, the best-scored of the wanted class, else
+    the best-scored of any."""
+    wanted = "power" if index % 2 == 0 else "precision"
+    for i, grasp in enumerate(pending):
+        if GRASP_CLASSES[PRESHAPES[grasp.strategy].placement] == wanted:
+            return i
+    return 0
 
 
 @dataclass

@@ -756,6 +756,7 @@ def write_contactpose_grasp(
     generator: dict | None = None,
     tolerance: float = 1e-6,
     update_metadata: bool = True,
+    contact_capture: np.ndarray | None = None,
 ) -> Path:
     """Write ``sequence`` as a ContactPose grasp folder under data-set root ``root``.
 
@@ -793,6 +794,11 @@ def write_contactpose_grasp(
     update_metadata : bool
         Merge into ``hpr_dataset.json`` (a read-modify-write: parallel writers should
         pass False and call :func:`update_dataset_metadata` once from one process).
+    contact_capture : (N,) float, optional
+        Written to the contact PLY instead of ``sequence.gt_contact``: a capture as
+        ContactPose stores it (0 unobserved, read back through
+        :func:`contactpose_texture_proc`). The metadata then records
+        ``contact_encoding = "contactpose"``, else ``"raw"``.
 
     Returns
     -------
@@ -853,8 +859,9 @@ def write_contactpose_grasp(
     write_json_atomic(grasp_dir / f"mano_fits_{sequence.ncomps}.json", fits)
 
     obj = sequence.object
-    if sequence.gt_contact is not None:
-        write_ply(grasp_dir / f"{object_name}.ply", obj.vertices, obj.faces, grey=sequence.gt_contact)
+    stored_contact = sequence.gt_contact if contact_capture is None else np.asarray(contact_capture, dtype=np.float64)
+    if stored_contact is not None:
+        write_ply(grasp_dir / f"{object_name}.ply", obj.vertices, obj.faces, grey=stored_contact)
     if sequence.gt_hand_force is not None:
         write_json_atomic(
             grasp_dir / GT_FORCE_FILE,
@@ -869,7 +876,7 @@ def write_contactpose_grasp(
                 "ncomps": sequence.ncomps,
                 "fps": sequence.fps,
                 "gravity": sequence.gravity.tolist(),
-                "contact_encoding": "raw",
+                "contact_encoding": "raw" if contact_capture is None else "contactpose",
                 "object_masses": {object_name: float(obj.mass)},
                 "generator": dict(generator or {}),
             },

@@ -485,6 +485,25 @@ class HoleFill:
     def topology(self) -> MeshTopology:
         return MeshTopology(self.faces, num_vertices=self.num_vertices + len(self.loops))
 
+    def face_labels(self, vertex_labels: np.ndarray) -> np.ndarray:
+        """A per-vertex label (a hand segment, a finger) carried to the closed mesh's faces.
+
+        Parameters
+        ----------
+        vertex_labels : (V,) array
+            One label per original vertex.
+
+        Returns
+        -------
+        (F + n_boundary_edges,) array
+            Each face's first vertex's label; a fan face starts at a vertex of its
+            boundary edge, so a cap takes the labels of its rim.
+        """
+        labels = np.asarray(vertex_labels)
+        if labels.shape[:1] != (self.num_vertices,):
+            raise ValueError(f"need one label per vertex ({self.num_vertices}), got shape {labels.shape}")
+        return labels[self.faces[:, 0].numpy()]
+
     def vertices(self, vertices: torch.Tensor) -> torch.Tensor:
         """Append the loop centroids: ``(..., V, 3) -> (..., V + n_loops, 3)``, differentiably."""
         if not self.loops:
