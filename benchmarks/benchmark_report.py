@@ -1,10 +1,11 @@
-"""Write reports/benchmark.md from the output of benchmarks/make_benchmark.sh.
+"""Write reports/benchmark_generation.md from the output of benchmarks/make_benchmark.sh.
 
-    python benchmarks/benchmark_report.py --warm /work/bench_data [--cold /tmp/bench_cold] \
-        [--out reports/benchmark.md]
+    python benchmarks/benchmark_report.py --warm /work/bench_v2_s0 [--split1 /work/bench_v2_s1] \
+        [--cold /tmp/bench_cold] [--out reports/benchmark_generation.md]
 
 Reads ``OUT/bench_summary.csv``, ``OUT/bench_objects.csv`` and the ``OUT.time``,
-``OUT.check`` files the script writes next to ``OUT``. Lengths in millimetres.
+``OUT.check`` and ``OUT.validate`` files the script writes next to ``OUT``, for the
+seed-0 split (``--warm``) and, when given, the seed-1 split. Lengths in millimetres.
 """
 
 from __future__ import annotations
@@ -44,18 +45,12 @@ def _table(frame: pd.DataFrame) -> str:
     return "\n".join(rows)
 
 
-def main() -> None:
-    ap = argparse.ArgumentParser()
-    ap.add_argument("--warm", type=Path, required=True)
-    ap.add_argument("--cold", type=Path, default=None)
-    ap.add_argument("--out", type=Path, default=Path(__file__).resolve().parents[1] / "reports" / "benchmark.md")
-    args = ap.parse_args()
-
-    warm = _times(args.warm)
-    summary = pd.read_csv(args.warm / "bench_summary.csv")
-    objects = pd.read_csv(args.warm / "bench_objects.csv")
-    check = Path(str(args.warm) + ".check").read_text().rstrip()
-    vpath = Path(str(args.warm) + ".validate")
+def _split_sections(out: Path, title: str, cold: Path | None = None) -> list[str]:
+    warm = _times(out)
+    summary = pd.read_csv(out / "bench_summary.csv")
+    objects = pd.read_csv(out / "bench_objects.csv")
+    check = Path(str(out) + ".check").read_text().rstrip()
+    vpath = Path(str(out) + ".validate")
     validate = vpath.read_text().rstrip() if vpath.is_file() else "(not run)"
     grasps = summary.rename(
         columns={
@@ -76,13 +71,9 @@ def main() -> None:
         }
     ).drop(columns=["path", "num_fingers"])
     lines = [
-        "# Benchmark generation: `hpr bench make` on the eight bundled YCB scans",
+        f"## {title}: `{out}`",
         "",
-        "Made by `benchmarks/make_benchmark.sh` (command, timing, `hpr data check`, `hpr validate`) and",
-        "`benchmarks/benchmark_report.py` (this file). The data set itself lives outside the",
-        "repository (`/work/bench_data`).",
-        "",
-        "## Command and wall time",
+        "### Command and wall time",
         "",
         "```",
         _display(warm["command"]),
@@ -96,11 +87,11 @@ def main() -> None:
         f"| warm (CoACD decompositions and distance grids on disk) | {float(warm['wall_s']) / 60:.1f} min "
         f"({float(warm['wall_s']):.0f} s) | {warm['exit']} | {warm.get('load_before', '?')} | {warm.get('load_after', '?')} |",
     ]
-    if args.cold is not None:
-        cold = _times(args.cold)
-        files = sorted(p.relative_to(args.warm) for p in args.warm.rglob("*") if p.is_file())
-        cold_files = sorted(p.relative_to(args.cold) for p in args.cold.rglob("*") if p.is_file())
-        same = files == cold_files and all((args.warm / f).read_bytes() == (args.cold / f).read_bytes() for f in files)
+    if cold is not None:
+        cold = _times(cold)
+        files = sorted(p.relative_to(out) for p in out.rglob("*") if p.is_file())
+        cold_files = sorted(p.relative_to(cold) for p in cold.rglob("*") if p.is_file())
+        same = files == cold_files and all((out / f).read_bytes() == (cold / f).read_bytes() for f in files)
         lines.append(
             f"| cold (fresh `HPR_CACHE_DIR`: CoACD, object and hand grids computed) | {float(cold['wall_s']) / 60:.1f} min "
             f"({float(cold['wall_s']):.0f} s) | {cold['exit']} | {cold.get('load_before', '?')} | {cold.get('load_after', '?')} |"
@@ -115,7 +106,7 @@ def main() -> None:
         f"Result: {len(summary)} grasps of {len(objects)} objects, "
         f"{int((objects.grasps_written >= 2).sum())} objects complete.",
         "",
-        "## Grasps written (every one held in MuJoCo through its whole trajectory)",
+        "### Grasps written (every one held in MuJoCo through its whole trajectory)",
         "",
         "Penetration both ways from exact distances (hand skin samples inside the object;",
         "object vertices inside the hand). Static: hand frozen at frame 0, object released,",
@@ -127,25 +118,30 @@ def main() -> None:
         "",
         _table(grasps),
         "",
-        "## Per object",
+        "### Per object",
         "",
         "Candidates polished and accepted by the geometric checks (contacts, <= 2 mm both",
         "ways), then dropped by the static hold test or on every trajectory tried.",
         "",
         _table(objects),
         "",
-        "## `hpr data check` on the result",
+        "### `hpr data check` on the result",
         "",
         "```",
         check,
         "```",
         "",
-        "## `hpr validate` on the result (an independent replay of every grasp read from disk)",
+        "### `hpr validate` on the result (an independent replay of every grasp read from disk)",
         "",
         "```",
         validate,
         "```",
         "",
+    ]
+    return lines
+
+
+HOW_AND_NOTES = [
         "## How the grasps are made (hpr/bench/grasp.py, hpr/bench/make.py)",
         "",
         "- Four grasp types (cylindrical and spherical power, tripod, four-finger prismatic",
@@ -157,7 +153,11 @@ def main() -> None:
         "- Close until contact (conservative advancement, no tunnelling through thin walls),",
         "  then squeeze 1 mm along the contact normal; rank by a force-closure proxy and the",
         "  contacts' distance to the centre of mass; polish wrist + 15 PCA coefficients with",
-        "  Adam; accept with exact distances both ways (<= 2 mm), thumb + 2 other fingers.",
+        "  Adam, bringing every hand segment the closed hand holds within 20 mm of the surface",
+        "  into contact too (the wrap term: several phalanges and the palm touch, as in a real",
+        "  grasp); accept with exact distances both ways (<= 2 mm), thumb + 2 other fingers.",
+        "- Per object, power (palm) and precision (pinch) grasps in turn, power first, where a",
+        "  round found both (Feix et al.'s GRASP taxonomy's top-level classes).",
         "- MuJoCo (validation/): static hold <= 5 mm and <= 5 deg, then trajectories until one",
         "  holds within 10 mm and 10 deg for all 120 frames (up to 3 tries).",
         "",
@@ -174,10 +174,33 @@ def main() -> None:
         "- Determinism: same seed, same caches and same torch thread count (1 by default)",
         "  give byte-identical files (tests/test_bench_make.py). Grids cached by an older",
         "  hpr/geometry/sdf.py differ from fresh ones (the cache key has no builder",
-        "  version), and grasps made on them differ too; the data set here was made from",
-        "  fresh caches.",
+        "  version), and grasps made on them differ too; the grids used here were built by",
+        "  the current code (the cold run of 13 Dec 2026 and later runs).",
+        "",
+]
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--warm", type=Path, required=True)
+    ap.add_argument("--cold", type=Path, default=None)
+    ap.add_argument("--split1", type=Path, default=None, help="the seed-1 split (reporting only)")
+    ap.add_argument("--out", type=Path, default=Path(__file__).resolve().parents[1] / "reports" / "benchmark_generation.md")
+    args = ap.parse_args()
+
+    lines = [
+        "# Benchmark generation: `hpr bench make` on the eight bundled YCB scans",
+        "",
+        "Made by `benchmarks/make_benchmark.sh` (command, timing, `hpr data check`, `hpr validate`) and",
+        "`benchmarks/benchmark_report.py` (this file). The data sets live outside the",
+        "repository. What the grasps touch, their ground truth and the noise protocols:",
+        "`reports/benchmark.md`.",
         "",
     ]
+    lines += _split_sections(args.warm, "split 0 (seed 0: development and tuning)", cold=args.cold)
+    if args.split1 is not None:
+        lines += _split_sections(args.split1, "split 1 (seed 1: reporting only, never tuned on)")
+    lines += HOW_AND_NOTES
     args.out.write_text("\n".join(lines))
     print(f"wrote {args.out}")
 

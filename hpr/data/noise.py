@@ -47,9 +47,10 @@ from hpr.errors import HprError
 NOISE_PROTOCOLS = ("none", "paper", "jitter", "calibrated", "estimator")
 
 #: The multiplicative finger-pose sigma of ``calibrated``: the mean initial MPJPE of
-#: the benchmark (seed 0, the grasps of 17 Dec 2026) is then the paper's 8.95 mm
-#: (benchmarks/calibrate_noise.py: 0.5052). Re-fit it whenever the grasps change.
-CALIBRATED_POSE_SIGMA = 0.505
+#: the benchmark (v2, generator hpr-bench/3, seed 0, made 18 Dec 2026) is then the
+#: paper's 8.95 mm (benchmarks/calibrate_noise.py: 0.5882; 0.505 on benchmark v1).
+#: Re-fit it whenever the grasps change.
+CALIBRATED_POSE_SIGMA = 0.588
 
 
 @dataclass
@@ -86,11 +87,11 @@ class NoiseParams:
     pose_sigma: float = 0.1
     translation_sigma: float = 0.005
     rotation_sigma_deg: float = 3.0
-    # Fitted on the benchmark (seed 0, 17 Dec 2026) by benchmarks/calibrate_noise.py.
-    estimator_hand_rotation_deg: float = 3.58
-    estimator_finger_sigma: float = 0.112
+    # Fitted on benchmark v2 (seed 0, 18 Dec 2026) by benchmarks/calibrate_noise.py.
+    estimator_hand_rotation_deg: float = 3.65
+    estimator_finger_sigma: float = 0.107
     estimator_object_translation: float = 0.0187
-    estimator_object_rotation_deg: float = 8.47
+    estimator_object_rotation_deg: float = 8.49
     estimator_correlation_time: float = 0.5
     estimator_white_share: float = 0.35
 
