@@ -36,7 +36,9 @@ Files hpr adds (ContactPose has no forces, masses or frame rate):
 
 - ``hpr_dataset.json`` at the data-set root (beside ``contactpose_data/``): ``format``,
   ``hand_model`` (``"builtin"`` or ``"mano"``), ``ncomps``, ``fps``, ``gravity``,
-  ``contact_encoding`` (``"raw"``: the PLY colours are the contact values),
+  ``contact_encoding`` (``"raw"``: the PLY colours are the contact values, as in hpr's
+  benchmark v1; ``"contactpose"``: a capture as ContactPose stores one, 0 unobserved,
+  read through :func:`contactpose_texture_proc`, as in benchmark v2),
   ``object_masses`` {object: kg}, ``generator`` {name, version, seed, ...}.
 - ``hpr_gt_force.json`` per grasp: ``format``, ``frame`` ("world"), ``units`` ("N"),
   ``force`` (T, 3), the hand's net force on the object per frame.
@@ -575,7 +577,7 @@ def read_contactpose_grasp(
         Contact values: the stored colours (``raw``), ContactPose's logistic
         processing (``contactpose``, :func:`contactpose_texture_proc`), or none. ``auto``
         is ``raw`` for data sets with ``contact_encoding = "raw"`` in their metadata
-        (hpr's benchmark), else ``contactpose``.
+        (hpr's benchmark v1), else ``contactpose`` (real ContactPose, benchmark v2).
     gravity : (3,) float, optional
         m/s^2; default the metadata's, else (0, -9.8, 0) (module docstring).
     fps : float, optional
