@@ -240,6 +240,10 @@ class GraspConfig:
         The polish also brings into contact every hand segment (the palm and each
         phalanx) that the closed hand holds within this of the surface, metres, as a
         real hand wraps an object with several phalanges and the palm (0 disables).
+        A segment's distance here is the polish's soft minimum, which saturates
+        near 20 mm (its filler for points of other segments), so reaches of 18 mm
+        and more all act alike: every segment nearer than about 18 mm is pulled, and
+        farther ones get no gradient.
     w_wrap : float
         Weight of that wrap term, per segment (as ``w_contact`` per finger).
     min_wrist_distance : float
@@ -1193,7 +1197,11 @@ class GraspSynthesizer:
             if cfg.wrap_reach > 0:
                 s_obj = self.face_segment[face_obj]
                 seg_depth = torch.minimum(softmin(d, segment.expand(b, -1), segments), softmin(d_obj_m, s_obj, segments))
-                if wrap is None:  # the segments the closed hand holds near the surface
+                # The segments the closed hand holds near the surface. The soft minimum
+                # is capped by its 20 mm filler (about 18 mm with 2e-4 m temperature over
+                # thousands of samples), so the default 20 mm selects every segment; the
+                # far ones have no gradient.
+                if wrap is None:
                     wrap = (seg_depth.detach() <= cfg.wrap_reach).to(d.dtype)
                 wrap_energy = cfg.w_wrap * (torch.relu(seg_depth + cfg.keep_depth) ** 2 * wrap).sum(1)
             energy = (
