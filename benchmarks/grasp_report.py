@@ -42,31 +42,28 @@ PHALANX_KIND = ["palm"] + ["proximal", "middle", "distal"] * 5
 TOUCH_DISTANCE = 0.001
 
 
-def grasp_row(ref, hand, layer, fill) -> tuple[dict, dict]:
-    """One grasp's statistics (a CSV row) and what the contact sheet draws of it."""
+def grasp_row(ref, hand, fill, samples) -> tuple[dict, dict]:
+    """One grasp's statistics (a CSV row) and what the contact sheet draws of it.
+
+    ``fill`` closes the hand mesh; ``samples`` are the hand's skin samples (the
+    generator's, :class:`hpr.bench.grasp.HandSamples`), both made once per report.
+    """
     import torch
 
     from hpr import metrics
-    from hpr.bench.grasp import HandSamples
     from hpr.data.contactpose import read_contact_ply
     from hpr.data.loading import load_grasp
     from hpr.geometry.distances import MeshTopology, signed_distance
     from hpr.geometry.rotations import axis_angle_to_matrix_np
+    from hpr.hand.layer import pose_sequence_hand
     from hpr.refine.force_field import contact_probability
 
     seq = load_grasp(ref, hand_model=hand)
     obj = seq.object
-    pose = np.asarray(seq.hand_pose)
-    pose = pose[0] if pose.ndim == 2 else pose
-    with torch.no_grad():
-        out = layer(
-            hand_pose=torch.as_tensor(pose)[None], global_orient=torch.as_tensor(seq.hand_global_orient[:1]),
-            transl=torch.as_tensor(seq.hand_transl[:1]), betas=torch.as_tensor(seq.betas)[None],
-        )  # fmt: skip
+    pose = seq.finger_pose_per_frame()[0]
     rot = axis_angle_to_matrix_np(seq.object_rotvec[0])
-    hand_v = (out.vertices[0].numpy() - seq.object_transl[0]) @ rot  # object frame
+    hand_v = (pose_sequence_hand(hand, seq, [0]).vertices[0].numpy() - seq.object_transl[0]) @ rot  # object frame
     topology = fill.topology()
-    samples = HandSamples(hand, dtype=torch.float64)  # the skin samples the generator's checks use
     with torch.no_grad():
         to_hand = signed_distance(torch.as_tensor(obj.vertices), fill.vertices(torch.as_tensor(hand_v)), topology)
         skin = samples(torch.as_tensor(hand_v)[None])[0]
@@ -156,18 +153,18 @@ def main(argv=None) -> int:
     import pandas as pd
     import torch
 
+    from hpr.bench.grasp import HandSamples
     from hpr.data.loading import iter_dataset
     from hpr.geometry.distances import fill_holes
-    from hpr.hand.layer import HandLayer
     from hpr.hand.model import load_hand_model
     from hpr.io import write_text_atomic
 
     hand = load_hand_model("builtin")
-    layer = HandLayer(hand, ncomps=15, flat_hand_mean=False, dtype=torch.float64)
     fill = fill_holes(hand.f, num_vertices=hand.num_vertices)
+    samples = HandSamples(hand, dtype=torch.float64)
     rows, drawings = [], []
     for ref in iter_dataset(args.data):
-        row, drawing = grasp_row(ref, hand, layer, fill)
+        row, drawing = grasp_row(ref, hand, fill, samples)
         rows.append(row)
         drawings.append(drawing)
     table = pd.DataFrame(rows)

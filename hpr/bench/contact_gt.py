@@ -50,6 +50,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from hpr.errors import HprError, require_finite
+from hpr.geometry.surface import vertex_areas
 
 
 @dataclass
@@ -155,7 +156,8 @@ def surface_kernel(vertices: np.ndarray, faces: np.ndarray, width: float):
     n = len(verts)
     if width <= 0:
         return sp.identity(n, format="csr")
-    normals, area = _vertex_normals_and_areas(verts, np.asarray(faces, dtype=np.int64))
+    faces = np.asarray(faces, dtype=np.int64)
+    normals, area = _vertex_normals(verts, faces), vertex_areas(verts, faces)
     pairs = cKDTree(verts).query_pairs(3.0 * width, output_type="ndarray")
     i = np.concatenate([pairs[:, 0], pairs[:, 1], np.arange(n)])
     j = np.concatenate([pairs[:, 1], pairs[:, 0], np.arange(n)])
@@ -191,7 +193,7 @@ def observed_vertices(vertices: np.ndarray, faces: np.ndarray, sdf, params: Cont
     verts = np.asarray(vertices, dtype=np.float64)
     if p.cameras == 0:
         return np.ones(len(verts), dtype=bool)
-    normals, _ = _vertex_normals_and_areas(verts, np.asarray(faces, dtype=np.int64))
+    normals = _vertex_normals(verts, np.asarray(faces, dtype=np.int64))
     views = camera_directions(p.cameras, p.min_elevation_deg)
     extent = float(np.linalg.norm(verts.max(axis=0) - verts.min(axis=0)))
     step = 0.5 * float(sdf.cell)
@@ -286,15 +288,12 @@ def thermal_capture(
     return raw
 
 
-def _vertex_normals_and_areas(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(N, 3) area-weighted unit vertex normals and (N,) vertex areas (a third of each
-    adjacent face's)."""
+def _vertex_normals(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """(N, 3) area-weighted unit vertex normals."""
     tri = vertices[faces]
     cross = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
     normals = np.zeros_like(vertices)
-    area = np.zeros(len(vertices))
     for k in range(3):
         np.add.at(normals, faces[:, k], cross)
-        np.add.at(area, faces[:, k], 0.5 * np.linalg.norm(cross, axis=1) / 3.0)
     length = np.linalg.norm(normals, axis=1, keepdims=True)
-    return normals / np.maximum(length, 1e-300), area
+    return normals / np.maximum(length, 1e-300)

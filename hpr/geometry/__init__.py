@@ -1,1 +1,1 @@
-"""Geometry shared by every stage: rotations and (signed) distances."""
+"""Geometry shared by every stage: rotations, (signed) distances, surface quantities."""

@@ -28,6 +28,7 @@ from hpr.data.sequence import Sequence
 from hpr.errors import HprError
 from hpr.geometry.distances import MeshTopology, signed_distance, signed_distance_bruteforce
 from hpr.geometry.rotations import axis_angle_to_matrix, matrix_to_axis_angle_np
+from hpr.geometry.surface import vertex_areas
 from hpr.hand.layer import HandLayer
 from hpr.hand.model import HandModel, load_hand_model
 from hpr.refine import energy as E
@@ -65,16 +66,6 @@ def make_batches(num_frames: int, batch_frames: int) -> list[_Batch]:
     for i, start in enumerate(range(0, num_frames, batch_frames)):
         stop = min(start + batch_frames, num_frames)
         out.append(_Batch(i, np.arange(start, stop), start - 1 if start > 0 else None, stop if stop < num_frames else None))
-    return out
-
-
-def _vertex_areas(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
-    """(N,) one third of the incident triangles' areas (a barycentric Voronoi area)."""
-    tri = vertices[faces]
-    area = 0.5 * np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1)
-    out = np.zeros(len(vertices))
-    for k in range(3):
-        np.add.at(out, faces[:, k], area / 3.0)
     return out
 
 
@@ -184,7 +175,7 @@ class Refiner:
         self.num_frames = T = sequence.num_frames
         self.obj_vertices = tens(obj.vertices)
         self.obj_normals = tens(obj.vertex_normals)
-        self.obj_area = tens(_vertex_areas(np.asarray(obj.vertices, float), np.asarray(obj.faces)))
+        self.obj_area = tens(vertex_areas(obj.vertices, obj.faces))
         self.com = tens(obj.center_of_mass)
         self.inertia = tens(obj.inertia)
         self.mass = float(cfg.physics.mass if cfg.physics.mass is not None else obj.mass)
