@@ -42,11 +42,17 @@ METRICS = (
     ("roc_auc", "roc_auc_pct"),
     ("max_penetration", "max_penetration_mm"),
     ("intersection_volume", "intersection_volume_cm3"),
+    # Columns other tools report (definitions in hpr.metrics): DeepSimHO's CP and PD,
+    # ARCTIC's acceleration error and MDev.
+    ("contact_frames", "cp_pct"),
+    ("mean_penetration", "pd_mm"),
+    ("accel_error", "accel_error_m_s2"),
+    ("sliding", "mdev_mm"),
 )
 
 #: The column stems that need no hand mesh (what ``hpr run`` reports; it measures
-#: penetration in the simulator instead).
-POSE_CONTACT_STEMS = tuple(stem for _, stem in METRICS[:3])
+#: penetration, and DeepSimHO's SD and SR, in the simulator instead).
+POSE_CONTACT_STEMS = (*(stem for _, stem in METRICS[:3]), "accel_error_m_s2")
 
 SUMMARY_COLUMNS = ("MPJPE (mm)", "PR-AUC (%)", "ROC-AUC (%)")
 
@@ -82,13 +88,19 @@ def pose_metrics(
     Returns
     -------
     dict with ``mpjpe`` (mm), ``pr_auc``, ``roc_auc`` (%), ``max_penetration`` (mm,
-    deepest over the evaluated frames), ``intersection_volume`` (cm^3, mean over them).
+    deepest over the evaluated frames), ``intersection_volume`` (cm^3, mean over them),
+    ``contact_frames`` (%, DeepSimHO's CP, all frames), ``mean_penetration`` (mm, PD: the
+    mean over the evaluated frames of each frame's depth), ``accel_error`` (m/s^2,
+    ARCTIC's ACC-ERR, needs ``sequence`` for its frame rate) and ``sliding`` (mm per
+    frame, MDev on the estimate's own contact windows, all frames).
     """
     from hpr import metrics
 
     out = dict.fromkeys((k for k, _ in METRICS), math.nan)
     if joints is not None and gt_joints is not None:
         out["mpjpe"] = 1e3 * metrics.mpjpe(joints, gt_joints)
+        if sequence is not None:
+            out["accel_error"] = metrics.acceleration_error(joints, gt_joints, float(sequence.fps))
     if contact_map is not None and gt_contact is not None:
         auc = metrics.contact_auc(contact_map, gt_contact, threshold=0.4)
         out["pr_auc"], out["roc_auc"] = 100.0 * auc.pr_auc, 100.0 * auc.roc_auc
@@ -96,8 +108,13 @@ def pose_metrics(
         t = hand_vertices.shape[0]
         frames = np.unique(np.linspace(0, t - 1, min(max_frames, t)).round().astype(int))
         kwargs = dict(object_rotvec=sequence.object_rotvec, object_transl=sequence.object_transl, frames=frames)
-        out["max_penetration"] = 1e3 * metrics.max_penetration_depth(hand_vertices, hand_faces, sequence.object, **kwargs)
+        depth = metrics.penetration_depths(hand_vertices, hand_faces, sequence.object, **kwargs).per_frame
+        out["max_penetration"], out["mean_penetration"] = 1e3 * float(depth.max()), 1e3 * float(depth.mean())
         out["intersection_volume"] = 1e6 * metrics.intersection_volume(hand_vertices, hand_faces, sequence.object, **kwargs)
+        pose = (sequence.object_rotvec, sequence.object_transl)
+        near = metrics.surface_distances(hand_vertices, sequence.object, *pose, within=0.003)
+        out["contact_frames"] = 100.0 * metrics.contact_frame_share(near, threshold=0.002)
+        out["sliding"] = 1e3 * metrics.contact_sliding(hand_vertices, near, *pose, threshold=0.003)
     return out
 
 
@@ -244,12 +261,19 @@ class DatasetEvaluation:
 def summarise(per_sequence) -> Any:
     """The paper's Table 1 from the per-sequence table (rows Initial, Refined).
 
-    Extra columns: max penetration (mm), the number of sequences, and for the Refined
+    Extra columns: max penetration (mm), the means of the columns other tools report
+    (DeepSimHO's CP and PD, ARCTIC's acceleration error and MDev; NaN values skipped,
+    NaN for tables written without them),
+    the number of sequences, and for the Refined
     row the share of sequences whose MPJPE, PR-AUC and ROC-AUC improved (%).
     """
     import pandas as pd
 
     ok = per_sequence[per_sequence["error"] == ""] if "error" in per_sequence else per_sequence
+
+    def mean(column: str) -> float:  # tables written before a column existed lack it
+        return float(ok[column].mean()) if column in ok else math.nan
+
     rows = []
     for which in ("initial", "refined"):
         rows.append(
@@ -259,6 +283,10 @@ def summarise(per_sequence) -> Any:
                 "PR-AUC (%)": ok[f"pr_auc_pct_{which}"].mean(),
                 "ROC-AUC (%)": ok[f"roc_auc_pct_{which}"].mean(),
                 "Max penetration (mm)": ok[f"max_penetration_mm_{which}"].mean(),
+                "CP (%)": mean(f"cp_pct_{which}"),
+                "PD (mm)": mean(f"pd_mm_{which}"),
+                "Accel error (m/s^2)": mean(f"accel_error_m_s2_{which}"),
+                "MDev (mm)": mean(f"mdev_mm_{which}"),
                 "Sequences": len(ok),
             }
         )

@@ -29,6 +29,18 @@ Definitions
   decided by ray parity along z (so the hand surface must not intersect itself).
   ContactOpt and GraspTTA use 5 mm voxels (0.125 cm^3 each); 2 mm voxels (0.008 cm^3)
   resolve the small overlaps of refined grasps. Pass ``voxel=0.005`` to compare.
+- **Contact frames** (DeepSimHO's CP): the share of frames in which some hand vertex
+  lies within ``threshold`` (2 mm) of the object's surface or inside it.
+- **Acceleration error** (ARCTIC's ACC-ERR): mean over frames and joints of
+  ``|a_pred - a_gt|``, both accelerations the second difference of the joint positions
+  times fps^2 (m/s^2; ARCTIC reports it at 30 fps).
+- **Contact sliding** (ARCTIC's MDev, on the estimate's own contact): inside every
+  window of at least ``min_frames`` (15) consecutive frames in which a hand vertex lies
+  within ``threshold`` (3 mm) of the object, the mean per-frame displacement of that
+  vertex in the object's frame, ``|dv_hand - dv_obj|`` (metres per frame). ARCTIC takes
+  the windows from the ground truth's contact; a sequence file carries no ground-truth
+  hand mesh, so hpr takes them from the measured poses (a hand that slides off the
+  object ends its window early and counts less).
 - **Force residual**: root mean square over frames of the norm of (learned net force -
   observed net force), newtons.
 - **Force agreement**: per frame, the cosine similarity and relative magnitude error of
@@ -305,6 +317,101 @@ def penetration_depths(
             d = signed_distance(torch.from_numpy(obj_v[inside]), hv, hand_topo, k=1).distance.numpy()
         obj_in[t] = float(np.maximum(-d, 0.0).max())
     return PenetrationDepths(hand_in, obj_in)
+
+
+def surface_distances(hand_vertices, obj, object_rotvec, object_transl, *, within: float) -> np.ndarray:
+    """(T, V) unsigned distances of hand vertices to an object's surface, ``inf`` beyond ``within``.
+
+    Exact (:func:`hpr.geometry.distances.signed_distance`) for every vertex that the
+    object's cached distance grid (:class:`hpr.geometry.sdf.ObjectSDF`, 1.5 mm cells)
+    puts within ``within`` plus one cell (trilinear interpolation of a distance field is
+    off by less than a cell), so the grid only screens and the values are exact.
+
+    Parameters
+    ----------
+    hand_vertices : (T, V, 3) float
+        World frame, metres.
+    obj : ObjectMesh
+    object_rotvec, object_transl : (T, 3) float
+        Object-to-world pose per frame.
+    within : float
+        Metres.
+    """
+    from hpr.geometry.distances import MeshTopology, signed_distance
+    from hpr.geometry.rotations import axis_angle_to_matrix_np
+    from hpr.geometry.sdf import ObjectSDF
+
+    hand = _as_array(hand_vertices, "hand vertices")
+    rot = axis_angle_to_matrix_np(np.asarray(object_rotvec, dtype=np.float64))
+    local = np.einsum("tji,tvj->tvi", rot, hand - np.asarray(object_transl, dtype=np.float64)[:, None])
+    verts, faces = np.asarray(obj.vertices, dtype=np.float64), np.asarray(obj.faces)
+    cell = 0.0015
+    grid = ObjectSDF.from_mesh(verts, faces, cell=cell, band=max(0.02, 2 * within))
+    flat = torch.from_numpy(local.reshape(-1, 3))
+    with torch.no_grad():
+        screened = grid(flat).abs().numpy()
+    out = np.full(flat.shape[0], np.inf)
+    candidates = np.flatnonzero(screened <= within + cell)
+    if candidates.size:
+        topo = MeshTopology(faces, num_vertices=verts.shape[0])
+        with torch.no_grad():
+            d = signed_distance(flat[candidates], torch.from_numpy(verts), topo, k=8).distance.abs().numpy()
+        out[candidates] = np.where(d <= within, d, np.inf)
+    return out.reshape(local.shape[:2])
+
+
+def contact_frame_share(distances: np.ndarray, threshold: float = 0.002) -> float:
+    """DeepSimHO's CP: the share of frames (0..1) with a hand vertex within ``threshold``.
+
+    ``distances`` is (T, V) from :func:`surface_distances` (with ``within >= threshold``).
+    """
+    d = np.asarray(distances)
+    return float(np.mean((d <= threshold).any(axis=1))) if d.size else math.nan
+
+
+def acceleration_error(pred_joints, gt_joints, fps: float) -> float:
+    """ARCTIC's ACC-ERR: mean ``|a_pred - a_gt|`` over frames and joints, m/s^2 (NaN under 3 frames)."""
+    a, b = _same_vectors(pred_joints, gt_joints, ("pred_joints", "gt_joints"), "acceleration error", "(T, J, 3)")
+    if a.ndim != 3 or a.shape[0] < 3:
+        return math.nan
+    acc = lambda x: (x[2:] - 2 * x[1:-1] + x[:-2]) * fps**2  # noqa: E731
+    return float(np.linalg.norm(acc(a) - acc(b), axis=-1).mean())
+
+
+def contact_sliding(hand_vertices, distances: np.ndarray, object_rotvec, object_transl, *, threshold: float = 0.003, min_frames: int = 15) -> float:
+    """ARCTIC's MDev on the estimate's own contact windows, metres per frame (NaN if none).
+
+    Parameters
+    ----------
+    hand_vertices : (T, V, 3) float
+        World frame, metres.
+    distances : (T, V) float
+        From :func:`surface_distances`.
+    object_rotvec, object_transl : (T, 3) float
+    threshold : float
+        Metres: a vertex is in contact within this distance (ARCTIC: 3 mm).
+    min_frames : int
+        Shortest contact window counted (ARCTIC: 15 frames).
+    """
+    from hpr.geometry.rotations import axis_angle_to_matrix_np
+
+    touching = np.asarray(distances) <= threshold  # (T, V)
+    if touching.shape[0] < 2:
+        return math.nan
+    hand = _as_array(hand_vertices, "hand vertices")
+    rot = axis_angle_to_matrix_np(np.asarray(object_rotvec, dtype=np.float64))
+    local = np.einsum("tji,tvj->tvi", rot, hand - np.asarray(object_transl, dtype=np.float64)[:, None])
+    step = np.linalg.norm(np.diff(local, axis=0), axis=-1)  # (T-1, V): motion relative to the object
+    # Run lengths of contact per vertex: a step counts if both its frames lie in a long window.
+    t, v = touching.shape
+    run_id = np.cumsum(np.vstack([np.ones((1, v), bool), touching[1:] != touching[:-1]]), axis=0)
+    in_long = np.zeros_like(touching)
+    for j in np.flatnonzero(touching.any(axis=0)):
+        ids, counts = np.unique(run_id[:, j], return_counts=True)
+        long_runs = ids[(counts >= min_frames)]
+        in_long[:, j] = touching[:, j] & np.isin(run_id[:, j], long_runs)
+    pairs = in_long[1:] & in_long[:-1]
+    return float(step[pairs].mean()) if pairs.any() else math.nan
 
 
 def max_penetration_depth(

@@ -40,7 +40,13 @@ def test_evaluate_dataset_writes_the_paper_tables(dataset, tmp_path):
         for which in ("initial", "refined"):
             column = f"{stem}_{which}"
             assert column in per.columns
-            assert np.all(np.isfinite(per[column].astype(float))), column
+            values = per[column].replace("", "nan").astype(float)
+            if stem == "mdev_mm":  # 6 frames hold no contact window of 15 frames
+                assert values.isna().all(), column
+            else:
+                assert np.all(np.isfinite(values)), column
+    # The toy hand squeezes the box at every frame: contact in every frame (DeepSimHO's CP).
+    assert np.all(per["cp_pct_initial"] == 100.0)
     # MPJPE of the refined result equals the one recomputed from the saved result.
     name = per["sequence"][0]
     res = RefinementResult.load(tmp_path / "ev" / "results" / name)
@@ -56,7 +62,7 @@ def test_evaluate_dataset_writes_the_paper_tables(dataset, tmp_path):
 
     summary = pd.read_csv(tmp_path / "ev" / "summary.csv")
     assert list(summary.iloc[:, 0]) == ["Initial", "Refined"]
-    for column in (*SUMMARY_COLUMNS, "MPJPE improved (%)", "PR-AUC improved (%)", "ROC-AUC improved (%)", "Learned / needed force (median)"):
+    for column in (*SUMMARY_COLUMNS, "CP (%)", "PD (mm)", "Accel error (m/s^2)", "MDev (mm)", "MPJPE improved (%)", "PR-AUC improved (%)", "ROC-AUC improved (%)", "Learned / needed force (median)"):
         assert column in summary.columns
     assert summary["MPJPE (mm)"][0] == pytest.approx(per["mpjpe_mm_initial"].mean(), rel=1e-3)
     assert summary["ROC-AUC (%)"][1] == pytest.approx(per["roc_auc_pct_refined"].mean(), rel=1e-3)

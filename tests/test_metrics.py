@@ -14,7 +14,11 @@ from hpr.errors import HprError
 from hpr.geometry.rotations import axis_angle_to_matrix_np
 from hpr.metrics import (
     ContactAUC,
+    acceleration_error,
     contact_auc,
+    contact_frame_share,
+    contact_sliding,
+    surface_distances,
     force_agreement,
     force_residual,
     intersection_volume,
@@ -255,3 +259,60 @@ def test_object_pose_error_of_a_shift_and_of_a_turn():
     assert turned.rotation_deg == pytest.approx(180.0)
     with pytest.raises(HprError, match="shape"):
         object_pose_error(box, zero, zero[:2], zero, zero)
+
+
+def _posed_box_object():
+    """The 8 x 6 x 4 cm box, subdivided, placed by a fixed rotation and translation per frame."""
+    box = _box(OBJ_HALF).subdivide().subdivide()
+    return object_from_arrays("box", box.vertices, box.faces, mass=1.0)
+
+
+def test_surface_distances_are_exact_and_cut_at_within(tmp_path, monkeypatch):
+    monkeypatch.setenv("HPR_CACHE_DIR", str(tmp_path))
+    obj = _posed_box_object()
+    # Object-frame points off the +x face: 1 mm and 2.5 mm out, 1 mm in, 5 mm out; and
+    # one off a corner (distance to the corner point).
+    local = np.array([[0.041, 0.0, 0.0], [0.0425, 0.01, 0.0], [0.039, -0.01, 0.005], [0.045, 0.0, 0.0], [0.041, 0.031, 0.021]])
+    rotvec, transl = np.array([[0.3, -0.2, 0.5]] * 2), np.array([[0.1, 0.2, 0.3], [0.1, 0.2, 0.31]])
+    world = np.stack([_rigid(local, rotvec[t], transl[t]) for t in range(2)])
+    d = surface_distances(world, obj, rotvec, transl, within=0.003)
+    expected = np.abs(_box_sdf(local, OBJ_HALF, np.zeros(3)))
+    expected[expected > 0.003] = np.inf
+    assert d.shape == (2, 5)
+    np.testing.assert_allclose(d[0], expected, atol=1e-7)
+    np.testing.assert_allclose(d[1], expected, atol=1e-7)
+    assert np.isinf(d[0, 3]) and d[0, 4] == pytest.approx(np.sqrt(3) * 1e-3, abs=1e-7)
+
+
+def test_contact_frame_share_counts_frames_with_any_near_vertex():
+    d = np.full((4, 3), np.inf)
+    d[0, 1], d[2, 0], d[3, 2] = 0.001, 0.0025, 0.002
+    assert contact_frame_share(d, threshold=0.002) == pytest.approx(0.5)
+    assert contact_frame_share(d, threshold=0.003) == pytest.approx(0.75)
+
+
+def test_acceleration_error_of_a_known_acceleration():
+    fps, t = 30.0, np.arange(10) / 30.0
+    gt = np.zeros((10, 21, 3))
+    pred = gt.copy()
+    pred[:, :, 2] = 0.5 * 2.0 * t[:, None] ** 2  # 2 m/s^2 upwards, every joint
+    assert acceleration_error(pred, gt, fps) == pytest.approx(2.0, rel=1e-9)
+    assert acceleration_error(gt + 0.01, gt, fps) == pytest.approx(0.0, abs=1e-9)  # a constant offset
+    assert math.isnan(acceleration_error(pred[:2], gt[:2], fps))
+
+
+def test_contact_sliding_measures_motion_relative_to_the_object_in_long_windows():
+    frames = 30
+    rotvec = np.tile([0.0, 0.0, 0.4], (frames, 1))
+    transl = np.stack([np.array([0.01 * k, 0.0, 0.0]) for k in range(frames)])  # the object moves
+    # Vertex 0 rides with the object (no sliding); vertex 1 slides 1 mm per frame along y
+    # in the object's frame; vertex 2 slides too but touches only 10 frames (too short).
+    local = np.zeros((frames, 3, 3))
+    local[:, 0] = [0.041, 0.0, 0.0]
+    local[:, 1] = np.stack([[0.041, -0.014 + 0.001 * k, 0.0] for k in range(frames)])
+    local[:, 2] = np.stack([[0.041 if k < 10 else 0.06, 0.002 * k - 0.02, 0.0] for k in range(frames)])
+    world = np.stack([_rigid(local[t], rotvec[t], transl[t]) for t in range(frames)])
+    d = np.where(np.arange(frames)[:, None] < 10, 0.001, np.inf) * np.ones((1, 3))
+    d[:, :2] = 0.001
+    assert contact_sliding(world, d, rotvec, transl, threshold=0.003, min_frames=15) == pytest.approx(0.0005, rel=1e-6)
+    assert math.isnan(contact_sliding(world, np.full((frames, 3), np.inf), rotvec, transl))

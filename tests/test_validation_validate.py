@@ -70,6 +70,7 @@ def test_held_grasp_agrees_with_a_physical_learned_force(tmp_path, cache):
     assert res.force_relative_error_median < 0.01
     assert res.initial_penetration == pytest.approx(0.001, abs=1e-4)
     assert res.static_displacement < 0.001
+    assert res.sd_100_steps <= res.static_displacement + 1e-4 and res.to_row()["sd_success"] == 1.0
     assert res.tracking_error_max < 0.003
     assert res.collision_fidelity < 1e-6  # a box is its own hull
     assert res.hand_mode == "rigid"
@@ -143,6 +144,8 @@ def test_dropped_grasp_is_ok_but_not_held(cache):
     assert res.status == "ok" and not res.held
     assert res.drop_time is not None and res.drop_time < 0.2
     assert res.static_displacement > 0.1
+    # After 100 steps the released box has fallen further than DeepSimHO's 1 cm.
+    assert res.sd_100_steps > 0.01 and res.to_row()["sd_success"] == 0.0
 
 
 def test_deep_start_is_a_failed_row_not_a_crash(cache):

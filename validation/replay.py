@@ -220,12 +220,17 @@ class StaticHoldResult:
         Angle it turned, radians.
     duration : float
         Seconds simulated.
+    displacement_100_steps : float
+        Centre-of-mass displacement after the first 100 steps, metres (DeepSimHO's SD
+        counts 100 MuJoCo steps; hpr's steps are ``ReplayConfig``'s, so compare the
+        step length too). The end of the test if it is shorter.
     warnings : dict of str to int
     """
 
     displacement: float
     rotation: float
     duration: float
+    displacement_100_steps: float = float("nan")
     warnings: dict[str, int] = field(default_factory=dict)
 
 
@@ -649,8 +654,12 @@ def static_hold_test(scene, sequence, config: ReplayConfig | None = None, *, pos
     from validation.pair_filter import Stepper
 
     sim = Stepper(scene, data, margin=config.pair_margin)
-    for _ in range(steps):
+    after_100 = float("nan")
+    for k in range(steps):
         sim.step()
+        if k + 1 == min(100, steps):
+            mujoco.mj_forward(sim.model, sim.data)  # positions of this state (mj_step leaves the previous one's)
+            after_100 = float(np.linalg.norm(sim.data.xipos[oid] - com0))
     mujoco.mj_forward(sim.model, sim.data)  # xipos of the final state, not the one before
     com1 = sim.data.xipos[oid]
     q1 = sim.data.xquat[oid]
@@ -660,6 +669,7 @@ def static_hold_test(scene, sequence, config: ReplayConfig | None = None, *, pos
         displacement=disp if np.isfinite(disp) else float("inf"),
         rotation=float(r.magnitude()),
         duration=steps * dt,
+        displacement_100_steps=after_100 if np.isfinite(after_100) else float("inf"),
         warnings=sim.warnings(),
     )
 

@@ -63,6 +63,9 @@ class ValidationResult:
         Metres (static hold test).
     static_rotation : float
         Radians.
+    sd_100_steps : float
+        Metres: the static hold test's displacement after 100 steps (DeepSimHO's SD;
+        its SR is the share of sequences with SD <= 1 cm; ``sd_success`` in the row, 1 or 0).
     penetration_depth : float
         Deepest hand-object penetration of the sequence's meshes over the frames,
         metres (hpr.metrics).
@@ -117,6 +120,7 @@ class ValidationResult:
     mean_rotation_drift: float = NAN
     static_displacement: float = NAN
     static_rotation: float = NAN
+    sd_100_steps: float = NAN
     penetration_depth: float = NAN
     intersection_volume: float = NAN
     initial_penetration: float = NAN
@@ -165,6 +169,8 @@ class ValidationResult:
             "mean_rot_drift_deg": scaled(self.mean_rotation_drift, 180.0 / math.pi),
             "static_displacement_cm": scaled(self.static_displacement, 1e2),
             "static_rotation_deg": scaled(self.static_rotation, 180.0 / math.pi),
+            "sd_cm": scaled(self.sd_100_steps, 1e2),
+            "sd_success": NAN if math.isnan(self.sd_100_steps) else float(self.sd_100_steps <= 0.01),
             "penetration_depth_mm": scaled(self.penetration_depth, 1e3),
             "intersection_volume_cm3": scaled(self.intersection_volume, 1e6),
             "initial_penetration_mm": scaled(self.initial_penetration, 1e3),

@@ -178,6 +178,7 @@ def validate_sequence(
         st = static_hold_test(scene, sequence, replay_config, posed=posed)
         result.static_displacement = st.displacement
         result.static_rotation = st.rotation
+        result.sd_100_steps = st.displacement_100_steps
         for k, v in st.warnings.items():
             result.warnings[f"static_{k}"] = v
 

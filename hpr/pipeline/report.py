@@ -28,6 +28,9 @@ grasps with status "ok":
   simulate counts as not held);
 - ``Median max drift (mm)``, ``Median static displacement (cm)``: medians over the
   grasps, because a dropped object's drift is its fall and would swamp a mean;
+- ``SD (cm)``, ``SR (%)``: DeepSimHO's simulation displacement (the static hold test's
+  displacement after 100 MuJoCo steps; mean over the grasps that stayed finite) and
+  success rate (share of grasps with SD <= 1 cm);
 - ``Max penetration (mm)`` (mean);
 - ``Force cosine sim/learned``, ``Force rel. error sim/learned``: per grasp the
   median over frames of the simulated against the learned net hand force, then the
@@ -126,6 +129,8 @@ def summary_table(rows: list[dict[str, Any]]):
             "Held (%)": _held(ok, poses),
             "Median max drift (mm)": _median(_values(ok, f"{poses}_max_drift_mm")),
             "Median static displacement (cm)": _median(_values(ok, f"{poses}_static_displacement_cm")),
+            "SD (cm)": _mean(_values(ok, f"{poses}_sd_cm")),
+            "SR (%)": 100.0 * _mean(_values(ok, f"{poses}_sd_success")),
             "Max penetration (mm)": _mean(_values(ok, f"{poses}_penetration_depth_mm")),
             "Force cosine sim/learned": _median(_values(ok, f"{poses}_force_cosine_median")),
             "Force rel. error sim/learned": _median(_values(ok, f"{poses}_force_rel_error_median")),
