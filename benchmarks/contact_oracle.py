@@ -22,6 +22,13 @@ keeps what the geometry does not determine at the noisy estimate, and ``G`` is o
   exactly (``sum_{v in C} (d(v) - d_gt(v))^2``, no other vertex deeper than in truth).
   Far more than any refiner can know; it shows what sub-millimetre contact geometry
   would buy.
+- ``segments``: only *which* hand segments touch is known (those whose closest vertex
+  lies within ``--gap`` of the object in the ground truth), not where on them:
+  ``sum_{s in S} min_{v in s} d(v)^2 + sum_v relu(-d(v))^2``. This is the most a
+  per-segment contact prior (hpr's attraction term) could be told.
+- ``predicted``: ``segments`` with the set guessed from the noisy input itself, the
+  segments whose closest vertex lies within ``--reach`` of the object: what such a
+  prior actually sees.
 
 ``d`` is the exact signed distance to the object (:func:`hpr.geometry.distances.signed_distance`),
 minimised by L-BFGS, for each ``lam`` of ``--weights``. It prints the MPJPE (21 joints,
@@ -52,7 +59,7 @@ from hpr.hand.model import load_hand_model  # noqa: E402
 from hpr.metrics import mpjpe  # noqa: E402
 
 
-def oracle_errors(layer, truth, noisy, *, mode: str, weights, gap: float) -> tuple[float, np.ndarray]:
+def oracle_errors(layer, truth, noisy, *, mode: str, weights, gap: float, reach: float = 0.01) -> tuple[float, np.ndarray]:
     """MPJPE (metres, frame 0) of the noisy input, and of the oracle's finger pose per weight."""
     f64 = torch.float64
 
@@ -76,8 +83,19 @@ def oracle_errors(layer, truth, noisy, *, mode: str, weights, gap: float) -> tup
         theta0 = tensor(noisy.finger_pose_per_frame()[0])
         start = pose(theta0)
     touching = d_gt.abs() < gap
+    owner = torch.as_tensor(layer.model.segment_of_vertex)
+    segments = [torch.nonzero(owner == j).flatten() for j in range(len(layer.model.parents))]
+    segments = [s for s in segments if s.numel()]
+    if mode in ("segments", "predicted"):
+        with torch.no_grad():
+            d_start = distance(start.vertices)
+        reference, limit = (d_gt, gap) if mode == "segments" else (d_start, reach)
+        segments = [s for s in segments if float(reference[s].min()) < limit]
 
     def geometry(d):
+        if mode in ("segments", "predicted"):
+            closest = torch.stack([d[s].min() for s in segments]) if segments else d.new_zeros(0)
+            return (closest**2).sum() + (torch.relu(-d) ** 2).sum()
         if mode == "contact":
             return (d[touching] ** 2).sum() + (torch.relu(-d[~touching]) ** 2).sum()
         deeper = torch.relu(d_gt[~touching].clamp(max=0.0) - d[~touching])
@@ -110,7 +128,8 @@ def main(argv=None) -> int:
     ap.add_argument("dataset")
     ap.add_argument("--noise", default="paper", help="a protocol that leaves the global poses exact (default paper)")
     ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--mode", choices=("contact", "distances"), default="contact")
+    ap.add_argument("--mode", choices=("contact", "distances", "segments", "predicted"), default="contact")
+    ap.add_argument("--reach", type=float, default=0.01, help="metres: --mode predicted's guess of contact (default 10 mm)")
     ap.add_argument("--gap", type=float, default=0.002, help="metres: contact in the ground truth (default 2 mm)")
     ap.add_argument("--weights", type=float, nargs="+", default=[1e1, 1e2, 1e3, 1e4], help="the geometry weights lam to try")
     args = ap.parse_args(argv)
@@ -121,7 +140,7 @@ def main(argv=None) -> int:
     for ref in iter_dataset(args.dataset):
         truth, noisy = load_grasp(ref), load_grasp(ref, noise=args.noise, seed=args.seed)
         layer = HandLayer(model, ncomps=truth.ncomps, flat_hand_mean=truth.flat_hand_mean, pose_space=truth.pose_space, dtype=torch.float64)
-        before, after = oracle_errors(layer, truth, noisy, mode=args.mode, weights=args.weights, gap=args.gap)
+        before, after = oracle_errors(layer, truth, noisy, mode=args.mode, weights=args.weights, gap=args.gap, reach=args.reach)
         initial.append(before)
         refined.append(after)
         for weight, err in zip(args.weights, after):
