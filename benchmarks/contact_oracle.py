@@ -84,18 +84,18 @@ def oracle_errors(layer, truth, noisy, *, mode: str, weights, gap: float, reach:
         start = pose(theta0)
     touching = d_gt.abs() < gap
     owner = torch.as_tensor(layer.model.segment_of_vertex)
-    segments = [torch.nonzero(owner == j).flatten() for j in range(len(layer.model.parents))]
-    segments = [s for s in segments if s.numel()]
+    chosen = torch.zeros(int(owner.max()) + 1, dtype=torch.bool)
     if mode in ("segments", "predicted"):
         with torch.no_grad():
             d_start = distance(start.vertices)
         reference, limit = (d_gt, gap) if mode == "segments" else (d_start, reach)
-        segments = [s for s in segments if float(reference[s].min()) < limit]
+        closest_ref = torch.full((chosen.numel(),), float("inf"), dtype=f64).scatter_reduce(0, owner, reference, "amin")
+        chosen = closest_ref < limit
 
     def geometry(d):
         if mode in ("segments", "predicted"):
-            closest = torch.stack([d[s].min() for s in segments]) if segments else d.new_zeros(0)
-            return (closest**2).sum() + (torch.relu(-d) ** 2).sum()
+            closest = torch.full((chosen.numel(),), float("inf"), dtype=f64).scatter_reduce(0, owner, d, "amin")
+            return (closest[chosen] ** 2).sum() + (torch.relu(-d) ** 2).sum()
         if mode == "contact":
             return (d[touching] ** 2).sum() + (torch.relu(-d[~touching]) ** 2).sum()
         deeper = torch.relu(d_gt[~touching].clamp(max=0.0) - d[~touching])
@@ -131,13 +131,16 @@ def main(argv=None) -> int:
     ap.add_argument("--mode", choices=("contact", "distances", "segments", "predicted"), default="contact")
     ap.add_argument("--reach", type=float, default=0.01, help="metres: --mode predicted's guess of contact (default 10 mm)")
     ap.add_argument("--gap", type=float, default=0.002, help="metres: contact in the ground truth (default 2 mm)")
+    ap.add_argument("--grasps", type=int, default=None, help="only the first N grasps")
     ap.add_argument("--weights", type=float, nargs="+", default=[1e1, 1e2, 1e3, 1e4], help="the geometry weights lam to try")
     args = ap.parse_args(argv)
     if args.noise == "jitter":
         ap.error("jitter moves the global poses; the oracle keeps them at the ground truth")
     model = load_hand_model("builtin")
     initial, refined = [], []  # (grasps,) and (grasps, weights), metres
-    for ref in iter_dataset(args.dataset):
+    for n, ref in enumerate(iter_dataset(args.dataset)):
+        if args.grasps is not None and n >= args.grasps:
+            break
         truth, noisy = load_grasp(ref), load_grasp(ref, noise=args.noise, seed=args.seed)
         layer = HandLayer(model, ncomps=truth.ncomps, flat_hand_mean=truth.flat_hand_mean, pose_space=truth.pose_space, dtype=torch.float64)
         before, after = oracle_errors(layer, truth, noisy, mode=args.mode, weights=args.weights, gap=args.gap, reach=args.reach)

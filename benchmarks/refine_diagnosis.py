@@ -16,8 +16,10 @@ the run each finger coefficient's travel against its error ("travel" is refined 
 initial, "error" is truth minus initial, both in PCA units; a coefficient that
 travelled its whole error has travel/error 1).
 
-The side computation leaves the run's result unchanged: the vertex sampler's state is
-saved and restored around it, and no optimiser step is taken.
+The side computation takes no optimiser step and restores the vertex sampler's state,
+but its extra energy evaluations can refresh the fast path's distance caches at other
+moments, so the run ends slightly off a plain one (benchmark v2, split 0, calibrated
+noise, full1_use_006_mustard_bottle at the paper's settings: 9.40 mm against 9.38 mm).
 
 Usage (repository root)::
 
