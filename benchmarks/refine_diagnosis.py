@@ -131,7 +131,7 @@ def main(argv=None) -> int:
     ap.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
     ap.add_argument("--epochs-at", type=int, nargs="+", default=[0, 10, 50, 100, 200, 300])
     ap.add_argument("--grasps", type=int, default=None, help="only the first N grasps")
-    ap.add_argument("--out", required=True, help="path prefix of the two CSV files")
+    ap.add_argument("--out", required=True, help="path prefix of the three CSV files")
     args = ap.parse_args(argv)
     cfg = apply_overrides(RefineConfig(), preset_overrides(args.preset) + list(args.overrides))
     grads, travel, summaries = [], [], []

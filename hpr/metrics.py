@@ -291,7 +291,7 @@ def penetration_depths(
         hand = hand[None]
     rot, transl, hand = _select_frames(frames, rot, transl, hand)
     n_frames = hand.shape[0]
-    hand_local = np.einsum("tji,tvj->tvi", rot, hand - transl[:, None])  # into the object frame
+    hand_local = _into_object_frame(hand, rot, transl)
     obj_topo = MeshTopology(obj_f, num_vertices=obj_v.shape[0])
     fill = fill_holes(np.asarray(hand_faces), num_vertices=hand.shape[1])
     hand_topo = fill.topology()
@@ -338,12 +338,9 @@ def surface_distances(hand_vertices, obj, object_rotvec, object_transl, *, withi
         Metres.
     """
     from hpr.geometry.distances import MeshTopology, signed_distance
-    from hpr.geometry.rotations import axis_angle_to_matrix_np
     from hpr.geometry.sdf import ObjectSDF
 
-    hand = _as_array(hand_vertices, "hand vertices")
-    rot = axis_angle_to_matrix_np(np.asarray(object_rotvec, dtype=np.float64))
-    local = np.einsum("tji,tvj->tvi", rot, hand - np.asarray(object_transl, dtype=np.float64)[:, None])
+    local = _world_to_object(hand_vertices, object_rotvec, object_transl)
     verts, faces = np.asarray(obj.vertices, dtype=np.float64), np.asarray(obj.faces)
     cell = 0.0015
     grid = ObjectSDF.from_mesh(verts, faces, cell=cell, band=max(0.02, 2 * within))
@@ -393,23 +390,17 @@ def contact_sliding(hand_vertices, distances: np.ndarray, object_rotvec, object_
     min_frames : int
         Shortest contact window counted (ARCTIC: 15 frames).
     """
-    from hpr.geometry.rotations import axis_angle_to_matrix_np
-
     touching = np.asarray(distances) <= threshold  # (T, V)
     if touching.shape[0] < 2:
         return math.nan
-    hand = _as_array(hand_vertices, "hand vertices")
-    rot = axis_angle_to_matrix_np(np.asarray(object_rotvec, dtype=np.float64))
-    local = np.einsum("tji,tvj->tvi", rot, hand - np.asarray(object_transl, dtype=np.float64)[:, None])
+    local = _world_to_object(hand_vertices, object_rotvec, object_transl)
     step = np.linalg.norm(np.diff(local, axis=0), axis=-1)  # (T-1, V): motion relative to the object
-    # Run lengths of contact per vertex: a step counts if both its frames lie in a long window.
-    t, v = touching.shape
+    # Each (frame, vertex) gets the length of its run of equal contact state; a step
+    # counts if both its frames lie in one contact run of at least min_frames.
+    v = touching.shape[1]
     run_id = np.cumsum(np.vstack([np.ones((1, v), bool), touching[1:] != touching[:-1]]), axis=0)
-    in_long = np.zeros_like(touching)
-    for j in np.flatnonzero(touching.any(axis=0)):
-        ids, counts = np.unique(run_id[:, j], return_counts=True)
-        long_runs = ids[(counts >= min_frames)]
-        in_long[:, j] = touching[:, j] & np.isin(run_id[:, j], long_runs)
+    _, run_of, run_length = np.unique(run_id * v + np.arange(v), return_inverse=True, return_counts=True)
+    in_long = touching & (run_length[run_of.reshape(touching.shape)] >= min_frames)
     pairs = in_long[1:] & in_long[:-1]
     return float(step[pairs].mean()) if pairs.any() else math.nan
 
@@ -473,7 +464,7 @@ def intersection_volume(
     if hand.ndim == 2:
         hand = hand[None]
     rot, transl, hand = _select_frames(frames, rot, transl, hand)
-    hand_local = np.einsum("tji,tvj->tvi", rot, hand - transl[:, None])
+    hand_local = _into_object_frame(hand, rot, transl)
     fill = fill_holes(np.asarray(hand_faces), num_vertices=hand.shape[1])
     hand_faces_closed = fill.faces.numpy()
     # One grid in the object frame for every frame; the object's occupancy is computed once.
@@ -578,6 +569,19 @@ def _reduce(values: np.ndarray, reduce: str) -> float:
     if reduce == "mean":
         return float(values.mean())
     raise ValueError(f"reduce must be 'max' or 'mean', got {reduce!r}")
+
+
+def _into_object_frame(points: np.ndarray, rot: np.ndarray, transl: np.ndarray) -> np.ndarray:
+    """(T, V, 3) world points -> the object's frame, given its (T, 3, 3) rotations and (T, 3) translations."""
+    return np.einsum("tji,tvj->tvi", rot, points - transl[:, None])
+
+
+def _world_to_object(points, object_rotvec, object_transl) -> np.ndarray:
+    """:func:`_into_object_frame` with the object's pose as rotation vectors."""
+    from hpr.geometry.rotations import axis_angle_to_matrix_np
+
+    rot = axis_angle_to_matrix_np(np.asarray(object_rotvec, dtype=np.float64))
+    return _into_object_frame(_as_array(points, "hand vertices"), rot, np.asarray(object_transl, dtype=np.float64))
 
 
 def _select_frames(frames, rot, transl, hand):
