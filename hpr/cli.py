@@ -5,9 +5,10 @@ Python function, so everything the shell can do, Python code can do too.
 A module there defines ``register(subparsers)``, which adds its parser(s) and sets
 ``func`` (called with the parsed namespace) as the parser default.
 
-Errors a user can fix (:class:`hpr.errors.HprError`) print one line and exit 2; so
-does a dependency outside the supported range (:mod:`hpr.dependencies`), before any
-subcommand runs.
+Exit codes, the same for every command: 0 everything done; 1 some items failed
+(each with a failed row or line, and a summary line); 2 bad input or usage, one line
+on stderr and nothing run (:class:`hpr.errors.HprError`, or a dependency outside the
+supported range, :mod:`hpr.dependencies`); 130 interrupted by Ctrl-C.
 """
 
 from __future__ import annotations
@@ -17,7 +18,7 @@ import importlib
 import sys
 
 from hpr.dependencies import check_dependencies
-from hpr.errors import HprError
+from hpr.errors import HprError, SomeItemsFailed
 
 #: Subcommand modules, in the order ``hpr --help`` lists them.
 COMMAND_MODULES = (
@@ -56,6 +57,9 @@ def main(argv: list[str] | None = None) -> int:
     try:
         check_dependencies()
         result = args.func(args)
+    except SomeItemsFailed as exc:
+        print(f"hpr: {exc}", file=sys.stderr)
+        return 1
     except HprError as exc:
         print(f"hpr: error: {exc}", file=sys.stderr)
         return 2

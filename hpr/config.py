@@ -4,11 +4,19 @@ Every tunable of hpr is a field of a (possibly nested) dataclass with a document
 default. :func:`load_config` builds one from an optional TOML file, then applies
 ``key=value`` overrides such as ``"refine.epochs=50"`` (dotted keys reach nested
 dataclasses). Unknown keys and values of the wrong type are errors, never ignored.
+
+Every number has a range, checked by :func:`check_ranges` whenever a config is
+loaded: finite, and ``[0, inf)`` unless the class's ``RANGES`` (a ``ClassVar``
+mapping field names to intervals such as ``"(0, 1)"``, ``"[1, inf)"`` or ``"any"``)
+says otherwise. An error names the key, the range and the value, and the TOML file
+when the value came from one.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import math
+import re
 import tomllib
 import typing
 from pathlib import Path
@@ -63,18 +71,25 @@ def _coerce(value: Any, typ: Any, key: str) -> Any:
             raise HprError(f"config key '{key}': {value!r} is not an integer")
         try:
             as_float = float(value)
-        except (TypeError, ValueError):
+        except (TypeError, ValueError, OverflowError):
             raise HprError(f"config key '{key}': {value!r} is not an integer") from None
-        if as_float != int(as_float):
+        if not math.isfinite(as_float) or as_float != int(as_float):
             raise HprError(f"config key '{key}': {value!r} is not an integer")
         return int(as_float)
     if typ is float:
+        if isinstance(value, bool):
+            raise HprError(f"config key '{key}': {value!r} is not a number")
         try:
-            return float(value)
-        except (TypeError, ValueError):
+            as_float = float(value)
+        except (TypeError, ValueError, OverflowError):
             raise HprError(f"config key '{key}': {value!r} is not a number") from None
+        if not math.isfinite(as_float):
+            raise HprError(f"config key '{key}': {value!r} is not a finite number")
+        return as_float
     if typ is str:
-        return str(value)
+        if not isinstance(value, str):
+            raise HprError(f"config key '{key}': {value!r} is not a string")
+        return value
     if typ is Any:
         return value
     return value
@@ -150,14 +165,80 @@ def load_config(
     if toml_path is not None:
         path = Path(toml_path)
         try:
-            data = tomllib.loads(path.read_text())
+            data = tomllib.loads(path.read_text(encoding="utf-8"))
         except FileNotFoundError:
             raise HprError(f"config file {path} does not exist") from None
+        except IsADirectoryError:
+            raise HprError(f"config file {path} is a folder, not a TOML file") from None
+        except UnicodeDecodeError:
+            raise HprError(f"config file {path} is not UTF-8 text") from None
+        except OSError as exc:
+            raise HprError(f"config file {path} cannot be read ({exc.strerror or exc})") from None
         except tomllib.TOMLDecodeError as exc:
             raise HprError(f"config file {path} is not valid TOML: {exc}") from None
-        merged = {**to_dict(cfg), **{}}
-        cfg = from_dict(cls, _deep_merge(merged, data))
-    return apply_overrides(cfg, overrides)
+        try:
+            cfg = from_dict(cls, _deep_merge(to_dict(cfg), data))
+            check_ranges(cfg)
+        except HprError as exc:
+            raise HprError(f"config file {path}: {exc}") from None
+    cfg = apply_overrides(cfg, overrides)
+    check_ranges(cfg)
+    return cfg
+
+
+#: The range of a number field that its class's ``RANGES`` does not name.
+DEFAULT_RANGE = "[0, inf)"
+
+_INTERVAL = re.compile(r"^\s*([\[(])\s*([^,\s]+)\s*,\s*([^\s\])]+)\s*([\])])\s*$")
+
+
+def field_range(cls: type, name: str) -> str:
+    """The documented range of number field ``name`` of config class ``cls``."""
+    return getattr(cls, "RANGES", {}).get(name, DEFAULT_RANGE)
+
+
+def in_range(value: float, interval: str) -> bool:
+    """Whether finite ``value`` lies in ``interval`` ("[0, inf)", "(0, 1]", "any")."""
+    if interval == "any":
+        return True
+    match = _INTERVAL.match(interval)
+    if match is None:
+        raise ValueError(f"malformed range {interval!r}")
+    lo_bracket, lo, hi, hi_bracket = match.groups()
+    lo_v, hi_v = float(lo), float(hi)
+    above = value >= lo_v if lo_bracket == "[" else value > lo_v
+    below = value <= hi_v if hi_bracket == "]" else value < hi_v
+    return above and below
+
+
+def check_ranges(cfg: Any, prefix: str = "") -> None:
+    """Raise :class:`HprError` if a number of ``cfg`` (nested) is non-finite or out of range.
+
+    Numbers are int and float fields, optional ones (None passes) and tuples of
+    numbers; booleans are not numbers. All problems are named in one line.
+    """
+    problems = _range_problems(cfg, prefix)
+    if problems:
+        raise HprError("; ".join(problems))
+
+
+def _range_problems(cfg: Any, prefix: str) -> list[str]:
+    problems = []
+    for f in dataclasses.fields(cfg):
+        value = getattr(cfg, f.name)
+        key = f"{prefix}{f.name}"
+        if dataclasses.is_dataclass(value):
+            problems += _range_problems(value, f"{key}.")
+            continue
+        values = value if isinstance(value, (tuple, list)) else (value,)
+        numbers = [v for v in values if isinstance(v, (int, float)) and not isinstance(v, bool)]
+        interval = field_range(type(cfg), f.name)
+        for v in numbers:
+            if not math.isfinite(v):
+                problems.append(f"config key '{key}' must be a finite number, not {v}")
+            elif not in_range(v, interval):
+                problems.append(f"config key '{key}' must be in {interval}, not {v}")
+    return problems
 
 
 def _deep_merge(base: dict, update: dict) -> dict:

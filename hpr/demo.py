@@ -13,6 +13,9 @@ from __future__ import annotations
 import dataclasses
 from dataclasses import dataclass
 from pathlib import Path
+from typing import ClassVar
+
+from hpr.errors import HprError
 
 
 @dataclass
@@ -42,6 +45,9 @@ class DemoConfig:
         zero on every benchmark object; ``reports/refine_quality.md``).
     """
 
+    #: Ranges of the numbers that are not [0, inf) (hpr.config.check_ranges).
+    RANGES: ClassVar[dict[str, str]] = {"grasps": "[1, inf)", "frames": "[2, inf)", "workers": "[1, inf)"}
+
     object_name: str = "013_apple"
     grasps: int = 2
     frames: int = 60
@@ -64,6 +70,8 @@ class DemoOutputs:
     recordings: list[Path]
     scenes: list[Path]
     table: object
+    #: ``(grasp, error)`` of every grasp that failed.
+    failed: list[tuple[str, str]] = dataclasses.field(default_factory=list)
 
 
 def make_sample(sample_dir: str | Path, config: DemoConfig | None = None, *, progress: bool = True) -> Path:
@@ -94,13 +102,20 @@ def run_demo(out_dir: str | Path = "demo_output", config: DemoConfig | None = No
     progress : bool
         Progress bars.
     """
+    from hpr.bench.trajectory import min_frames
+    from hpr.config import check_ranges
+    from hpr.io import check_output_dir
     from hpr.pipeline.runner import RunConfig, run_dataset
     from hpr.refine.config import preset_config
 
     cfg = config or DemoConfig()
-    out = Path(out_dir)
-    sample = make_sample(out / "sample_data", cfg, progress=progress)
+    # Cheap checks first: the sample takes a minute to make.
+    check_ranges(cfg)
+    if cfg.frames < min_frames():
+        raise HprError(f"frames must be at least {min_frames()}, not {cfg.frames}")
+    out = check_output_dir(out_dir)
     refine = preset_config(cfg.preset)
+    sample = make_sample(out / "sample_data", cfg, progress=progress)
     refine = dataclasses.replace(refine, schedule=dataclasses.replace(refine.schedule, epochs=cfg.epochs))
     run_cfg = RunConfig(noise="paper", seed=cfg.seed, record=True, workers=cfg.workers, progress=progress, refine=refine)
     summary = run_dataset(sample, out / "run", run_cfg)
@@ -115,4 +130,5 @@ def run_demo(out_dir: str | Path = "demo_output", config: DemoConfig | None = No
         recordings=sorted(run_dir.glob("*/recording.rrd")),
         scenes=sorted(run_dir.glob("*/scene.xml")),
         table=summary.table,
+        failed=[(row["grasp"], row.get("error", "")) for row in summary.rows if row.get("status") != "ok"],
     )

@@ -1,7 +1,9 @@
 """One exception type for every problem a user can fix.
 
-The CLI turns an :class:`HprError` into a single line on stderr and exit code 2,
-so messages must name the file (or parameter) and the problem in one sentence.
+The CLI turns an :class:`HprError` into a single line on stderr and exit code 2
+(bad input or usage, nothing run), so messages must name the file (or parameter)
+and the problem in one sentence. :class:`SomeItemsFailed` is the one exception that
+comes after work was done and kept: exit code 1.
 """
 
 from __future__ import annotations
@@ -13,6 +15,10 @@ import numpy as np
 
 class HprError(Exception):
     """A user-facing error: bad input, a missing file, an impossible option."""
+
+
+class SomeItemsFailed(HprError):
+    """Some items of a batch failed after the others were done and written (exit code 1)."""
 
 
 def require_finite(name: str, value, where: str | Path | None = None) -> None:

@@ -372,18 +372,35 @@ def evaluate_dataset(
     -------
     DatasetEvaluation
     """
-    import pandas as pd
+    from hpr.config import check_ranges
+    from hpr.data.loading import iter_dataset
+    from hpr.io import check_output_dir, locked_dir
+    from hpr.refine.refiner import resolve_device
 
-    from hpr.data.loading import iter_dataset, load_grasp
-    from hpr.io import atomic_path
-
+    # Cheap checks first: a bad argument must not cost a refinement.
+    if limit is not None and limit < 1:
+        raise HprError(f"limit must be at least 1, not {limit} (leave it out for every grasp)")
+    if config is not None:
+        check_ranges(config)
+    device = str(resolve_device(device))
+    out_dir = check_output_dir(out_dir)
     refs = iter_dataset(root)
     if limit is not None:
         refs = refs[:limit]
     if not refs:
         raise HprError(f"data set {root} has no one-handed grasp")
-    out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
+    with locked_dir(out_dir, what="output folder"):
+        return _evaluate_locked(refs, out_dir, noise=noise, seed=seed, config=config, device=device,
+                                hand_model=hand_model, mano_dir=mano_dir, save_results=save_results, progress=progress)
+
+
+def _evaluate_locked(refs, out_dir: Path, *, noise, seed, config, device, hand_model, mano_dir, save_results, progress):
+    """:func:`evaluate_dataset` once its output folder is checked and locked."""
+    import pandas as pd
+
+    from hpr.data.loading import load_grasp
+    from hpr.io import atomic_path
+
     rows = []
     bar = None
     if progress:

@@ -1,10 +1,12 @@
-"""Small I/O helpers shared by every writer: atomic files, JSON, the cache folder."""
+"""Small I/O helpers shared by every writer: output checks, atomic files, JSON, the cache folder."""
 
 from __future__ import annotations
 
 import contextlib
+import errno
 import json
 import os
+import shutil
 import tempfile
 from pathlib import Path
 from typing import Any, Iterator
@@ -17,6 +19,94 @@ def cache_dir(kind: str) -> Path:
     return (Path(root).expanduser() if root else Path.home() / ".cache" / "hpr") / kind
 
 
+#: Free space an output location must have before a command starts, in bytes: enough
+#: for a grasp's results and plots. ``HPR_MIN_FREE_MB`` overrides it (0 turns it off).
+MIN_FREE_BYTES = 50 * 1024 * 1024
+
+
+def _min_free_bytes() -> int:
+    from hpr.errors import HprError
+
+    raw = os.environ.get("HPR_MIN_FREE_MB")
+    if raw is None:
+        return MIN_FREE_BYTES
+    try:
+        value = float(raw)
+    except ValueError:
+        value = -1.0
+    if not value >= 0:
+        raise HprError(f"HPR_MIN_FREE_MB must be a number of megabytes >= 0, not {raw!r}")
+    return int(value * 1024 * 1024)
+
+
+def check_output_dir(path: str | Path, what: str = "output folder") -> Path:
+    """Check, before any work, that ``path`` can be the folder a command writes.
+
+    It must be a folder or not exist yet (its nearest existing parent must then be
+    a folder), and that folder must be writable and have :data:`MIN_FREE_BYTES` free.
+    Nothing is created: a command that fails later on bad input leaves no empty
+    folder behind; the writers make the folder when they write the first file.
+
+    Raises
+    ------
+    HprError
+        One line naming ``path`` and what is wrong with it.
+    """
+    from hpr.errors import HprError
+
+    path = Path(path)
+    if path.exists() and not path.is_dir():
+        raise HprError(f"{what} {path} exists and is not a folder")
+    existing = path
+    while not existing.exists():
+        if existing.parent == existing:
+            break
+        existing = existing.parent
+    if not existing.is_dir():
+        raise HprError(f"{what} {path} cannot be made: {existing} is a file, not a folder")
+    _check_writable(existing, path, what)
+    return path
+
+
+def check_output_file(path: str | Path, what: str = "output file") -> Path:
+    """Like :func:`check_output_dir` for a single file: ``path`` must not be a folder,
+    and the folder it goes in must be (or can be made) writable, with free space."""
+    from hpr.errors import HprError
+
+    path = Path(path)
+    if path.is_dir():
+        raise HprError(f"{what} {path} is a folder")
+    check_output_dir(path.parent, what=f"folder of {what} {path}:")
+    return path
+
+
+def _check_writable(folder: Path, path: Path, what: str) -> None:
+    from hpr.errors import HprError
+
+    # os.access says yes to root on a read-only mount; creating a file is the real test.
+    try:
+        fd, probe = tempfile.mkstemp(prefix=".hpr-write-test.", dir=folder)
+        os.close(fd)
+        os.unlink(probe)
+    except OSError as exc:
+        raise HprError(f"{what} {path} is not writable ({exc.strerror or exc})") from None
+    need = _min_free_bytes()
+    free = shutil.disk_usage(folder).free
+    if free < need:
+        raise HprError(
+            f"{what} {path} has {free / 2**20:.1f} MB free, less than the {need / 2**20:.0f} MB hpr asks for "
+            "(set HPR_MIN_FREE_MB to change)"
+        )
+
+
+def write_error(path: Path, exc: OSError):
+    """The :class:`HprError` for a failed write of ``path``: one line, and the reason."""
+    from hpr.errors import HprError
+
+    reason = "the disk is full" if exc.errno == errno.ENOSPC else (exc.strerror or str(exc))
+    return HprError(f"cannot write {path}: {reason}; nothing was left half-written")
+
+
 @contextlib.contextmanager
 def atomic_path(path: str | Path) -> Iterator[Path]:
     """Yield a temporary path beside ``path``; rename it into place on success.
@@ -25,8 +115,11 @@ def atomic_path(path: str | Path) -> Iterator[Path]:
     The temporary name keeps the suffix, for libraries that choose a format by it.
     """
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=f".tmp{path.suffix}", dir=path.parent)
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=f".tmp{path.suffix}", dir=path.parent)
+    except OSError as exc:
+        raise write_error(path, exc) from None
     os.close(fd)
     # mkstemp makes owner-only files; outputs should get the usual umask permissions.
     umask = os.umask(0)
@@ -36,6 +129,9 @@ def atomic_path(path: str | Path) -> Iterator[Path]:
     try:
         yield tmp_path
         os.replace(tmp_path, path)
+    except OSError as exc:
+        # Only I/O on the file itself runs in the block (writers format first).
+        raise write_error(path, exc) from None
     finally:
         if tmp_path.exists():
             tmp_path.unlink()
@@ -131,3 +227,45 @@ def _jsonable_or_str(value: Any) -> Any:
         return _jsonable(value)
     except TypeError:
         return str(value)
+
+
+#: The lock file a command holds in the folder it writes (:func:`locked_dir`).
+LOCK_FILE = ".hpr.lock"
+
+
+@contextlib.contextmanager
+def locked_dir(path: str | Path, what: str = "run folder") -> Iterator[Path]:
+    """Hold an exclusive lock on folder ``path`` (made if missing) while the block runs.
+
+    A second hpr command on the same folder gets a one-line :class:`HprError` at once
+    instead of redoing, or half-overwriting, the first one's work. The lock is an
+    advisory ``flock`` on ``path/.hpr.lock``: the system releases it when the holder
+    exits, even by a kill, so a stale lock file never blocks a later run.
+    """
+    from hpr.errors import HprError
+
+    path = Path(path)
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+        fh = open(path / LOCK_FILE, "a+")
+    except OSError as exc:
+        raise write_error(path / LOCK_FILE, exc) from None
+    try:
+        try:
+            import fcntl
+        except ImportError:  # pragma: no cover - not POSIX: no lock, as before
+            fcntl = None
+        if fcntl is not None:
+            try:
+                fcntl.flock(fh.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except OSError:
+                fh.seek(0)
+                holder = fh.read().strip() or "another process"
+                raise HprError(f"{what} {path} is in use by another hpr command ({holder}); wait for it to finish") from None
+            fh.seek(0)
+            fh.truncate()
+            fh.write(f"pid {os.getpid()}\n")
+            fh.flush()
+        yield path
+    finally:
+        fh.close()

@@ -49,7 +49,7 @@ import subprocess
 import sys
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 
@@ -100,6 +100,9 @@ class RecordConfig:
     colours cost 4 bytes per vertex per logged frame, each hand mesh 12 bytes per
     vertex per logged frame (before rerun's compression).
     """
+
+    #: Ranges of the numbers that are not [0, inf) (hpr.config.check_ranges).
+    RANGES: ClassVar[dict[str, str]] = {"every": "[1, inf)"}
 
     every: int = 1
     force_scale: float = 0.01

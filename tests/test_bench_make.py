@@ -248,6 +248,7 @@ def test_cli_reports_an_incomplete_benchmark_in_one_line(env, tmp_path, capsys):
         ]
     )  # fmt: skip
     err = capsys.readouterr().err
-    assert code == 2
-    assert err.startswith("hpr: error: benchmark incomplete: big_box: 0 of 1") and err.count("\n") == 1
+    # Some items failed, the rest written: exit 1 by the README's rule (not 2, which means nothing ran).
+    assert code == 1
+    assert err.startswith("hpr: benchmark incomplete: big_box: 0 of 1") and err.count("\n") == 1
     assert Path(tmp_path / "out" / OBJECTS_CSV).is_file()

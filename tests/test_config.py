@@ -1,8 +1,9 @@
 from dataclasses import dataclass, field
+from typing import ClassVar
 
 import pytest
 
-from hpr.config import apply_overrides, load_config
+from hpr.config import apply_overrides, check_ranges, load_config
 from hpr.errors import HprError
 
 
@@ -63,3 +64,94 @@ def test_bad_toml(tmp_path):
     unknown.write_text("[inner]\ncolour = 'red'\n")
     with pytest.raises(HprError, match="inner.colour"):
         load_config(Outer, unknown)
+
+
+@dataclass
+class Ranged:
+    """A config with a documented range beside the default one."""
+
+    RANGES: ClassVar[dict[str, str]] = {"share": "(0, 1]", "offset": "any"}
+    rate: float = 1e-3
+    share: float = 0.5
+    offset: float = -2.0
+    steps: int = 3
+    sizes: tuple[float, ...] = (1.0, 2.0)
+    cap: float | None = None
+
+
+@pytest.mark.parametrize(
+    "override, words",
+    [
+        ("rate=-1", r"'rate' must be in \[0, inf\), not -1.0"),
+        ("share=0", r"'share' must be in \(0, 1\], not 0.0"),
+        ("share=1.5", r"'share' must be in \(0, 1\]"),
+        ("steps=-2", r"'steps' must be in \[0, inf\)"),
+        ("sizes=1,-3", r"'sizes' must be in \[0, inf\), not -3.0"),
+        ("cap=-0.5", r"'cap' must be in \[0, inf\)"),
+        ("rate=nan", "not a finite number"),
+        ("rate=inf", "not a finite number"),
+        ("rate=1e999", "not a finite number"),
+        ("steps=nan", "not an integer"),
+        ("steps=inf", "not an integer"),
+        ("steps=1e400", "not an integer"),
+    ],
+)
+def test_numbers_out_of_range_or_not_finite_are_one_line_errors(override, words):
+    with pytest.raises(HprError, match=words) as info:
+        load_config(Ranged, None, [override])
+    assert "\n" not in str(info.value)
+
+
+def test_ranges_accept_their_bounds_and_signed_fields():
+    cfg = load_config(Ranged, None, ["share=1", "offset=-40", "rate=0", "cap=none"])
+    assert cfg.share == 1.0 and cfg.offset == -40.0 and cfg.rate == 0.0 and cfg.cap is None
+
+
+def test_a_range_error_from_a_toml_file_names_the_file(tmp_path):
+    toml = tmp_path / "mine.toml"
+    toml.write_text("rate = -0.1\n")
+    with pytest.raises(HprError, match=r"config file .*mine.toml: config key 'rate' must be in \[0, inf\)"):
+        load_config(Ranged, toml)
+    toml.write_text("steps = 'three'\n")
+    with pytest.raises(HprError, match=r"mine.toml: config key 'steps'"):
+        load_config(Ranged, toml)
+
+
+def test_check_ranges_lists_every_problem_of_a_config_built_in_python():
+    with pytest.raises(HprError, match=r"'rate'.*; config key 'share'"):
+        check_ranges(Ranged(rate=-1.0, share=2.0))
+
+
+def test_every_shipped_config_and_preset_passes_its_own_ranges():
+    from hpr.bench.make import BenchConfig
+    from hpr.config import field_range, in_range
+    from hpr.demo import DemoConfig
+    from hpr.hand.builtin import BuiltinHandConfig
+    from hpr.hand.poses import PoseCorpusConfig
+    from hpr.pipeline.runner import RunConfig
+    from hpr.refine.config import PRESETS, preset_config
+
+    for cls in (RunConfig, DemoConfig, BenchConfig, BuiltinHandConfig, PoseCorpusConfig):
+        check_ranges(cls())
+    for name in PRESETS:
+        check_ranges(preset_config(name))
+    # A RANGES key that names no field would be a silently ignored range.
+    import dataclasses
+    import typing
+
+    seen = set()
+
+    def walk(cls):
+        if cls in seen:
+            return
+        seen.add(cls)
+        names = {f.name for f in dataclasses.fields(cls)}
+        assert set(getattr(cls, "RANGES", {})) <= names, cls
+        for key in getattr(cls, "RANGES", {}):
+            in_range(0.0, field_range(cls, key))  # parses
+        for typ in typing.get_type_hints(cls).values():
+            if dataclasses.is_dataclass(typ):
+                walk(typ)
+
+    for cls in (RunConfig, DemoConfig, BenchConfig, BuiltinHandConfig, PoseCorpusConfig):
+        walk(cls)

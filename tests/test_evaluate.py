@@ -108,3 +108,47 @@ def test_evaluate_cli_and_its_errors(dataset, tmp_path, capsys):
     assert main(["evaluate", str(tmp_path / "nowhere"), "--out", str(tmp_path / "x")]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "nowhere" in err[0]
+
+
+def test_evaluate_exits_1_with_a_failed_line_when_a_grasp_fails(dataset, tmp_path, capsys):
+    import shutil
+
+    root, _, model_path = dataset
+    broken = tmp_path / "broken"
+    shutil.copytree(root, broken)
+    ann = sorted(broken.glob("**/annotations.json"))[1]
+    ann.write_text("{ not json")
+    args = ["evaluate", str(broken), "--out", str(tmp_path / "ev"), "--hand-model", str(model_path), "--quiet"]
+    for item in FAST:
+        args += ["--set", item]
+    assert main(args) == 1
+    out = capsys.readouterr().out
+    assert "(2 grasps, 1 failed)" in out and "FAILED: " in out and "malformed JSON" in out
+    per = pd.read_csv(tmp_path / "ev" / "per_sequence.csv", keep_default_na=False)
+    assert (per["error"] != "").sum() == 1
+
+
+@pytest.mark.parametrize(
+    "extra, words",
+    [
+        (["--limit", "0"], "limit must be at least 1"),
+        (["--device", "tpu"], "--device must be auto, cpu, cuda"),
+        (["--set", "optim.lr_finger=-1"], r"'optim.lr_finger' must be in \[0, inf\)"),
+    ],
+)
+def test_evaluate_rejects_bad_options_before_any_work(dataset, tmp_path, capsys, extra, words):
+    root, _, model_path = dataset
+    assert main(["evaluate", str(root), "--out", str(tmp_path / "ev"), "--hand-model", str(model_path), "--quiet", *extra]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and __import__("re").search(words, err[0])
+    assert not (tmp_path / "ev").exists()
+
+
+def test_a_second_evaluate_on_a_locked_folder_stops_at_once(dataset, tmp_path, capsys):
+    from hpr.io import locked_dir
+
+    root, _, model_path = dataset
+    with locked_dir(tmp_path / "ev"):
+        assert main(["evaluate", str(root), "--out", str(tmp_path / "ev"), "--hand-model", str(model_path), "--quiet"]) == 2
+    assert "in use by another hpr command" in capsys.readouterr().err
+    assert not (tmp_path / "ev" / "per_sequence.csv").exists()

@@ -74,7 +74,8 @@ def test_folder_with_a_broken_sequence_gives_a_failed_row(tmp_path, monkeypatch,
     bad["hand_transl"][3, 1] = np.nan
     np.savez(tmp_path / "set" / "broken.npz", **bad)
     out = tmp_path / "out"
-    assert main(["validate", str(tmp_path / "set"), "--out", str(out), "--set", "static_test=false"]) == 0
+    # Some items failed, the others done: exit 1 (README, "Commands").
+    assert main(["validate", str(tmp_path / "set"), "--out", str(out), "--set", "static_test=false"]) == 1
     table = pd.read_csv(out / "validation.csv")
     assert list(table["name"]) == ["broken", "pinch"]
     assert list(table["status"]) == ["failed", "ok"]

@@ -29,7 +29,7 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass, field
-from typing import Literal
+from typing import ClassVar, Literal
 
 import numpy as np
 
@@ -86,6 +86,9 @@ class ReplayConfig:
         targets by that much cancels the lag. None: computed from the scene's welds
         (less one step, which the replay loop's ordering already leads by).
     """
+
+    #: Ranges of the numbers that are not [0, inf) (hpr.config.check_ranges).
+    RANGES: ClassVar[dict[str, str]] = {"timestep": "(0, inf)", "target_lead": "any"}
 
     timestep: float | None = None
     interpolation: Literal["cubic", "linear"] = "cubic"

@@ -31,7 +31,7 @@ from __future__ import annotations
 import importlib.resources
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Literal
+from typing import ClassVar, Literal
 
 import numpy as np
 
@@ -84,6 +84,9 @@ class SceneConfig:
     template : str
         Path of an alternative MJCF template; empty: the packaged ``scene.xml``.
     """
+
+    #: Ranges of the numbers that are not [0, inf) (hpr.config.check_ranges).
+    RANGES: ClassVar[dict[str, str]] = {"timestep": "(0, inf)", "coacd_threshold": "(0, 1]", "hand_max_pieces": "[1, inf)", "hand_density": "(0, inf)"}
 
     hand_mode: Literal["auto", "rigid", "articulated"] = "auto"
     timestep: float = 0.002

@@ -16,7 +16,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable, Iterable
+from typing import Any, Callable, ClassVar, Iterable
 
 import numpy as np
 
@@ -71,6 +71,9 @@ class ValidateConfig:
         Also run the ObMan/GraspTTA simulation-displacement protocol in PyBullet
         (:mod:`validation.pybullet_protocol`; needs ``pip install 'hpr[pybullet]'``).
     """
+
+    #: Ranges of the numbers that are not [0, inf) (hpr.config.check_ranges).
+    RANGES: ClassVar[dict[str, str]] = {"mesh_metric_stride": "[1, inf)"}
 
     scene: SceneConfig = field(default_factory=SceneConfig)
     replay: ReplayConfig = field(default_factory=ReplayConfig)

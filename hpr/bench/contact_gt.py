@@ -45,6 +45,8 @@ Everything random comes from the generator passed in.
 
 from __future__ import annotations
 
+from typing import ClassVar
+
 from dataclasses import dataclass
 
 import numpy as np
@@ -82,6 +84,9 @@ class ContactMapParams:
     max_view_angle_deg : float
         A camera sees a vertex whose normal is within this of its view direction.
     """
+
+    #: Ranges of the numbers that are not [0, inf) (hpr.config.check_ranges).
+    RANGES: ClassVar[dict[str, str]] = {"ambient": "[0, 1)", "floor": "[0, 1)", "cameras": "[1, inf)", "min_elevation_deg": "[0, 90]", "max_view_angle_deg": "[0, 90]", "smooth_noise": "[0, 1]", "white_noise": "[0, 1]"}
 
     touch_distance: float = 0.0
     decay_length: float = 0.0015

@@ -66,6 +66,8 @@ count (float32 reductions are not bit-identical across thread counts).
 
 from __future__ import annotations
 
+from typing import ClassVar
+
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -251,6 +253,9 @@ class GraspConfig:
     min_wrist_angle_deg : float
         ... or their wrist orientations differ by at least this, degrees.
     """
+
+    #: Ranges of the numbers that are not [0, inf) (hpr.config.check_ranges).
+    RANGES: ClassVar[dict[str, str]] = {"candidates": "[1, inf)", "refine_candidates": "[1, inf)", "roll_samples": "[1, inf)", "clearance_points": "[1, inf)", "close_step": "(0, inf)", "min_close_step": "(0, inf)"}
 
     strategies: tuple[str, ...] = ("power", "spherical", "tripod", "prismatic")
     candidates: int = 32

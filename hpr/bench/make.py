@@ -41,6 +41,8 @@ after everything found has been written.
 
 from __future__ import annotations
 
+from typing import ClassVar
+
 import hashlib
 import math
 import shutil
@@ -54,7 +56,7 @@ from hpr.bench.contact_gt import ContactMapParams
 from hpr.bench.grasp import PRESHAPES, Grasp, GraspConfig, GraspSynthesizer
 from hpr.bench.trajectory import TrajectoryConfig, make_trajectory
 from hpr.bench.true_hand import TrueHandParams
-from hpr.errors import HprError
+from hpr.errors import HprError, SomeItemsFailed
 from validation.replay import ReplayConfig
 from validation.scene import SceneConfig
 
@@ -113,6 +115,9 @@ class BenchConfig:
         ``max_rotation_drift_deg``.
     """
 
+    #: Ranges of the numbers that are not [0, inf) (hpr.config.check_ranges).
+    RANGES: ClassVar[dict[str, str]] = {"grasps_per_object": "[1, inf)", "frames": "[2, inf)", "rounds": "[1, inf)", "trajectory_tries": "[1, inf)", "threads": "[1, inf)", "sdf_cell": "(0, inf)"}
+
     grasps_per_object: int = 2
     frames: int = 120
     seed: int = 0
@@ -135,6 +140,15 @@ class BenchConfig:
     true_hand: TrueHandParams = field(default_factory=TrueHandParams)
 
     def validate(self) -> None:
+        from hpr.bench.trajectory import min_frames
+        from hpr.config import check_ranges
+
+        check_ranges(self)
+        if self.frames < min_frames(self.trajectory):
+            raise HprError(
+                f"frames must be at least {min_frames(self.trajectory)} (a rest of {self.trajectory.initial_rest} s and one "
+                f"{self.trajectory.min_segment_duration} s segment at {self.trajectory.fps} fps), not {self.frames}"
+            )
         if self.grasps_per_object < 1:
             raise HprError(f"grasps_per_object must be at least 1, not {self.grasps_per_object}")
         if self.rounds < 1 or self.trajectory_tries < 1:
@@ -387,6 +401,9 @@ def grasp_contact_map(obj, model, grasp: Grasp, rng: np.random.Generator, **kwar
 def _prepare_output(out: Path, overwrite: bool) -> None:
     from hpr.data.contactpose import DATASET_META_FILE, GRASPS_SUBDIR, MODELS_SUBDIR
 
+    from hpr.io import check_output_dir
+
+    check_output_dir(out, what="data-set folder")
     ours = [out / GRASPS_SUBDIR, out / MODELS_SUBDIR, out / DATASET_META_FILE, out / SUMMARY_CSV, out / OBJECTS_CSV]
     present = [p for p in ours if p.exists()]
     if present and not overwrite:
@@ -551,7 +568,7 @@ def _make(objects, out, cfg, model, label, replay_cfg, synth, say, progress) -> 
             f"{r.trajectory_failed} dropped on every trajectory)"
             for r in short
         )
-        raise HprError(f"benchmark incomplete: {detail}; wrote {len(made)} grasps to {out} (see {OBJECTS_CSV})")
+        raise SomeItemsFailed(f"benchmark incomplete: {detail}; wrote {len(made)} grasps to {out} (see {OBJECTS_CSV})")
     return result
 
 

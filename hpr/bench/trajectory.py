@@ -30,6 +30,8 @@ same random stream, so the result is deterministic per seed.
 
 from __future__ import annotations
 
+from typing import ClassVar
+
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -79,6 +81,9 @@ class TrajectoryConfig:
     max_attempts : int
         Redraws allowed before giving up.
     """
+
+    #: Ranges of the numbers that are not [0, inf) (hpr.config.check_ranges).
+    RANGES: ClassVar[dict[str, str]] = {"fps": "(0, inf)", "workspace_center": "any", "workspace_size": "(0, inf)", "max_attempts": "[1, inf)", "min_segment_duration": "(0, inf)"}
 
     fps: float = 30.0
     workspace_center: tuple[float, float, float] = (0.0, 1.0, 0.4)
@@ -167,6 +172,14 @@ class TrajectoryLimits:
     @property
     def ok(self) -> bool:
         return not self.violations
+
+
+def min_frames(config: TrajectoryConfig | None = None) -> int:
+    """The fewest frames a trajectory of ``config`` can have: the initial rest and one
+    segment of the shortest duration (and never fewer than 3)."""
+    cfg = config or TrajectoryConfig()
+    # The small slack keeps 0.8 s at 30 fps from rounding up to a 26th frame.
+    return max(3, int(np.ceil((cfg.initial_rest + cfg.min_segment_duration) * cfg.fps - 1e-9)) + 1)
 
 
 def min_jerk_profile(tau: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -312,12 +325,8 @@ def make_trajectory(
     start_p = np.asarray(cfg.workspace_center if start_position is None else start_position, dtype=np.float64)
     require_finite("trajectory pivot", pivot)
     require_finite("trajectory start pose", np.concatenate([start_r.as_rotvec(), start_p]))
-    min_duration = cfg.initial_rest + cfg.min_segment_duration
-    if num_frames < 3 or (num_frames - 1) / cfg.fps < min_duration:
-        raise HprError(
-            f"trajectory: {num_frames} frames at {cfg.fps} fps is too short; "
-            f"at least {int(np.ceil(min_duration * cfg.fps)) + 1} frames are needed"
-        )
+    if num_frames < min_frames(cfg):
+        raise HprError(f"trajectory: {num_frames} frames at {cfg.fps} fps is too short; at least {min_frames(cfg)} frames are needed")
     rng = np.random.default_rng(seed)
     times = np.arange(num_frames) / cfg.fps
     for _ in range(cfg.max_attempts):

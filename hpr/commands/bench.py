@@ -24,7 +24,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
             "at most 2 mm of penetration), keep those that hold the object under gravity in MuJoCo and through "
             "a smooth 6-DoF trajectory, and write them with ground-truth contact maps, hand forces and joints "
             "in the ContactPose layout under --out, with bench_summary.csv and bench_objects.csv. "
-            "Exit status 2 if an object got fewer grasps than asked for (everything found is still written)."
+            "Exit status 1 if an object got fewer grasps than asked for (everything found is still written)."
         ),
     )
     m.add_argument(

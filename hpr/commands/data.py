@@ -21,7 +21,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "check",
         help="list the grasps of a data set and every problem in them",
         description="List the grasps found under DIR (a ContactPose data/ folder, its contactpose_data/ "
-        "folder, or one grasp folder) and every problem in them. Exit status 1 if there is any.",
+        "folder, or one grasp folder) and every problem in them. Exit status 1 if there is any, 2 if DIR holds no grasp.",
     )
     c.add_argument("dir", type=Path, metavar="DIR")
     c.add_argument("--models", type=Path, default=None, metavar="DIR", help="folder of the object models {object}.ply (millimetres)")
@@ -52,7 +52,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 def _check(args: argparse.Namespace) -> int:
     from hpr.data.check import check_dataset
 
+    from hpr.errors import HprError
+
     report = check_dataset(args.dir, models_dir=args.models, mano_dir=args.mano_dir, load=not args.no_load)
+    if not report.grasps:
+        # Nothing to check is bad input (exit 2), not a data set with problems (exit 1).
+        raise HprError(f"{args.dir}: {report.problems[0]}" if report.problems else f"{args.dir} holds no grasp folders")
     print(report.format())
     return 0 if report.ok else 1
 
@@ -61,8 +66,11 @@ def _convert(args: argparse.Namespace) -> int:
     from hpr.data.loading import load_sequence
     from hpr.errors import HprError
 
+    from hpr.io import check_output_file
+
     if args.out.suffix != ".npz":
         raise HprError(f"--out {args.out}: a sequence file must end in .npz")
+    check_output_file(args.out)
     if not args.grasp_dir.is_dir():
         raise HprError(f"{args.grasp_dir} is not a grasp folder")
     seq = load_sequence(

@@ -40,4 +40,6 @@ def _run(args: argparse.Namespace) -> int:
         for path in paths:
             print(f"{label + ':':<12}{path}")
     print(f"\nopen a recording with: hpr show {out.recordings[0].parent}" if out.recordings else "")
-    return 0
+    for grasp, error in out.failed:
+        print(f"  {grasp}: FAILED: {error}")
+    return 1 if out.failed else 0

@@ -32,7 +32,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 def _export(args: argparse.Namespace) -> int:
     from hpr.hand.export import export_posed_hand
     from hpr.hand.quality import surface_report
+    from hpr.io import check_output_file
 
+    check_output_file(args.out)
     hand = export_posed_hand(args.out, model=args.model, pose=args.pose, betas=args.betas, side=args.side)
     report = surface_report(hand.vertices, hand.faces)
     closed = "watertight" if report.watertight else "not watertight"

@@ -87,9 +87,14 @@ def resolve_hand_model(spec: str | None, side: str = "right"):
 def _run(args: argparse.Namespace) -> int:
     from hpr.data.loading import load_sequence
     from hpr.evaluate import metric_columns
+    from hpr.io import check_output_dir
     from hpr.refine import Refiner
+    from hpr.refine.refiner import resolve_device
 
     cfg = build_config(args)
+    resolve_device(args.device)
+    # Before the optimisation, not when saving its result.
+    check_output_dir(args.out)
     hand_model = resolve_hand_model(args.hand_model)
     sequence = load_sequence(args.sequence, hand_model=hand_model, noise=args.noise, seed=args.seed)
     refiner = Refiner(sequence, cfg, seed=args.seed, device=args.device, hand_model=hand_model)

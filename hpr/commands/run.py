@@ -75,8 +75,11 @@ def _run(args: argparse.Namespace) -> int:
     from hpr.pipeline.report import format_summary
     from hpr.pipeline.runner import RunConfig, run_dataset
 
+    from hpr.errors import HprError
     from hpr.refine.config import preset_config
 
+    if args.limit is not None and args.limit < 1:
+        raise HprError(f"--limit must be at least 1, not {args.limit} (leave it out for every grasp)")
     base = RunConfig(refine=preset_config(args.preset))
     config = load_config(RunConfig, args.config, [*option_overrides(args), *args.overrides], base=base)
     summary = run_dataset(args.dataset, args.out, config)

@@ -66,6 +66,7 @@ def _run(args: argparse.Namespace) -> int:
     from pathlib import Path
 
     from hpr.config import load_config
+    from hpr.io import check_output_dir
     from validation.summary import protocol_agreement, verdict_summary
     from validation.validate import VALIDATION_CSV, ValidateConfig, load_inputs, validate_many
 
@@ -75,6 +76,7 @@ def _run(args: argparse.Namespace) -> int:
     if args.pybullet:
         overrides.append("pybullet=true")
     config = load_config(ValidateConfig, args.config, overrides)
+    check_output_dir(args.out)
     if config.pybullet:
         from validation.pybullet_protocol import pybullet_module
 
@@ -96,7 +98,7 @@ def _run(args: argparse.Namespace) -> int:
         else:
             state = "held"
         print(f"  {r.name}: {state}{drift}", file=sys.stdout)
-    return 0
+    return 1 if any(r.status != "ok" for r in results) else 0
 
 
 def _deepest(r) -> str:

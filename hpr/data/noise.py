@@ -35,6 +35,8 @@ recorded in ``sequence.meta["noise"]``.
 
 from __future__ import annotations
 
+from typing import ClassVar
+
 import zlib
 from dataclasses import asdict, dataclass
 
@@ -83,6 +85,9 @@ class NoiseParams:
         ``estimator``: share of each error's variance that is independent per frame
         (the rest is the smooth drift); an assumption, as above.
     """
+
+    #: Ranges of the numbers that are not [0, inf) (hpr.config.check_ranges).
+    RANGES: ClassVar[dict[str, str]] = {"estimator_white_share": "[0, 1]"}
 
     pose_sigma: float = 0.1
     translation_sigma: float = 0.005

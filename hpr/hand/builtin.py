@@ -52,6 +52,8 @@ How it is built:
 
 from __future__ import annotations
 
+from typing import ClassVar
+
 import argparse
 import math
 import sys
@@ -155,6 +157,9 @@ class BuiltinHandConfig:
     max_influences : int
         Joints kept per vertex (4).
     """
+
+    #: Ranges of the numbers that are not [0, inf) (hpr.config.check_ranges).
+    RANGES: ClassVar[dict[str, str]] = {"hand_length": "(0, inf)", "grid_step": "(0, inf)", "edge_per_radius": "(0, inf)", "min_edge": "(0, inf)", "max_edge": "(0, inf)", "max_influences": "[1, inf)"}
 
     hand_length: float = REFERENCE_HAND_LENGTH
     grid_step: float = 0.002

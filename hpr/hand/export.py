@@ -81,6 +81,11 @@ def posed_hand(
         require_finite("betas", beta_arr)
         if beta_arr.size != n_betas:
             raise HprError(f"betas: got {beta_arr.size} value(s), the hand model {hand.source or model} has {n_betas}")
+        if np.abs(beta_arr).max(initial=0.0) > MAX_ABS_BETA:
+            raise HprError(
+                f"betas: {np.abs(beta_arr).max():g} is outside +-{MAX_ABS_BETA:g}; shape coefficients are in standard "
+                "deviations of the model's shape space, and real hands lie within about +-3"
+            )
     finger_pose = named_pose(pose, hand)
     layer = HandLayer(hand, pose_space="axis_angle", flat_hand_mean=True, dtype=torch.float64)
     with torch.no_grad():
@@ -95,6 +100,12 @@ def posed_hand(
         side=hand.side,
         pose=pose,
     )
+
+
+#: The largest shape coefficient :func:`export_posed_hand` accepts. MANO's betas are
+#: in standard deviations of its shape space (Romero et al. 2017); beyond about 5 the
+#: mesh stops looking like a hand, and 1e6 gives one kilometres long.
+MAX_ABS_BETA = 10.0
 
 
 def export_posed_hand(

@@ -28,6 +28,8 @@ its PCA gives ``hands_components`` and ``hands_mean`` of the built-in hand.
 
 from __future__ import annotations
 
+from typing import ClassVar
+
 from dataclasses import dataclass
 
 import numpy as np
@@ -342,6 +344,9 @@ class PoseCorpusConfig:
     coupling_noise_deg : float
         Noise on the DIP coupling, degrees.
     """
+
+    #: Ranges of the numbers that are not [0, inf) (hpr.config.check_ranges).
+    RANGES: ClassVar[dict[str, str]] = {"n_samples": "[1, inf)"}
 
     n_samples: int = 4000
     grasps: tuple = (

@@ -41,14 +41,14 @@ import traceback
 import zlib
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable, Literal
+from typing import Any, Callable, ClassVar, Literal
 
 import numpy as np
 
-from hpr.config import to_dict
+from hpr.config import check_ranges, to_dict
 from hpr.data.noise import NoiseParams
 from hpr.errors import HprError
-from hpr.io import write_json_atomic
+from hpr.io import LOCK_FILE, check_output_dir, locked_dir, write_json_atomic
 from hpr.record import RECORDING_NAME, RecordConfig
 from hpr.refine.config import RefineConfig, default_config
 from validation.validate import ValidateConfig
@@ -124,6 +124,9 @@ class RunConfig:
     progress : bool
         Show progress bars (grasps; epochs too when running in-process).
     """
+
+    #: Ranges of the numbers that are not [0, inf) (hpr.config.check_ranges).
+    RANGES: ClassVar[dict[str, str]] = {"workers": "[1, inf)"}
 
     refine: RefineConfig = field(default_factory=default_config)
     validate: ValidateConfig = field(default_factory=ValidateConfig)
@@ -250,11 +253,9 @@ def _hand_model(spec: str, side: str):
 
 
 def _device(spec: str) -> str:
-    if spec == "auto":
-        import torch
+    from hpr.refine.refiner import resolve_device
 
-        return "cuda" if torch.cuda.is_available() else "cpu"
-    return spec
+    return str(resolve_device(spec))
 
 
 def load_run_sequence(ref, config: RunConfig):
@@ -469,7 +470,7 @@ def _prepare_out_dir(out_dir: Path, config: RunConfig, dataset_dir: Path) -> Non
                 "use another --out, or the same settings to resume it"
             )
         return
-    if out_dir.exists() and any(out_dir.iterdir()):
+    if out_dir.exists() and any(p.name != LOCK_FILE for p in out_dir.iterdir()):
         raise HprError(f"output folder {out_dir} is not empty and holds no {RUN_JSON}; choose a new or empty folder")
     from hpr import __version__
 
@@ -519,9 +520,6 @@ def run_dataset(
         Bad data set, selection or configuration; a run folder made with other
         settings.
     """
-    from hpr.pipeline.engines import execute
-    from hpr.pipeline.report import write_reports
-
     t0 = time.perf_counter()
     config = config or RunConfig()
     job = job or process_grasp
@@ -529,8 +527,20 @@ def run_dataset(
         raise HprError(f"workers must be at least 1, not {config.workers}")
     if config.engine not in ("local", "ray"):
         raise HprError(f"engine must be 'local' or 'ray', not {config.engine!r}")
+    check_ranges(config)
+    _device(config.device)  # an unknown or absent device fails here, not once per grasp
     dataset_dir, out_dir = Path(dataset_dir), Path(out_dir)
+    check_output_dir(out_dir, what="run folder")
     refs = select_grasps(dataset_dir, config)
+    with locked_dir(out_dir):
+        return _run_locked(dataset_dir, out_dir, refs, config, job, t0)
+
+
+def _run_locked(dataset_dir: Path, out_dir: Path, refs, config: RunConfig, job, t0: float) -> RunSummary:
+    """:func:`run_dataset` once the run folder is locked."""
+    from hpr.pipeline.engines import execute
+    from hpr.pipeline.report import write_reports
+
     _prepare_out_dir(out_dir, config, dataset_dir)
 
     rows: dict[str, dict[str, Any]] = {}

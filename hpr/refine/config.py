@@ -25,7 +25,7 @@ both benchmarks (``reports/refine_quality.md``, ``reports/refine_diagnosis.md``)
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Literal
+from typing import ClassVar, Literal
 
 
 @dataclass
@@ -71,6 +71,9 @@ class PhysicsConfig:
     mass : float or None
         Object mass in kg; None takes the sequence's object mass.
     """
+
+    #: Ranges of the numbers that are not [0, inf) (hpr.config.check_ranges).
+    RANGES: ClassVar[dict[str, str]] = {"p0": "(0, 1)", "mass": "(0, inf)"}
 
     f_max: float = 5.0
     mu_s: float = 0.8
@@ -147,6 +150,9 @@ class AttractionConfig:
         ``distal`` better (2.14 -> 1.38 mm).
     """
 
+    #: Ranges of the numbers that are not [0, inf) (hpr.config.check_ranges).
+    RANGES: ClassVar[dict[str, str]] = {"reach": "(0, inf)", "target": "any"}
+
     reach: float = 0.015
     target: float = 0.0
     falloff: float = 0.003
@@ -181,6 +187,9 @@ class ForceNetConfig:
         -4, 1.8 %) starts from small forces that grow to what the motion needs.
     """
 
+    #: Ranges of the numbers that are not [0, inf) (hpr.config.check_ranges).
+    RANGES: ClassVar[dict[str, str]] = {"layers": "[2, inf)", "width": "[1, inf)", "normal_bias": "any"}
+
     layers: int = 6
     width: int = 16
     normal_bias: float = 0.0
@@ -209,6 +218,9 @@ class ScheduleConfig:
         Visit the batches of an epoch in a random (seeded) order (hpr).
     """
 
+    #: Ranges of the numbers that are not [0, inf) (hpr.config.check_ranges).
+    RANGES: ClassVar[dict[str, str]] = {"batch_frames": "[1, inf)", "object_samples": "[1, inf)", "z_start": "(0, inf)", "z_end": "(0, inf)"}
+
     epochs: int = 300
     batch_frames: int = 40
     object_samples: int = 5000
@@ -233,7 +245,20 @@ class OptimConfig:
     these rates refined the measured grasps slightly worse and 3x slower (the
     fast path's caches are rebuilt more often; measured during development on
     synthesised grasps, not kept in ``reports/``).
+
+    Attributes
+    ----------
+    global_slowdown_epoch : int
+        From this epoch on (0: never), the four global pose rates (object and hand,
+        translation and rotation) are multiplied by ``global_slowdown`` (hpr; a
+        staged schedule: the globals resolve penetration early at full rate, then
+        stop absorbing the corrections that the finger pose should make).
+    global_slowdown : float
+        The factor, in (0, 1] (1: no change).
     """
+
+    #: Ranges of the numbers that are not [0, inf) (hpr.config.check_ranges).
+    RANGES: ClassVar[dict[str, str]] = {"beta1": "[0, 1)", "beta2": "[0, 1)", "global_slowdown": "(0, 1]"}
 
     lr_object_transl: float = 1.0e-4
     lr_object_rot: float = 1.0e-3
@@ -243,6 +268,8 @@ class OptimConfig:
     lr_force: float = 3.0e-3
     beta1: float = 0.9
     beta2: float = 0.999
+    global_slowdown_epoch: int = 0
+    global_slowdown: float = 1.0
 
 
 @dataclass
@@ -301,6 +328,9 @@ class FastConfig:
         both agree to the reported digits (0.9915 mm, 91.88 %). A grid of 0.5 mm cells
         also closes the gap (0.994 mm, 91.82 %) but takes 25 times longer.
     """
+
+    #: Ranges of the numbers that are not [0, inf) (hpr.config.check_ranges).
+    RANGES: ClassVar[dict[str, str]] = {"p_tol": "(0, 1)", "candidates": "[1, inf)", "step_candidates": "[1, inf)", "sdf_cell": "(0, inf)"}
 
     p_tol: float = 1.0e-2
     margin: float = 0.003

@@ -115,6 +115,36 @@ class _HandToObject:
         return signed_distance(flat, self.vertices, self.topology, k=8).distance.reshape(points.shape[:-1])
 
 
+def resolve_device(spec: str | torch.device) -> torch.device:
+    """The torch device ``spec`` names, checked to exist here.
+
+    ``"auto"`` is CUDA where torch sees a GPU, else the CPU; ``"cpu"``, ``"cuda"``,
+    ``"cuda:N"`` and ``"mps"`` are checked against this machine.
+
+    Raises
+    ------
+    HprError
+        An unknown device name, or one this machine does not have.
+    """
+    if isinstance(spec, str) and spec.strip().lower() == "auto":
+        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
+    try:
+        device = torch.device(spec)
+    except (RuntimeError, TypeError, ValueError):
+        raise HprError(f"--device must be auto, cpu, cuda, cuda:N or mps, not {spec!r}") from None
+    if device.type == "cuda":
+        if not torch.cuda.is_available():
+            raise HprError(f"--device {spec} was asked for, but torch sees no CUDA device here")
+        if device.index is not None and device.index >= torch.cuda.device_count():
+            raise HprError(f"--device {spec}: this machine has {torch.cuda.device_count()} CUDA device(s)")
+    elif device.type == "mps":
+        if not (getattr(torch.backends, "mps", None) and torch.backends.mps.is_available()):
+            raise HprError(f"--device {spec} was asked for, but torch sees no MPS device here")
+    elif device.type != "cpu":
+        raise HprError(f"--device must be auto, cpu, cuda, cuda:N or mps, not {spec!r}")
+    return device
+
+
 class Refiner:
     """One refinement run; :func:`refine` is the usual entry point.
 
@@ -147,12 +177,7 @@ class Refiner:
         self._check_config()
         self.sequence = sequence
         self.seed = int(seed)
-        try:
-            self.device = torch.device(device)
-        except (RuntimeError, TypeError):
-            raise HprError(f"--device must be a torch device such as cpu, cuda or cuda:1, not {device!r}") from None
-        if self.device.type == "cuda" and not torch.cuda.is_available():
-            raise HprError("--device cuda was asked for, but torch sees no CUDA device here")
+        self.device = resolve_device(device)
         self.dtype = torch.float64 if cfg.dtype == "float64" else torch.float32
         dt_, dev = self.dtype, self.device
 
@@ -260,7 +285,10 @@ class Refiner:
 
     # ----------------------------------------------------------------- checks
     def _check_config(self) -> None:
+        from hpr.config import check_ranges
+
         cfg = self.cfg
+        check_ranges(cfg)
         p, s = cfg.physics, cfg.schedule
         problems = []
         if not 0.0 < p.p0 < 1.0:
@@ -269,6 +297,8 @@ class Refiner:
             problems.append(f"fast.p_tol must be in (0, physics.p0), not {cfg.fast.p_tol}")
         if s.epochs < 0:
             problems.append(f"schedule.epochs must be >= 0, not {s.epochs}")
+        if cfg.optim.global_slowdown_epoch < 0 or not 0.0 < cfg.optim.global_slowdown <= 1.0:
+            problems.append("optim.global_slowdown_epoch must be >= 0 and optim.global_slowdown in (0, 1]")
         if not (s.z_start > 0 and s.z_end > 0):
             problems.append("schedule.z_start and schedule.z_end must be positive")
         if s.object_samples < 1:
@@ -547,6 +577,9 @@ class Refiner:
             for epoch in range(cfg.schedule.epochs):
                 te = time.perf_counter()
                 z = float(self.z[epoch])
+                if epoch == cfg.optim.global_slowdown_epoch > 0:
+                    for group in self.optimizer.param_groups[:4]:
+                        group["lr"] *= cfg.optim.global_slowdown
                 order = self.rng.permutation(len(self.batches)) if cfg.schedule.shuffle_batches else np.arange(len(self.batches))
                 sums = dict.fromkeys(history, 0.0)
                 for bi in order:
