@@ -285,3 +285,33 @@ def test_the_demo_uses_the_default_preset():
     from hpr.refine.config import DEFAULT_PRESET
 
     assert DemoConfig().preset == DEFAULT_PRESET
+
+
+def test_a_config_built_in_python_is_range_checked_too(toy):
+    import dataclasses
+
+    bad = dataclasses.replace(RefineConfig(), optim=dataclasses.replace(RefineConfig().optim, lr_finger=-1.0))
+    with pytest.raises(HprError, match=r"'optim.lr_finger' must be in \[0, inf\)"):
+        Refiner(toy, bad, hand_model=MODEL)
+
+
+@pytest.mark.parametrize("spec", ["tpu", "cuda:x", "meta"])
+def test_unknown_devices_are_one_line_errors(spec):
+    from hpr.refine.refiner import resolve_device
+
+    with pytest.raises(HprError, match="--device must be auto, cpu, cuda"):
+        resolve_device(spec)
+    assert resolve_device("cpu").type == "cpu"
+    assert resolve_device("auto").type == ("cuda" if torch.cuda.is_available() else "cpu")
+
+
+def test_the_global_rates_switch_at_their_epoch_and_only_they(toy):
+    cfg = _cfg("schedule.epochs=3", "schedule.batch_frames=4", "schedule.object_samples=60",
+               "optim.global_lr_switch_epoch=2", "optim.global_lr_factor=0.25")  # fmt: skip
+    refiner = Refiner(toy, cfg, hand_model=MODEL)
+    seen = []
+    refiner.run(on_epoch=lambda epoch, _: seen.append([g["lr"] for g in refiner.optimizer.param_groups]))
+    o = cfg.optim
+    rates = [o.lr_object_transl, o.lr_object_rot, o.lr_hand_transl, o.lr_hand_rot, o.lr_finger, o.lr_force]
+    assert seen[0] == seen[1] == pytest.approx(rates)
+    assert seen[2] == pytest.approx([r * 0.25 for r in rates[:4]] + rates[4:])

@@ -248,17 +248,18 @@ class OptimConfig:
 
     Attributes
     ----------
-    global_slowdown_epoch : int
+    global_lr_switch_epoch : int
         From this epoch on (0: never), the four global pose rates (object and hand,
-        translation and rotation) are multiplied by ``global_slowdown`` (hpr; a
-        staged schedule: the globals resolve penetration early at full rate, then
-        stop absorbing the corrections that the finger pose should make).
-    global_slowdown : float
-        The factor, in (0, 1] (1: no change).
+        translation and rotation) are multiplied by ``global_lr_factor`` (hpr; a
+        staged schedule: below 1 the globals resolve penetration early at full rate
+        and then stop absorbing corrections that the finger pose should make; above
+        1, started slow, the fingers move first and the globals catch up later).
+    global_lr_factor : float
+        The factor, > 0 (1: no change).
     """
 
     #: Ranges of the numbers that are not [0, inf) (hpr.config.check_ranges).
-    RANGES: ClassVar[dict[str, str]] = {"beta1": "[0, 1)", "beta2": "[0, 1)", "global_slowdown": "(0, 1]"}
+    RANGES: ClassVar[dict[str, str]] = {"beta1": "[0, 1)", "beta2": "[0, 1)", "global_lr_factor": "(0, inf)"}
 
     lr_object_transl: float = 1.0e-4
     lr_object_rot: float = 1.0e-3
@@ -268,8 +269,8 @@ class OptimConfig:
     lr_force: float = 3.0e-3
     beta1: float = 0.9
     beta2: float = 0.999
-    global_slowdown_epoch: int = 0
-    global_slowdown: float = 1.0
+    global_lr_switch_epoch: int = 0
+    global_lr_factor: float = 1.0
 
 
 @dataclass

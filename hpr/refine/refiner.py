@@ -297,8 +297,6 @@ class Refiner:
             problems.append(f"fast.p_tol must be in (0, physics.p0), not {cfg.fast.p_tol}")
         if s.epochs < 0:
             problems.append(f"schedule.epochs must be >= 0, not {s.epochs}")
-        if cfg.optim.global_slowdown_epoch < 0 or not 0.0 < cfg.optim.global_slowdown <= 1.0:
-            problems.append("optim.global_slowdown_epoch must be >= 0 and optim.global_slowdown in (0, 1]")
         if not (s.z_start > 0 and s.z_end > 0):
             problems.append("schedule.z_start and schedule.z_end must be positive")
         if s.object_samples < 1:
@@ -577,9 +575,9 @@ class Refiner:
             for epoch in range(cfg.schedule.epochs):
                 te = time.perf_counter()
                 z = float(self.z[epoch])
-                if epoch == cfg.optim.global_slowdown_epoch > 0:
+                if epoch == cfg.optim.global_lr_switch_epoch > 0:
                     for group in self.optimizer.param_groups[:4]:
-                        group["lr"] *= cfg.optim.global_slowdown
+                        group["lr"] *= cfg.optim.global_lr_factor
                 order = self.rng.permutation(len(self.batches)) if cfg.schedule.shuffle_batches else np.arange(len(self.batches))
                 sums = dict.fromkeys(history, 0.0)
                 for bi in order:
