@@ -55,6 +55,8 @@ def _coerce(value: Any, typ: Any, key: str) -> Any:
     if origin in (tuple, list):
         if isinstance(value, str):
             value = [v for v in value.replace(",", " ").split() if v]
+        if not isinstance(value, (list, tuple)):
+            raise HprError(f"config key '{key}': {value!r} is not a list")
         inner = args[0] if args else Any
         items = [_coerce(v, inner, key) for v in value]
         return tuple(items) if origin is tuple else items
@@ -102,7 +104,7 @@ def from_dict(cls: type[C], data: dict[str, Any], prefix: str = "") -> C:
     for key, value in data.items():
         full = f"{prefix}{key}"
         if key not in types:
-            raise HprError(f"unknown config key '{full}' (known: {', '.join(sorted(types))})")
+            raise HprError(f"unknown config key {full!r} (known: {', '.join(sorted(types))})")
         typ = types[key]
         if dataclasses.is_dataclass(typ):
             if not isinstance(value, dict):
@@ -135,7 +137,7 @@ def _set(obj: Any, path: list[str], raw: str, full: str) -> Any:
     types = _field_types(type(obj))
     head = path[0]
     if head not in types:
-        raise HprError(f"unknown config key '{full}' (known: {', '.join(sorted(types))})")
+        raise HprError(f"unknown config key {full!r} (known: {', '.join(sorted(types))})")
     if len(path) == 1:
         if dataclasses.is_dataclass(types[head]):
             raise HprError(f"config key '{full}' is a table; set one of its fields")

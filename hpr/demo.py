@@ -46,7 +46,7 @@ class DemoConfig:
     """
 
     #: Ranges of the numbers that are not [0, inf) (hpr.config.check_ranges).
-    RANGES: ClassVar[dict[str, str]] = {"grasps": "[1, inf)", "frames": "[2, inf)", "workers": "[1, inf)"}
+    RANGES: ClassVar[dict[str, str]] = {"grasps": "[1, inf)", "frames": "[2, inf)", "workers": "[1, 1024]", "seed": "[0, 4294967295]", "epochs": "[0, 1000000]"}
 
     object_name: str = "013_apple"
     grasps: int = 2

@@ -199,15 +199,29 @@ def read_npz_with_header(path: str | Path, what: str, expected_format: str, requ
 
     from hpr.errors import HprError
 
+    import zlib
+
     path = Path(path)
     if not path.is_file():
         raise HprError(f"{what} {path} does not exist")
     try:
+        # The central directory declares each array's unpacked size, and zipfile stops
+        # at it: summing it first refuses a zip bomb before anything is unpacked.
+        with zipfile.ZipFile(path) as archive:
+            unpacked = sum(info.file_size for info in archive.infolist())
+        limit = _max_npz_bytes()
+        if unpacked > limit:
+            raise HprError(
+                f"{what} {path} unpacks to {unpacked / 2**20:,.1f} MB, more than the limit of "
+                f"{limit / 2**20:,.0f} MB (set HPR_MAX_NPZ_MB to change)"
+            )
         with np.load(path, allow_pickle=False) as data:
             raw_header = str(data["header"])
             arrays = {k: data[k] for k in data.files if k != "header"}
-    except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile) as exc:
-        raise HprError(f"{what} {path} is not a readable hpr .npz file ({exc})") from None
+    except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile, NotImplementedError, zlib.error) as exc:
+        # NotImplementedError: a compression method zipfile lacks; zlib.error: a damaged stream.
+        reason = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        raise HprError(f"{what} {path} is not a readable hpr .npz file ({reason})") from None
     try:
         header = json.loads(raw_header)
     except json.JSONDecodeError as exc:
@@ -219,6 +233,26 @@ def read_npz_with_header(path: str | Path, what: str, expected_format: str, requ
     if missing:
         raise HprError(f"{what} {path} lacks {', '.join(missing)}")
     return header, arrays
+
+
+#: The most an hpr ``.npz`` may unpack to, in bytes: a 10,000-frame sequence of a
+#: 500,000-vertex object is under 100 MB. ``HPR_MAX_NPZ_MB`` overrides it.
+MAX_NPZ_BYTES = 2 * 2**30
+
+
+def _max_npz_bytes() -> int:
+    from hpr.errors import HprError
+
+    raw = os.environ.get("HPR_MAX_NPZ_MB")
+    if raw is None:
+        return MAX_NPZ_BYTES
+    try:
+        value = float(raw)
+    except ValueError:
+        value = 0.0
+    if not value > 0:
+        raise HprError(f"HPR_MAX_NPZ_MB must be a positive number of megabytes, not {raw!r}")
+    return int(value * 2**20)
 
 
 def _jsonable_or_str(value: Any) -> Any:

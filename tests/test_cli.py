@@ -25,7 +25,7 @@ def _one_line_error(capsys) -> str:
 @pytest.mark.parametrize(
     "argv, words",
     [
-        (["demo", "--epochs", "-1"], r"config key 'epochs' must be in \[0, inf\), not -1"),
+        (["demo", "--epochs", "-1"], r"config key 'epochs' must be in \[0, 1000000\], not -1"),
         (["demo", "--frames", "10"], "frames must be at least 25"),
         (["bench", "make", "--objects", "builtin", "--only", "013_apple", "--frames", "20"], "frames must be at least 25"),
         (["hand", "export", "--betas", "1e6", "0", "0", "0", "0", "0", "0", "0", "0", "0"], "betas: 1e"),
@@ -85,3 +85,10 @@ def test_some_items_failed_is_exit_1(monkeypatch, capsys):
     monkeypatch.setattr("hpr.commands.show._run", fails)
     assert main(["show", "anything"]) == 1
     assert capsys.readouterr().err.strip() == "hpr: benchmark incomplete: apple 1 of 2"
+
+
+def test_the_parsers_names_agree_with_the_modules_they_stand_for():
+    from hpr.commands.data import FORMATS
+    from hpr.data.loading import DATA_FORMATS
+
+    assert FORMATS == DATA_FORMATS

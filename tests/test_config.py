@@ -155,3 +155,27 @@ def test_every_shipped_config_and_preset_passes_its_own_ranges():
 
     for cls in (RunConfig, DemoConfig, BenchConfig, BuiltinHandConfig, PoseCorpusConfig):
         walk(cls)
+
+
+@pytest.mark.parametrize(
+    "toml, words",
+    [
+        ("sizes = 5\n", "is not a list"),  # a scalar where a tuple belongs (was a TypeError)
+        ("sizes = {a = 1}\n", "is not a list"),  # a table was taken as its keys
+        ('"a\\nb" = 1\n', r"unknown config key 'a\\nb'"),  # the key echoed on one line
+    ],
+)
+def test_fuzzer_found_toml_cases_are_one_line_errors(tmp_path, toml, words):
+    path = tmp_path / "c.toml"
+    path.write_text(toml)
+    with pytest.raises(HprError, match=words) as info:
+        load_config(Ranged, path)
+    assert "\n" not in str(info.value)
+
+
+def test_run_config_bounds_workers_threads_and_seed():
+    from hpr.pipeline.runner import RunConfig
+
+    for bad in ("workers=1e300", "torch_threads=100000000000", "seed=99999999999999999999", "seed=-1"):
+        with pytest.raises(HprError, match="must be in"):
+            load_config(RunConfig, None, [bad])

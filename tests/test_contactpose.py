@@ -397,3 +397,76 @@ def test_gt_joints_from_the_mano_fit(tmp_path):
     np.testing.assert_allclose(gap, 0.004 * np.sqrt(3), atol=1e-10)
     with pytest.raises(HprError, match="gt_joints_from"):
         read_contactpose_grasp(exp["grasp"], hand_model=model, gt_joints_from="both")
+
+
+@pytest.mark.parametrize(
+    "field, value, words",
+    [
+        ("fps", "30", r"'fps' must be a number in 0\.1\.\.10000 \(frames per second\), not str '30'"),
+        ("gravity", "down", r"'gravity' must be a list of 3 finite numbers \(m/s\^2\), not str"),
+        ("gravity", [0.0, -9.8], r"'gravity' must be a list of 3 finite numbers \(m/s\^2\), not list \[0\.0, -9\.8\]"),
+        ("gravity", [0.0, -980.0, 0.0], r"'gravity' list \[0\.0, -980\.0, 0\.0\] has a magnitude over 100"),
+        ("gravity", [0, -(10**30), 0], r"'gravity' list .* has a magnitude over 100"),
+        ("object_masses", {"ball": 10**30}, r"'object_masses' of 'ball' is int 1000"),
+        ("object_masses", {"a\nb": -1.0, "ball": 0.2}, r"'object_masses' of 'a\\nb' is float -1\.0"),
+        ("object_masses", {"ball": "0.2"}, r"'object_masses' of 'ball' is str '0\.2'"),
+        ("object_masses", {"ball": -1}, r"'object_masses' of 'ball' is int -1"),
+        ("ncomps", 15.5, r"'ncomps' must be an integer"),
+        ("contact_encoding", "rgb", r"'contact_encoding' must be 'raw' or 'contactpose'"),
+    ],
+)
+def test_dataset_metadata_fields_are_validated(tmp_path, field, value, words):
+    model = make_tiny_hand_model()
+    grasp = write_contactpose_grasp(tmp_path, 2, "use", "ball", grasp_sequence(model, num_frames=5), model)
+    _damage(tmp_path / "hpr_dataset.json", lambda m: m.update({field: value}))
+    with pytest.raises(HprError, match=r"hpr_dataset\.json: " + words) as info:
+        read_contactpose_grasp(grasp, hand_model=model)
+    assert "\n" not in str(info.value)
+
+
+@pytest.mark.parametrize("where", ["annotations", "fits"])
+def test_valid_flag_must_be_a_boolean(tmp_path, where):
+    model = make_tiny_hand_model()
+    grasp = write_contactpose_grasp(tmp_path, 2, "use", "ball", grasp_sequence(model, num_frames=5), model)
+    if where == "annotations":
+        # bool("false") is True: the left hand would be read as valid, and its null joints
+        # reported as a shape problem.
+        _damage(grasp / "annotations.json", lambda a: a["hands"][0].update(valid="false"))
+        words = r"annotations.json left hand: 'valid' must be true or false, not str 'false'"
+    else:
+        _damage(grasp / "mano_fits_15.json", lambda f: f[1].update(valid="true"))
+        words = r"mano_fits_15.json right hand: 'valid' must be true or false, not str 'true'"
+    with pytest.raises(HprError, match=words):
+        read_contactpose_grasp(grasp, hand_model=model)
+
+
+def test_bad_fps_and_gravity_arguments_are_one_line_errors(tmp_path):
+    model = make_tiny_hand_model()
+    grasp = write_contactpose_grasp(tmp_path, 2, "use", "ball", grasp_sequence(model, num_frames=5), model)
+    with pytest.raises(HprError, match=r"gravity has shape \(2,\), expected \(3,\)"):
+        read_contactpose_grasp(grasp, hand_model=model, gravity=[0.0, -9.8])
+    with pytest.raises(HprError, match=r"gravity must hold numbers"):
+        read_contactpose_grasp(grasp, hand_model=model, gravity=["a", "b", "c"])
+    with pytest.raises(HprError, match=r"fps must be a number"):
+        read_contactpose_grasp(grasp, hand_model=model, fps="fast")
+
+
+def test_object_model_in_metres_is_refused_with_unit_advice(tmp_path):
+    model = make_tiny_hand_model()
+    grasp = write_contactpose_grasp(tmp_path, 2, "use", "ball", grasp_sequence(model, num_frames=5), model)
+    ball = trimesh.creation.icosphere(subdivisions=2, radius=0.04)  # metres, where ContactPose has mm
+    ball.export(tmp_path / "object_models" / "ball.ply")
+    with pytest.raises(HprError, match=r"full2_use_ball: object mesh .*ball\.ply: extent 0\.08 mm with units='mm' is too small.*in metres"):
+        read_contactpose_grasp(grasp, hand_model=model)
+
+
+def test_json_with_an_endless_integer_is_a_one_line_error(tmp_path):
+    # Python refuses to parse integers past 4300 digits with a plain ValueError.
+    model = make_tiny_hand_model()
+    grasp = write_contactpose_grasp(tmp_path, 2, "use", "ball", grasp_sequence(model, num_frames=5), model)
+    (grasp / "hpr_gt_force.json").write_text('{"format": "hpr-gt-force/1", "force": ' + "9" * 5000 + "}")
+    with pytest.raises(HprError, match=r"hpr_gt_force\.json cannot be parsed"):
+        read_contactpose_grasp(grasp, hand_model=model)
+    (tmp_path / "hpr_dataset.json").write_text('{"format": "hpr-dataset/1", "fps": ' + "9" * 5000 + "}")
+    with pytest.raises(HprError, match=r"hpr_dataset\.json is not readable JSON"):
+        read_contactpose_grasp(grasp, hand_model=model)

@@ -140,3 +140,22 @@ def test_contact_map_on_other_geometry_is_a_warning(clean):
     report = check_dataset(root, hand_model=model)
     assert report.ok
     assert any("differ from the object model's by up to 10 mm" in w for w in report.grasps[0].warnings)
+
+
+def test_metadata_fields_and_flags_are_checked(clean, tmp_path, capsys):
+    root, model, grasps = clean
+    _edit(root / "hpr_dataset.json", lambda m: m.update(gravity=[0.0, -9.8], fps="30"))
+    _edit(grasps[0] / "annotations.json", lambda a: a["hands"][0].update(valid="false"))
+    report = check_dataset(root, hand_model=model)
+    assert not report.ok
+    assert any("'gravity' must be a list of 3 finite numbers" in p for p in report.problems)
+    assert any("'fps' must be a number" in p for p in report.problems)
+    p1 = report.grasps[0].problems
+    assert any("left hand: 'valid' must be true or false, not str 'false'" in p for p in p1), p1
+    assert not any("joints" in p for p in p1)
+    # `hpr data convert` must not write a file from such metadata.
+    model_file = model.save_npz(tmp_path / "tiny.npz")
+    out = tmp_path / "out.npz"
+    assert main(["data", "convert", str(grasps[1]), "--out", str(out), "--mano-dir", str(model_file)]) == 2
+    assert "hpr_dataset.json: 'fps' must be a number" in capsys.readouterr().err
+    assert not out.exists()

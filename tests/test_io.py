@@ -115,3 +115,35 @@ def test_locked_dir_refuses_a_second_holder_and_frees_on_exit(tmp_path):
                 pass
     with locked_dir(tmp_path / "run"):
         pass
+
+
+def test_an_npz_that_unpacks_past_the_limit_is_refused_before_reading(tmp_path, monkeypatch):
+    import numpy as np
+
+    from hpr.errors import HprError
+    from hpr.io import read_npz_with_header, write_npz_with_header
+
+    path = write_npz_with_header(tmp_path / "big.npz", {"format": "f"}, {"zeros": np.zeros(300_000)})
+    assert path.stat().st_size < 100_000  # zeros pack small: only the declared size tells
+    monkeypatch.setenv("HPR_MAX_NPZ_MB", "1")
+    with pytest.raises(HprError, match=r"unpacks to 2.3 MB, more than the limit of 1 MB"):
+        read_npz_with_header(path, "sequence file", "f")
+    monkeypatch.delenv("HPR_MAX_NPZ_MB")
+    header, arrays = read_npz_with_header(path, "sequence file", "f")
+    assert arrays["zeros"].shape == (300_000,)
+
+
+def test_an_npz_with_an_unknown_compression_method_is_one_line(tmp_path):
+    import numpy as np
+
+    from hpr.errors import HprError
+    from hpr.io import read_npz_with_header, write_npz_with_header
+
+    path = write_npz_with_header(tmp_path / "x.npz", {"format": "f"}, {"a": np.arange(5.0)})
+    raw = bytearray(path.read_bytes())
+    central = raw.find(b"PK\x01\x02")
+    raw[central + 10 : central + 12] = (99).to_bytes(2, "little")  # a method zipfile does not know
+    path.write_bytes(bytes(raw))
+    with pytest.raises(HprError, match="not a readable hpr .npz file") as info:
+        read_npz_with_header(path, "sequence file", "f")
+    assert "\n" not in str(info.value)

@@ -17,6 +17,7 @@ import json
 import logging
 import os
 import pickle
+import re
 import subprocess
 import sys
 import types
@@ -599,3 +600,87 @@ def test_inconsistent_sparse_regressor(tmp_path, arrays):
     data = dict(arrays, J_regressor=m)
     path.write_bytes(pickle.dumps(data, protocol=2))
     _expect_error(lambda: load_mano_pickle(path), str(path), "'J_regressor'", "inconsistent")
+
+
+def _bad_regressor_rows():
+    regressor = make_mano_arrays()["J_regressor"].copy()
+    regressor[5] = 0.0
+    return regressor
+
+
+@pytest.mark.parametrize(
+    "key, bad, expected",
+    [
+        # All-zero rows used to load and then fail as a LinAlgError (SVD) when posed.
+        ("J_regressor", np.zeros((16, V)), "'J_regressor' row 0 (wrist) sums to 0, expected 1"),
+        ("J_regressor", _bad_regressor_rows(), "'J_regressor' row 5 (middle2) sums to 0"),
+        ("J_regressor", np.full((16, V), 1.0 / V), "joints do not make a hand"),
+        ("weights", np.full((V, 16), 0.5), "'weights' rows must be non-negative and sum to 1"),
+        ("v_template", make_mano_arrays()["v_template"] * 1000.0, "is it in millimetres?"),
+        ("f", np.full((F, 3), np.nan), "'f' has non-finite values"),
+        ("f", np.full((F, 3), 1e300), "'f' must hold integers"),
+    ],
+)
+def test_unusable_rig_is_refused(tmp_path, arrays, key, bad, expected):
+    path = write_mano_pickle(tmp_path / "MANO_RIGHT.pkl", dict(arrays, **{key: bad}))
+    _expect_error(lambda: load_mano_pickle(path), str(path), expected)
+
+
+def test_huge_declared_sparse_shape_is_refused_before_densifying(tmp_path, arrays):
+    # 200000 x 200000 dense would be 298 GiB; the stored arrays are tiny.
+    m = scipy.sparse.csc_matrix((200_000, 200_000))
+    path = tmp_path / "MANO_RIGHT.pkl"
+    path.write_bytes(pickle.dumps(dict(arrays, J_regressor=m), protocol=5))
+    _expect_error(lambda: load_mano_pickle(path), str(path), "'J_regressor' has shape (200000, 200000), expected (16, 778)")
+
+
+def test_nested_list_sizes_are_checked_before_conversion(tmp_path, arrays):
+    # One row list referenced a million times: 6 MB of pickle, 7 TB as an array.
+    row = [0.0] * 1_000_000
+    path = tmp_path / "MANO_RIGHT.pkl"
+    path.write_bytes(pickle.dumps(dict(arrays, posedirs=[row] * 1_000_000), protocol=2))
+    _expect_error(lambda: load_mano_pickle(path), str(path), "'posedirs' has shape (1000000, 1000000")
+
+
+@pytest.mark.parametrize(
+    "payload, expected",
+    [
+        # LONG_BINPUT 0x0fffffff: the C unpickler allocates and clears a 4 GiB memo table.
+        (b"\x80\x02}r\xff\xff\xff\x0f.", "lacks the key(s) v_template"),
+        # _reconstruct(ndarray, (10**9,), 'b'): an allocation sized by the file.
+        (b"\x80\x02cnumpy.core.multiarray\n_reconstruct\ncnumpy\nndarray\nJ\x00\xca\x9a;\x85U\x01b\x87R.", "placeholder (0,)"),
+    ],
+)
+def test_memo_indices_and_reconstruct_shapes_cannot_allocate(tmp_path, payload, expected):
+    import resource
+    import time
+
+    path = tmp_path / "MANO_RIGHT.pkl"
+    path.write_bytes(payload)
+    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    start = time.perf_counter()
+    with pytest.raises(HprError, match=re.escape(expected)):
+        load_mano_pickle(path)
+    assert time.perf_counter() - start < 1.0
+    assert resource.getrusage(resource.RUSAGE_SELF).ru_maxrss - peak < 100_000  # KiB
+
+
+def test_npz_hand_model_fields_are_checked(tmp_path, tiny_hand_model):
+    path = tiny_hand_model.save_npz(tmp_path / "hand.npz")
+    with np.load(path) as data:
+        content = {k: data[k] for k in data.files}
+    for changes, expected in (
+        ({"f": content["f"].astype(str)}, "'f' holds <U"),
+        ({"kintree_table": np.array([[-1] + [20] * 15, list(range(16))])}, "must each precede their joint"),
+        ({"extra": np.zeros(3)}, "unknown array(s) extra"),
+        ({"f": np.zeros((0, 3), np.int64)}, "at least 4 vertices and 4 faces"),
+    ):
+        np.savez(path, **dict(content, **changes))
+        _expect_error(lambda: HandModel.load_npz(path), str(path), expected)
+
+
+def test_float16_faces_load_without_overflow(tmp_path, arrays):
+    # Found by the fuzzer: the integer check compared a float16 array with 2**62, an
+    # overflow (a RuntimeWarning, an error under the test settings). 0..777 are exact.
+    path = write_mano_pickle(tmp_path / "MANO_RIGHT.pkl", dict(arrays, f=arrays["f"].astype(np.float16)))
+    np.testing.assert_array_equal(load_mano_pickle(path).f, arrays["f"].astype(np.int64))

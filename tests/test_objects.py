@@ -124,17 +124,97 @@ def test_millimetre_units_scale_to_metres(tmp_path):
     assert obj.name == "b"
 
 
-def test_wrong_unit_warnings(tmp_path):
+def test_wrong_units_are_errors_with_matching_advice(tmp_path):
     big = tmp_path / "big.ply"
     _box(extents=(100.0, 200.0, 50.0)).export(big)
-    with pytest.warns(UserWarning, match=r"too large.*units='mm'"):
+    with pytest.raises(HprError, match=r"big\.ply: extent 200 m with units='m' is too large.*millimetres \(units='mm'\)"):
         load_object_mesh(big)  # a millimetre model read as metres
     small = tmp_path / "small.ply"
     _box(extents=(0.1, 0.2, 0.05)).export(small)
-    with pytest.warns(UserWarning, match="too small"):
+    with pytest.raises(HprError, match=r"small\.ply: extent 0\.2 mm with units='mm' is too small.*in metres \(units='m'\)"):
         load_object_mesh(small, units="mm")  # a metre model read as millimetres
+    tiny = tmp_path / "tiny.ply"
+    _box(extents=(0.00075, 0.0005, 0.0005)).export(tiny)
+    with pytest.raises(HprError, match=r"extent 0\.75 mm with units='m' is too small for a hand-held object") as info:
+        load_object_mesh(tiny)  # already in metres: no unit advice fits
+    assert "metres?" not in str(info.value) and "no unit makes it plausible" in str(info.value)
     with pytest.raises(HprError, match="unknown units 'inch'"):
         load_object_mesh(small, units="inch")
+
+
+def test_extent_is_checked_for_arrays_too():
+    # A sequence file's mesh arrives as arrays: a millimetre mesh must not reach the SDF grid.
+    box = _box(extents=(60.0, 40.0, 100.0))
+    with pytest.raises(HprError, match=r"seq\.npz: extent 100 m .*too large.*millimetres"):
+        object_from_arrays("box", box.vertices, box.faces, mass=0.2, source="seq.npz")
+
+
+def test_sdf_grid_refuses_absurd_sizes_before_allocating():
+    from hpr.geometry.sdf import ObjectSDF
+
+    box = _box(extents=(60.0, 40.0, 100.0))  # millimetres taken as metres: ~1e15 nodes
+    with pytest.raises(HprError, match=r"extent 100 m needs a signed-distance grid of .* nodes"):
+        ObjectSDF.from_mesh(box.vertices, box.faces, cache=False)
+
+
+def test_mesh_size_limit_and_override(tmp_path, monkeypatch):
+    path = tmp_path / "sphere.ply"
+    sphere = trimesh.creation.icosphere(subdivisions=3, radius=0.05)  # 1280 faces
+    sphere.export(path)
+    monkeypatch.setenv("HPR_MAX_MESH_FACES", "1000")
+    with pytest.raises(HprError, match=r"sphere\.ply has 1,280 faces, more than the limit of 1,000.*HPR_MAX_MESH_FACES"):
+        load_object_mesh(path)
+    stl = tmp_path / "sphere.stl"
+    sphere.export(stl)
+    with pytest.raises(HprError, match=r"sphere\.stl has 1,280 faces"):
+        load_object_mesh(stl)
+    with pytest.raises(HprError, match="has 1,280 faces"):
+        object_from_arrays("s", sphere.vertices, sphere.faces, mass=0.1)
+    monkeypatch.setenv("HPR_MAX_MESH_FACES", "2000")
+    assert load_object_mesh(path).faces.shape == (1280, 3)
+    monkeypatch.setenv("HPR_MAX_MESH_FACES", "lots")
+    with pytest.raises(HprError, match="HPR_MAX_MESH_FACES='lots' must be a positive integer"):
+        load_object_mesh(path)
+
+
+def test_ply_header_counts_are_checked_before_parsing(tmp_path):
+    path = tmp_path / "liar.ply"
+    path.write_bytes(b"ply\nformat binary_little_endian 1.0\nelement vertex 4000000000\nproperty float x\n"
+                     b"property float y\nproperty float z\nelement face 4\nproperty list uchar int vertex_indices\n"
+                     b"end_header\n" + bytes(64))  # fmt: skip
+    with pytest.raises(HprError, match=r"liar\.ply has 4,000,000,000 vertices"):
+        load_object_mesh(path)
+    path.write_bytes(b"ply\nformat ascii 1.0\nelement vertex -4\n")
+    with pytest.raises(HprError, match=r"liar\.ply is not a readable PLY mesh"):
+        load_object_mesh(path)
+
+
+@pytest.mark.parametrize(
+    "kwargs, words",
+    [
+        ({"mass": "0.2"}, "mass must be a number in kg, not str"),
+        ({"mass": np.array(["0.2"])}, "mass must be a number in kg, not ndarray"),
+        ({"mass": True}, "mass must be a number in kg, not bool"),
+        ({"mass": float("nan")}, "mass must be a positive finite number"),
+        ({"mass": 5000.0}, "mass 5000 kg is outside the plausible range"),
+        ({"density": "800"}, "density must be a number in kg/m\\^3, not str"),
+        ({"density": 1e6}, "outside the plausible range"),
+    ],
+)
+def test_mass_and_density_types_and_ranges(kwargs, words):
+    box = _box()
+    with pytest.raises(HprError, match=words):
+        object_from_arrays("b", box.vertices, box.faces, source="seq.npz", **kwargs)
+
+
+def test_non_numeric_arrays_are_refused():
+    box = _box()
+    with pytest.raises(HprError, match=r"vertices must hold numbers, not <U"):
+        object_from_arrays("b", box.vertices.astype(str), box.faces)
+    with pytest.raises(HprError, match=r"faces must hold numbers"):
+        object_from_arrays("b", box.vertices, box.faces.astype(complex))
+    with pytest.raises(HprError, match=r"face indices must lie in"):
+        object_from_arrays("b", box.vertices, box.faces * 1e300)
 
 
 def test_stl_is_merged_and_obj_loads(tmp_path):

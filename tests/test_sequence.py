@@ -87,3 +87,82 @@ def test_load_rejects_bad_files(tmp_path):
     np.savez(wrong, header=np.array('{"format": "something-else"}'))
     with pytest.raises(HprError, match="format"):
         Sequence.load(wrong)
+
+
+def _rewrite(path, header=None, arrays=None, drop=()):
+    """Rewrite a sequence file with some header fields and arrays replaced (as a user's
+    own code might write it)."""
+    import json
+
+    with np.load(path) as data:
+        head = json.loads(str(data["header"]))
+        content = {k: data[k] for k in data.files if k != "header"}
+    head.update(header or {})
+    content.update(arrays or {})
+    for key in drop:
+        content.pop(key, None)
+    np.savez(path, header=np.array(json.dumps(head)), **content)
+    return path
+
+
+@pytest.mark.parametrize(
+    "header, arrays, words",
+    [
+        ({"object_mass": "0.2"}, None, r"header field 'object_mass' must be a number \(kg\) or null, not str"),
+        ({"fps": "30"}, None, r"header field 'fps' must be a number, not str"),
+        ({"ncomps": True}, None, r"header field 'ncomps' must be an integer, not bool"),
+        ({"meta": [1]}, None, r"header field 'meta' must be an object"),
+        ({"fps": 1e9}, None, r"fps 1e\+09 is outside the plausible range"),
+        (None, {"gravity": np.array([0.0, -9.8])}, r"gravity has shape \(2,\), expected \(3,\)"),
+        (None, {"gravity": np.array([0.0, -980.0, 0.0])}, r"gravity has magnitude 980 m/s\^2"),
+        (None, {"hand_pose": np.array(["a"] * 15)}, r"field 'hand_pose' must hold numbers, not <U1"),
+        (None, {"betas": np.zeros(10, complex)}, r"field 'betas' must hold numbers"),
+        (None, {"gt_contact": np.full(8, 2.0)}, r"gt_contact must lie in \[0, 1\]"),
+        (None, {"extra": np.zeros(3)}, r"unknown array\(s\) extra"),
+        (None, {"object_transl": np.zeros(())}, r"object_transl has shape \(\), expected \(T, 3\)"),
+    ],
+)
+def test_load_validates_every_field(tmp_path, header, arrays, words):
+    path = _rewrite(make_sequence().save(tmp_path / "toy.npz"), header, arrays)
+    with pytest.raises(HprError, match=words) as info:
+        Sequence.load(path)
+    message = str(info.value)
+    assert message.startswith(f"sequence file {path}") and "\n" not in message
+
+
+def test_millimetre_object_in_a_sequence_file_is_refused(tmp_path):
+    seq = make_sequence()
+    path = _rewrite(seq.save(tmp_path / "toy.npz"), arrays={"object_vertices": seq.object.vertices * 1000.0})
+    with pytest.raises(HprError, match=r"toy\.npz: object mesh: extent 100 m .*too large.*millimetres"):
+        Sequence.load(path)
+
+
+def _patch_zip(path, edit):
+    raw = bytearray(path.read_bytes())
+    edit(raw)
+    path.write_bytes(bytes(raw))
+
+
+def test_damaged_zip_structures_are_one_line_errors(tmp_path):
+    # zipfile raises NotImplementedError for an unknown compression method and zlib.error
+    # for a corrupt deflate stream; neither may escape as a traceback.
+    path = make_sequence().save(tmp_path / "toy.npz")
+    good = path.read_bytes()
+
+    def unknown_method(raw):
+        at = raw.find(b"PK\x01\x02")  # first central-directory entry
+        raw[at + 10 : at + 12] = (99).to_bytes(2, "little")
+
+    _patch_zip(path, unknown_method)
+    with pytest.raises(HprError, match=r"toy\.npz is not a readable hpr \.npz file"):
+        Sequence.load(path)
+
+    def corrupt_stream(raw):
+        at = raw.find(b"PK\x03\x04")  # first local header: 30 bytes, then the name, then data
+        start = at + 30 + int.from_bytes(raw[at + 26 : at + 28], "little") + int.from_bytes(raw[at + 28 : at + 30], "little")
+        raw[start : start + 4] = b"\xff\xff\xff\xff"
+
+    path.write_bytes(good)
+    _patch_zip(path, corrupt_stream)
+    with pytest.raises(HprError, match=r"toy\.npz is not a readable hpr \.npz file"):
+        Sequence.load(path)

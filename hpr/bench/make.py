@@ -116,7 +116,7 @@ class BenchConfig:
     """
 
     #: Ranges of the numbers that are not [0, inf) (hpr.config.check_ranges).
-    RANGES: ClassVar[dict[str, str]] = {"grasps_per_object": "[1, inf)", "frames": "[2, inf)", "rounds": "[1, inf)", "trajectory_tries": "[1, inf)", "threads": "[1, inf)", "sdf_cell": "(0, inf)"}
+    RANGES: ClassVar[dict[str, str]] = {"grasps_per_object": "[1, inf)", "frames": "[2, inf)", "rounds": "[1, inf)", "trajectory_tries": "[1, inf)", "threads": "[1, 1024]", "seed": "[0, 4294967295]", "sdf_cell": "(0, inf)"}
 
     grasps_per_object: int = 2
     frames: int = 120

@@ -11,9 +11,14 @@ from pathlib import Path
 
 from hpr.data.noise import NOISE_PROTOCOLS
 
+#: hpr.data.loading.DATA_FORMATS (not imported here, so that building the parser
+#: loads no reader; a test checks that they agree).
+FORMATS = ("auto", "sequence", "contactpose", "dexycb", "ho3d")
+FORMAT_HELP = "layout of the input (default auto: detected from its files): a ContactPose folder, a DexYCB or HO-3D sequence folder"
+
 
 def register(subparsers: argparse._SubParsersAction) -> None:
-    p = subparsers.add_parser("data", help="check ContactPose-layout data sets, convert grasps to sequence files")
+    p = subparsers.add_parser("data", help="check data sets, convert ContactPose, DexYCB and HO-3D sequences to sequence files")
     sub = p.add_subparsers(dest="data_command", metavar="ACTION")
     p.set_defaults(func=lambda args: (p.print_help(), 2)[1])
 
@@ -21,9 +26,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "check",
         help="list the grasps of a data set and every problem in them",
         description="List the grasps found under DIR (a ContactPose data/ folder, its contactpose_data/ "
-        "folder, or one grasp folder) and every problem in them. Exit status 1 if there is any, 2 if DIR holds no grasp.",
+        "folder, or one grasp folder; or a DexYCB or HO-3D sequence folder) and every problem in them. "
+        "Exit status 1 if there is any, 2 if DIR holds no grasp.",
     )
     c.add_argument("dir", type=Path, metavar="DIR")
+    c.add_argument("--format", choices=FORMATS, default="auto", help=FORMAT_HELP)
     c.add_argument("--models", type=Path, default=None, metavar="DIR", help="folder of the object models {object}.ply (millimetres)")
     c.add_argument("--mano-dir", type=Path, default=None, metavar="D", help="MANO files, to also read each grasp into a sequence")
     c.add_argument("--no-load", action="store_true", help="check files only; do not read grasps into sequences")
@@ -31,10 +38,15 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
     v = sub.add_parser(
         "convert",
-        help="write a sequence file (.npz) from a ContactPose grasp folder",
-        description="Read GRASP_DIR (ContactPose layout) and write it as an hpr sequence file.",
+        help="write a sequence file (.npz) from a ContactPose grasp folder or a DexYCB or HO-3D sequence",
+        description="Read GRASP_DIR (a ContactPose grasp folder, or a DexYCB or HO-3D sequence folder) and write "
+        "it as an hpr sequence file.",
     )
     v.add_argument("grasp_dir", type=Path, metavar="GRASP_DIR")
+    v.add_argument("--format", choices=FORMATS, default="auto", help=FORMAT_HELP)
+    v.add_argument("--gravity", type=float, nargs=3, default=None, metavar=("GX", "GY", "GZ"),
+                   help="gravity in m/s^2, in the data's own frame (HO-3D: its OpenGL camera frame; DexYCB: the "
+                   "world frame read); default: each reader's documented estimate")  # fmt: skip
     v.add_argument("--out", type=Path, required=True, metavar="FILE.npz")
     v.add_argument("--mano-dir", type=Path, default=None, metavar="D", help="MANO files (MANO_RIGHT.pkl) the fits were made with")
     v.add_argument("--models", type=Path, default=None, metavar="DIR", help="folder of the object models {object}.ply (millimetres)")
@@ -54,7 +66,7 @@ def _check(args: argparse.Namespace) -> int:
 
     from hpr.errors import HprError
 
-    report = check_dataset(args.dir, models_dir=args.models, mano_dir=args.mano_dir, load=not args.no_load)
+    report = check_dataset(args.dir, models_dir=args.models, mano_dir=args.mano_dir, load=not args.no_load, format=args.format)
     if not report.grasps:
         # Nothing to check is bad input (exit 2), not a data set with problems (exit 1).
         raise HprError(f"{args.dir}: {report.problems[0]}" if report.problems else f"{args.dir} holds no grasp folders")
@@ -71,15 +83,16 @@ def _convert(args: argparse.Namespace) -> int:
     if args.out.suffix != ".npz":
         raise HprError(f"--out {args.out}: a sequence file must end in .npz")
     check_output_file(args.out)
+    from hpr.data.loading import detect_format
+
     if not args.grasp_dir.is_dir():
-        raise HprError(f"{args.grasp_dir} is not a grasp folder")
+        raise HprError(f"{args.grasp_dir} is not a grasp or sequence folder")
+    fmt = detect_format(args.grasp_dir) if args.format == "auto" else args.format
+    options = {"gt_joints_from": args.gt_joints} if fmt == "contactpose" else {}
+    if args.gravity is not None:
+        options["gravity"] = args.gravity
     seq = load_sequence(
-        args.grasp_dir,
-        mano_dir=args.mano_dir,
-        models_dir=args.models,
-        noise=args.noise,
-        seed=args.seed,
-        gt_joints_from=args.gt_joints,
+        args.grasp_dir, format=fmt, mano_dir=args.mano_dir, models_dir=args.models, noise=args.noise, seed=args.seed, **options
     )
     seq.save(args.out)
     print(f"wrote {args.out}: sequence '{seq.name}', {seq.num_frames} frames, object {seq.object.name} ({seq.object.num_vertices} vertices)")

@@ -91,11 +91,13 @@ def _run(args: argparse.Namespace) -> int:
     from hpr.refine import Refiner
     from hpr.refine.refiner import resolve_device
 
+    from hpr.data.loading import sequence_side
+
     cfg = build_config(args)
     resolve_device(args.device)
     # Before the optimisation, not when saving its result.
     check_output_dir(args.out)
-    hand_model = resolve_hand_model(args.hand_model)
+    hand_model = resolve_hand_model(args.hand_model, sequence_side(args.sequence) if Path(args.sequence).is_dir() else "right")
     sequence = load_sequence(args.sequence, hand_model=hand_model, noise=args.noise, seed=args.seed)
     refiner = Refiner(sequence, cfg, seed=args.seed, device=args.device, hand_model=hand_model)
     has_truth = sequence.gt_joints is not None or sequence.gt_contact is not None

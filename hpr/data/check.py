@@ -33,9 +33,11 @@ from hpr.data.contactpose import (
     SESSION_PATTERN,
     find_dataset_metadata,
     find_object_model,
+    metadata_problems,
     parse_grasp_dir,
     read_contact_ply,
     read_contactpose_grasp,
+    read_flag,
     read_gt_force,
     resolve_hand_model,
 )
@@ -159,8 +161,8 @@ def _load_json(path: Path, problems: list[str]) -> Any:
         return json.loads(path.read_text())
     except json.JSONDecodeError as exc:
         problems.append(f"{path.name}: malformed JSON ({exc.msg} at line {exc.lineno}, column {exc.colno})")
-    except (OSError, UnicodeDecodeError) as exc:
-        problems.append(f"{path.name}: cannot be read ({exc})")
+    except (OSError, ValueError) as exc:  # ValueError: UnicodeDecodeError, integers past 4300 digits
+        problems.append(f"{path.name}: cannot be read ({' '.join(str(exc).split())[:160]})")
     return None
 
 
@@ -177,13 +179,17 @@ def _check_annotations(ann: Any, gc: GraspCheck) -> list[dict] | None:
         p.append(f"{ANNOTATIONS_FILE}: 'hands' must list two hands (left, right)")
         hands = None
     else:
-        gc.one_handed = (not bool(hands[0].get("valid", False))) and bool(hands[1].get("valid", False))
+        flags = [_flags(hand, ("left", "right")[index], p) for index, hand in enumerate(hands)]
+        if all(f is not None for f in flags):
+            gc.one_handed = (not flags[0]["valid"]) and flags[1]["valid"]
         for index, hand in enumerate(hands):
             side = ("left", "right")[index]
-            if hand.get("valid", False):
+            if flags[index] is not None and flags[index]["valid"]:
                 issue = _numeric(hand.get("joints"), (21, 3))
                 if issue:
                     p.append(f"{ANNOTATIONS_FILE}: {side} hand joints {issue}")
+        # Only hands with readable flags are checked further; the others are reported.
+        hands = [dict(hand, **(flags[i] or {"valid": False, "moving": False})) for i, hand in enumerate(hands)]
     if not isinstance(ann.get("cameras"), dict):
         gc.warnings.append(f"{ANNOTATIONS_FILE}: no 'cameras' object")
     if not isinstance(frames, list) or not frames:
@@ -210,6 +216,15 @@ def _check_annotations(ann: Any, gc: GraspCheck) -> list[dict] | None:
     return hands
 
 
+def _flags(hand: dict, side: str, problems: list[str]) -> dict | None:
+    """``{"valid": bool, "moving": bool}`` of one hand, or None after reporting a bad flag."""
+    try:
+        return {key: read_flag(hand, key, f"{ANNOTATIONS_FILE}: {side} hand") for key in ("valid", "moving")}
+    except HprError as exc:
+        problems.append(str(exc))
+        return None
+
+
 def _check_fits(grasp_dir: Path, hands: list[dict] | None, gc: GraspCheck) -> None:
     paths = [grasp_dir / f"mano_fits_{n}.json" for n in (15, 10)]
     present = [path for path in paths if path.is_file()]
@@ -227,7 +242,12 @@ def _check_fits(grasp_dir: Path, hands: list[dict] | None, gc: GraspCheck) -> No
             if hands is None or not hands[index].get("valid", False):
                 continue
             fit = fits[index]
-            if not isinstance(fit, dict) or not fit.get("valid", False):
+            try:
+                fit_valid = isinstance(fit, dict) and read_flag(fit, "valid", f"{path.name}: {side} hand")
+            except HprError as exc:
+                gc.problems.append(str(exc))
+                continue
+            if not fit_valid:
                 gc.problems.append(f"{path.name}: {side} hand fit is missing or not valid, but the annotations mark the hand valid")
                 continue
             issue = _numeric(fit.get("pose"), None)
@@ -271,7 +291,8 @@ def check_grasp(
     gc = GraspCheck(name=name, path=grasp_dir)
     cache = object_cache if object_cache is not None else {}
     try:
-        meta_path, _ = find_dataset_metadata(grasp_dir)
+        # The metadata's fields are checked once for the data set (_check_metadata).
+        meta_path, _ = find_dataset_metadata(grasp_dir, validate=False)
     except HprError as exc:
         gc.problems.append(str(exc))
         meta_path = None
@@ -363,13 +384,7 @@ def _check_metadata(root: Path, report: DatasetCheck) -> dict:
     if not isinstance(data, dict) or data.get("format") != DATASET_FORMAT:
         report.problems.append(f"{DATASET_META_FILE}: format is not {DATASET_FORMAT!r}")
         return {}
-    masses = data.get("object_masses", {})
-    if not isinstance(masses, dict):
-        report.problems.append(f"{DATASET_META_FILE}: object_masses must map object names to kg")
-    else:
-        for obj, mass in masses.items():
-            if not isinstance(mass, (int, float)) or not np.isfinite(mass) or mass <= 0:
-                report.problems.append(f"{DATASET_META_FILE}: mass of {obj} is {mass!r}, not a positive number")
+    report.problems += [f"{DATASET_META_FILE}: {problem}" for problem in metadata_problems(data)]
     return data
 
 
@@ -380,6 +395,7 @@ def check_dataset(
     mano_dir: str | Path | None = None,
     hand_model=None,
     load: bool = True,
+    format: str = "auto",
 ) -> DatasetCheck:
     """Check every grasp of a data set (or a single grasp folder).
 
@@ -387,7 +403,7 @@ def check_dataset(
     ----------
     root : str or Path
         Data-set root (holding ``contactpose_data/``), the folder of sessions, or one
-        grasp folder.
+        grasp folder; or a DexYCB or HO-3D sequence folder (checked as one item).
     models_dir : str or Path, optional
         Folder of the object models.
     mano_dir : str or Path, optional
@@ -396,13 +412,26 @@ def check_dataset(
         Instead of ``mano_dir``.
     load : bool
         Read structurally sound grasps into sequences when a hand model is at hand
-        (given, or ``"builtin"`` named by the data set's metadata).
+        (given, or ``"builtin"`` named by the data set's metadata). DexYCB and HO-3D
+        folders are always read once their files pass.
+    format : {"auto", "contactpose", "dexycb", "ho3d"}
+        The layout; ``auto`` detects a DexYCB or HO-3D folder, else ContactPose.
 
     Returns
     -------
     DatasetCheck
     """
+    from hpr.data.dexycb import is_dexycb_sequence
+    from hpr.data.ho3d import is_ho3d_sequence
+
     root = Path(root)
+    fmt = format
+    if fmt == "auto":
+        fmt = "dexycb" if is_dexycb_sequence(root) else "ho3d" if is_ho3d_sequence(root) else "contactpose"
+    if fmt in ("dexycb", "ho3d"):
+        return _check_sequence_folder(root, fmt, models_dir=models_dir, mano_dir=mano_dir, hand_model=hand_model)
+    if fmt not in ("contactpose", "sequence"):
+        raise HprError(f"format must be auto, contactpose, dexycb or ho3d, not {format!r}")
     if (root / ANNOTATIONS_FILE).is_file():
         grasp_dirs = [root]
         report = DatasetCheck(root=root)
@@ -421,7 +450,9 @@ def check_dataset(
     meta = _check_metadata(meta_root, report)
 
     model = None
-    if load:
+    if load and report.problems:
+        report.warnings.append("grasps not read into sequences: the data set has problems (above)")
+    elif load:
         if hand_model is not None or mano_dir is not None or meta.get("hand_model") == "builtin":
             try:
                 model, _ = resolve_hand_model(meta, hand_model=hand_model, mano_dir=mano_dir, side="right", grasp=str(root))
@@ -435,4 +466,16 @@ def check_dataset(
     for grasp_dir in grasp_dirs:
         gc = check_grasp(grasp_dir, models_dir=models_dir, hand_model=model, object_cache=cache, reader_cache=reader_cache)
         report.grasps.append(gc)
+    return report
+
+
+def _check_sequence_folder(path: Path, fmt: str, **reader_options) -> DatasetCheck:
+    """A DexYCB or HO-3D sequence folder, checked by its reader's own check, as a one-item report."""
+    from hpr.data.dexycb import check_dexycb_sequence
+    from hpr.data.ho3d import check_ho3d_sequence
+
+    check = check_dexycb_sequence if fmt == "dexycb" else check_ho3d_sequence
+    problems = check(path, **{k: v for k, v in reader_options.items() if v is not None})
+    report = DatasetCheck(root=path)
+    report.grasps.append(GraspCheck(name=path.name, path=path, one_handed=True, problems=problems, loaded=not problems))
     return report

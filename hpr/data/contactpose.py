@@ -48,6 +48,7 @@ from __future__ import annotations
 
 import copy
 import json
+import math
 import re
 from dataclasses import dataclass
 from pathlib import Path
@@ -225,6 +226,9 @@ def read_json(path: Path, grasp: str) -> Any:
         return json.loads(path.read_text())
     except json.JSONDecodeError as exc:
         raise HprError(f"grasp {grasp}: {path.name} is malformed JSON ({exc.msg} at line {exc.lineno})") from None
+    except ValueError as exc:
+        # json's other ValueError: an integer longer than Python converts (4300 digits).
+        raise HprError(f"grasp {grasp}: {path.name} cannot be parsed ({str(exc).splitlines()[0][:120]})") from None
     except (OSError, UnicodeDecodeError) as exc:
         raise HprError(f"grasp {grasp}: {path.name} cannot be read ({exc})") from None
 
@@ -277,8 +281,14 @@ def read_contact_ply(path: Path, grasp: str) -> tuple[np.ndarray, np.ndarray]:
     """
     import trimesh
 
+    from hpr.objects.loader import check_mesh_size, ply_element_counts
+
     if not path.is_file():
         raise HprError(f"grasp {grasp}: contact map {path.name} is missing ({path})")
+    # Counts from the header first, so a lying or huge header fails before parsing.
+    where = f"grasp {grasp}: contact map {path.name}"
+    counts = ply_element_counts(path, where)
+    check_mesh_size(counts.get("vertex", 0), counts.get("face", 0), where)
     try:
         mesh = trimesh.load(path, file_type="ply", process=False, force="mesh")
     except Exception as exc:  # trimesh raises many types for bad files
@@ -352,11 +362,85 @@ def parse_grasp_dir(grasp_dir: Path) -> tuple[str, int | None, str | None, str]:
     return f"{grasp_dir.parent.name}_{grasp_dir.name}", None, None, grasp_dir.name
 
 
-def find_dataset_metadata(grasp_dir: Path) -> tuple[Path | None, dict]:
+def read_flag(record: dict, key: str, where: str, default: bool = False) -> bool:
+    """A JSON boolean field (``valid``, ``moving``); 0 and 1 are accepted as well.
+
+    A string such as ``"false"`` is an error rather than Python's ``bool("false")``,
+    which is True.
+    """
+    value = record.get(key, default)
+    if isinstance(value, bool):
+        return value
+    if isinstance(value, int) and value in (0, 1):
+        return bool(value)
+    raise HprError(f"{where}: '{key}' must be true or false, not {type(value).__name__} {value!r:.40}")
+
+
+def metadata_problems(data: dict) -> list[str]:
+    """Every problem of the fields of an ``hpr_dataset.json`` (each names its field).
+
+    Checked: ``hand_model`` a string; ``ncomps`` an integer in 1..45; ``fps`` a number in
+    :data:`hpr.data.sequence.FPS_RANGE`; ``gravity`` three finite numbers, m/s^2, of
+    magnitude at most :data:`hpr.data.sequence.MAX_GRAVITY`; ``contact_encoding``
+    ``"raw"`` or ``"contactpose"``; ``object_masses`` a map of names to masses in kg
+    within :data:`hpr.objects.loader.PLAUSIBLE_MASS_KG`; ``generator`` an object.
+    """
+    from hpr.data.sequence import FPS_RANGE, MAX_GRAVITY, MAX_NCOMPS
+    from hpr.objects.loader import PLAUSIBLE_MASS_KG
+
+    problems = []
+    if "hand_model" in data and not isinstance(data["hand_model"], str):
+        problems.append(f"'hand_model' must be a string, not {_describe(data['hand_model'])}")
+    if "ncomps" in data and not (_is_int(data["ncomps"]) and 1 <= data["ncomps"] <= MAX_NCOMPS):
+        problems.append(f"'ncomps' must be an integer in 1..{MAX_NCOMPS}, not {_describe(data['ncomps'])}")
+    if "fps" in data and not (_is_number(data["fps"]) and FPS_RANGE[0] <= data["fps"] <= FPS_RANGE[1]):
+        problems.append(f"'fps' must be a number in {FPS_RANGE[0]:g}..{FPS_RANGE[1]:g} (frames per second), not {_describe(data['fps'])}")
+    if "gravity" in data:
+        g = data["gravity"]
+        if not (isinstance(g, list) and len(g) == 3 and all(_is_number(x) for x in g)):
+            problems.append(f"'gravity' must be a list of 3 finite numbers (m/s^2), not {_describe(g)}")
+        elif any(abs(x) > MAX_GRAVITY for x in g) or math.hypot(*(float(x) for x in g)) > MAX_GRAVITY:
+            # Components first: a JSON integer like 10**400 has no float.
+            problems.append(f"'gravity' {_describe(g)} has a magnitude over {MAX_GRAVITY:g} m/s^2 (is it in cm/s^2?)")
+    if "contact_encoding" in data and data["contact_encoding"] not in ("raw", "contactpose"):
+        problems.append(f"'contact_encoding' must be 'raw' or 'contactpose', not {_describe(data['contact_encoding'])}")
+    masses = data.get("object_masses", {})
+    if not isinstance(masses, dict):
+        problems.append(f"'object_masses' must map object names to kg, not {_describe(masses)}")
+    else:
+        low, high = PLAUSIBLE_MASS_KG
+        for name, mass in masses.items():
+            if not (_is_number(mass) and low <= mass <= high):
+                problems.append(f"'object_masses' of {name!r:.40} is {_describe(mass)}, not a mass in {low:g}..{high:g} kg")
+    if "generator" in data and not isinstance(data["generator"], dict):
+        problems.append(f"'generator' must be an object, not {_describe(data['generator'])}")
+    return problems
+
+
+def _is_int(value) -> bool:
+    return isinstance(value, int) and not isinstance(value, bool)
+
+
+def _is_number(value) -> bool:
+    """A finite JSON number (not a boolean, not a numeric string). JSON integers have no
+    size limit, so they are not passed to numpy (10**30 has no numpy type)."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        return False
+    return isinstance(value, int) or math.isfinite(value)
+
+
+def _describe(value) -> str:
+    """``str '30'``, ``list [0, -9.8]``: a value and its JSON type, kept short."""
+    return f"{type(value).__name__} {value!r:.40}"
+
+
+def find_dataset_metadata(grasp_dir: Path, *, validate: bool = True) -> tuple[Path | None, dict]:
     """The ``hpr_dataset.json`` of a grasp's data set, if any: (path, content).
 
     Looked for at the data-set root (beside ``contactpose_data/``) and beside the
-    session folders. Real ContactPose has none: (None, {}).
+    session folders. Real ContactPose has none: (None, {}). With ``validate``, its
+    fields are checked (:func:`metadata_problems`) and the first problem is an
+    :class:`HprError` naming the file and the field.
     """
     grasp_dir = Path(grasp_dir).resolve()
     for root in (grasp_dir.parent.parent.parent, grasp_dir.parent.parent):
@@ -364,11 +448,15 @@ def find_dataset_metadata(grasp_dir: Path) -> tuple[Path | None, dict]:
         if path.is_file():
             try:
                 data = json.loads(path.read_text())
-            except (json.JSONDecodeError, OSError, UnicodeDecodeError) as exc:
-                raise HprError(f"data-set metadata {path} is not readable JSON ({exc})") from None
+            except (ValueError, OSError) as exc:  # ValueError: JSONDecodeError, UnicodeDecodeError, huge integers
+                raise HprError(f"data-set metadata {path} is not readable JSON ({' '.join(str(exc).split())[:160]})") from None
             found = data.get("format") if isinstance(data, dict) else None
             if found != DATASET_FORMAT:
                 raise HprError(f"data-set metadata {path} has format {found!r}, expected {DATASET_FORMAT!r}")
+            problems = metadata_problems(data) if validate else []
+            if problems:
+                more = f" (and {len(problems) - 1} more problem(s))" if len(problems) > 1 else ""
+                raise HprError(f"data-set metadata {path}: {problems[0]}{more}")
             return path, data
     return None, {}
 
@@ -477,15 +565,15 @@ def parse_hand(hand: dict, fit: Any, hTo: list[list[Any]], index: int, grasp: st
     """One hand of ``annotations.json`` with its MANO fit (``fit`` may be None)."""
     side = ("left", "right")[index]
     where = f"grasp {grasp}: {ANNOTATIONS_FILE} {side} hand"
-    valid = bool(hand.get("valid", False))
-    moving = bool(hand.get("moving", False))
+    valid = read_flag(hand, "valid", where)
+    moving = read_flag(hand, "moving", where)
     if not valid:
         return ContactPoseHand(False, moving, None, None, None, None, None)
     joints = _array(hand.get("joints"), (21, 3), "joints", where)
     fwhere = f"grasp {grasp}: {fits_name} {side} hand"
     if not isinstance(fit, dict):
         raise HprError(f"{fwhere} is missing")
-    if not fit.get("valid", False):
+    if not read_flag(fit, "valid", fwhere):
         raise HprError(f"{fwhere} is not valid although the annotations mark the hand valid")
     pose = _array(fit.get("pose"), None, "pose", fwhere)
     if pose.ndim != 1 or pose.shape[0] < 4:
@@ -669,13 +757,14 @@ def read_contactpose_grasp(
         gt_force = read_gt_force(grasp_dir / GT_FORCE_FILE, num_frames, name)
 
     rot_o = matrix_to_axis_angle_np(wTo[:, :3, :3])
+    hands_valid = [read_flag(h, "valid", f"grasp {name}: {ANNOTATIONS_FILE} {('left', 'right')[i]} hand") for i, h in enumerate(hands)]
     seq_meta = {
         "source": "contactpose",
         "grasp_dir": str(grasp_dir),
         "participant": participant,
         "intent": intent,
-        "hands_valid": [bool(h.get("valid", False)) for h in hands],
-        "one_handed": [bool(h.get("valid", False)) for h in hands] == [False, True],
+        "hands_valid": hands_valid,
+        "one_handed": hands_valid == [False, True],
         "moving": hand.moving,
         "mano_fits": fits_path.name,
         "gt_joints_from": gt_joints_from,
@@ -698,8 +787,9 @@ def read_contactpose_grasp(
         ncomps=int(pca.shape[0]),
         flat_hand_mean=False,
         pose_space="pca",
-        fps=float(fps if fps is not None else meta.get("fps", CONTACTPOSE_FPS)),
-        gravity=np.asarray(gravity if gravity is not None else meta.get("gravity", CONTACTPOSE_GRAVITY), dtype=np.float64),
+        # Not converted here: the Sequence checks types, shapes and ranges and names them.
+        fps=fps if fps is not None else meta.get("fps", CONTACTPOSE_FPS),
+        gravity=gravity if gravity is not None else meta.get("gravity", CONTACTPOSE_GRAVITY),
         gt_contact=gt_contact,
         gt_hand_force=gt_force,
         gt_joints=gt_joints,

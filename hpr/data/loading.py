@@ -1,8 +1,10 @@
-"""Where sequences come from: a sequence file or a ContactPose grasp folder, and data sets.
+"""Where sequences come from: a sequence file, a ContactPose grasp folder, a DexYCB or
+HO-3D sequence folder, and data sets.
 
 Every command that takes a SEQUENCE calls :func:`load_sequence`, so a ``.npz``
 sequence file (:meth:`hpr.data.sequence.Sequence.save`, or a user's own estimator
-output in that format) and a ContactPose grasp folder are interchangeable. A data set
+output in that format), a ContactPose grasp folder and a DexYCB or HO-3D sequence
+folder (:mod:`hpr.data.dexycb`, :mod:`hpr.data.ho3d`) are interchangeable. A data set
 is a ContactPose-layout folder (real ContactPose's ``data/``, or one made by
 ``hpr bench make``); :func:`iter_dataset` lists its grasps.
 """
@@ -19,6 +21,7 @@ from hpr.data.contactpose import (
     SESSION_PATTERN,
     grasp_name,
     read_contactpose_grasp,
+    read_flag,
 )
 from hpr.data.noise import apply_noise
 from hpr.data.sequence import Sequence
@@ -62,8 +65,9 @@ def _is_one_handed(grasp_dir: Path) -> bool:
     count as one-handed so that loading the grasp reports the problem."""
     try:
         hands = json.loads((grasp_dir / ANNOTATIONS_FILE).read_text())["hands"]
-        return (not bool(hands[0].get("valid", False))) and bool(hands[1].get("valid", False))
-    except (OSError, ValueError, KeyError, IndexError, TypeError, AttributeError):
+        left, right = (read_flag(hands[i], "valid", ANNOTATIONS_FILE) for i in (0, 1))
+        return (not left) and right
+    except (OSError, ValueError, KeyError, IndexError, TypeError, AttributeError, HprError):
         return True
 
 
@@ -128,9 +132,50 @@ def load_grasp(
     return apply_noise(seq, noise, seed)
 
 
+#: What :func:`load_sequence` reads; ``auto`` detects it from the file names.
+DATA_FORMATS = ("auto", "sequence", "contactpose", "dexycb", "ho3d")
+
+
+def detect_format(path: str | Path) -> str:
+    """Which reader a SEQUENCE argument needs, from its file names alone (cheap).
+
+    Raises
+    ------
+    HprError
+        A folder none of the readers recognises.
+    """
+    from hpr.data.dexycb import is_dexycb_sequence
+    from hpr.data.ho3d import is_ho3d_sequence
+
+    path = Path(path)
+    if not path.is_dir():
+        return "sequence"
+    if (path / ANNOTATIONS_FILE).is_file():
+        return "contactpose"
+    if is_dexycb_sequence(path):
+        return "dexycb"
+    if is_ho3d_sequence(path):
+        return "ho3d"
+    raise HprError(
+        f"{path} is not a ContactPose grasp folder (no {ANNOTATIONS_FILE}), nor a DexYCB sequence "
+        "(meta.yml and pose.npz) or an HO-3D sequence (meta/*.pkl)"
+    )
+
+
+def sequence_side(path: str | Path, format: str = "auto") -> str:
+    """The hand ("right" or "left") a SEQUENCE argument holds, where it can be told
+    before reading it (DexYCB's ``meta.yml``); "right" otherwise, the readers then
+    check it against the hand model."""
+    from hpr.data.dexycb import dexycb_hand_side
+
+    fmt = detect_format(path) if format == "auto" else format
+    return dexycb_hand_side(path) if fmt == "dexycb" else "right"
+
+
 def load_sequence(
     path: str | Path,
     *,
+    format: str = "auto",
     mano_dir: str | Path | None = None,
     hand_model=None,
     models_dir: str | Path | None = None,
@@ -138,11 +183,14 @@ def load_sequence(
     seed: int = 0,
     **reader_options,
 ) -> Sequence:
-    """Load a SEQUENCE argument: a ``.npz`` sequence file or a ContactPose grasp folder.
+    """Load a SEQUENCE argument: a ``.npz`` sequence file, a ContactPose grasp folder,
+    or a DexYCB or HO-3D sequence folder.
 
     Parameters
     ----------
     path : str or Path
+    format : {"auto", "sequence", "contactpose", "dexycb", "ho3d"}
+        The layout; ``auto`` (default) detects it (:func:`detect_format`).
     mano_dir : str or Path, optional
         MANO files for a ContactPose grasp (ignored for a sequence file).
     hand_model : HandModel, optional
@@ -153,17 +201,29 @@ def load_sequence(
         Noise protocol applied after loading (:mod:`hpr.data.noise`).
     seed : int
     **reader_options
-        For a grasp folder, passed to
+        For a folder, passed to its reader:
         :func:`~hpr.data.contactpose.read_contactpose_grasp` (``contact``,
-        ``gt_joints_from``, ``gravity``, ...).
+        ``gt_joints_from``, ``gravity``, ...),
+        :func:`~hpr.data.dexycb.read_dexycb_sequence` (``world``, ``gravity``, ...) or
+        :func:`~hpr.data.ho3d.read_ho3d_sequence` (``gravity``, ``fps``, ...).
 
     Returns
     -------
     Sequence
     """
     path = Path(path)
+    if format not in DATA_FORMATS:
+        raise HprError(f"format must be one of {', '.join(DATA_FORMATS)}, not {format!r}")
+    fmt = detect_format(path) if format == "auto" else format
+    if fmt in ("dexycb", "ho3d"):
+        from hpr.data.dexycb import read_dexycb_sequence
+        from hpr.data.ho3d import read_ho3d_sequence
+
+        reader = read_dexycb_sequence if fmt == "dexycb" else read_ho3d_sequence
+        seq = reader(path, hand_model=hand_model, mano_dir=mano_dir, models_dir=models_dir, **reader_options)
+        return apply_noise(seq, noise, seed)
     if path.is_dir():
-        if not (path / ANNOTATIONS_FILE).is_file():
+        if fmt != "contactpose" or not (path / ANNOTATIONS_FILE).is_file():
             raise HprError(f"{path} is a folder without {ANNOTATIONS_FILE}: not a ContactPose grasp folder")
         return load_grasp(
             path, mano_dir=mano_dir, hand_model=hand_model, models_dir=models_dir, noise=noise, seed=seed, **reader_options

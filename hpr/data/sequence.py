@@ -24,6 +24,7 @@ estimator. Layout of the file:
 from __future__ import annotations
 
 import dataclasses
+import zlib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -37,6 +38,32 @@ SEQUENCE_FORMAT = "hpr-sequence/1"
 
 #: The paper's world: y up, gravity 9.8 m/s^2 along -y.
 DEFAULT_GRAVITY = (0.0, -9.8, 0.0)
+
+#: Largest accepted gravity magnitude, m/s^2: ten times Earth's, far past any planet a
+#: grasp is recorded on; a larger value is a unit mistake (cm/s^2 or mm/s^2).
+MAX_GRAVITY = 100.0
+#: Frame-rate range, frames per second: from one frame every ten seconds to a
+#: high-speed camera.
+FPS_RANGE = (0.1, 10_000.0)
+#: MANO's finger pose has 45 values, so at most 45 PCA components.
+MAX_NCOMPS = 45
+
+_FLOAT_FIELDS = ("object_rotvec", "object_transl", "hand_global_orient", "hand_transl", "hand_pose", "betas", "gravity")
+_OPTIONAL_FLOAT_FIELDS = ("gt_contact", "gt_hand_force", "gt_joints")
+#: Header keys and the Python types they must have (bool is not an int here).
+_HEADER_TYPES: dict[str, tuple[tuple[type, ...], str]] = {
+    "name": ((str,), "a string"),
+    "side": ((str,), "a string"),
+    "hand_model": ((str,), "a string"),
+    "ncomps": ((int,), "an integer"),
+    "flat_hand_mean": ((bool,), "true or false"),
+    "pose_space": ((str,), "a string"),
+    "fps": ((int, float), "a number"),
+    "object_name": ((str,), "a string"),
+    "object_mass": ((int, float, type(None)), "a number (kg) or null"),
+    "meta": ((dict,), "an object"),
+}
+_ARRAYS = ("object_vertices", "object_faces") + _FLOAT_FIELDS + _OPTIONAL_FLOAT_FIELDS
 
 
 @dataclass
@@ -64,11 +91,11 @@ class Sequence:
     meta: dict[str, Any] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
-        for key in ("object_rotvec", "object_transl", "hand_global_orient", "hand_transl", "hand_pose", "betas", "gravity"):
-            setattr(self, key, np.asarray(getattr(self, key), dtype=np.float64))
-        for key in ("gt_contact", "gt_hand_force", "gt_joints"):
-            if getattr(self, key) is not None:
-                setattr(self, key, np.asarray(getattr(self, key), dtype=np.float64))
+        for key in _FLOAT_FIELDS + _OPTIONAL_FLOAT_FIELDS:
+            if key in _FLOAT_FIELDS or getattr(self, key) is not None:
+                setattr(self, key, _float_field(getattr(self, key), key, f"sequence '{self.name}'"))
+        if isinstance(self.fps, (int, np.integer, np.floating)) and not isinstance(self.fps, bool):
+            self.fps = float(self.fps)
         self.validate()
 
     # ------------------------------------------------------------------ shape
@@ -97,9 +124,13 @@ class Sequence:
         return np.broadcast_to(self.hand_pose, (self.num_frames, self.pose_dim)).copy()
 
     def validate(self) -> None:
-        """Check shapes and finiteness; raise :class:`HprError` naming the sequence."""
-        t = self.num_frames
+        """Check types, shapes, finiteness and ranges; raise :class:`HprError` naming the
+        sequence and the field."""
         where = f"sequence '{self.name}'"
+        self._validate_scalars(where)
+        if self.object_transl.ndim != 2:
+            raise HprError(f"{where}: object_transl has shape {self.object_transl.shape}, expected (T, 3)")
+        t = self.num_frames
         if t < 3:
             raise HprError(f"{where} has {t} frames; at least 3 are needed for accelerations")
         for key in ("object_rotvec", "object_transl", "hand_global_orient", "hand_transl"):
@@ -107,16 +138,12 @@ class Sequence:
             if arr.shape != (t, 3):
                 raise HprError(f"{where}: {key} has shape {arr.shape}, expected ({t}, 3) (frame-count mismatch?)")
         expected_p = self.ncomps if self.pose_space == "pca" else 45
-        if self.pose_space not in ("pca", "axis_angle"):
-            raise HprError(f"{where}: pose_space must be 'pca' or 'axis_angle', not {self.pose_space!r}")
         if self.hand_pose.shape not in ((expected_p,), (t, expected_p)):
             raise HprError(f"{where}: hand_pose has shape {self.hand_pose.shape}, expected ({expected_p},) or ({t}, {expected_p})")
         if self.betas.shape != (10,):
             raise HprError(f"{where}: betas has shape {self.betas.shape}, expected (10,)")
-        if self.side not in ("right", "left"):
-            raise HprError(f"{where}: side must be 'right' or 'left', not {self.side!r}")
-        if not (np.isfinite(self.fps) and self.fps > 0):
-            raise HprError(f"{where}: fps must be positive, not {self.fps}")
+        if self.gravity.shape != (3,):
+            raise HprError(f"{where}: gravity has shape {self.gravity.shape}, expected (3,) (m/s^2)")
         n = self.object.num_vertices
         if self.gt_contact is not None and self.gt_contact.shape != (n,):
             raise HprError(f"{where}: gt_contact has shape {self.gt_contact.shape}, expected ({n},) (one per object vertex)")
@@ -124,10 +151,42 @@ class Sequence:
             raise HprError(f"{where}: gt_hand_force has shape {self.gt_hand_force.shape}, expected ({t}, 3)")
         if self.gt_joints is not None and self.gt_joints.shape != (t, 21, 3):
             raise HprError(f"{where}: gt_joints has shape {self.gt_joints.shape}, expected ({t}, 21, 3)")
-        for key in ("object_rotvec", "object_transl", "hand_global_orient", "hand_transl", "hand_pose", "betas", "gravity", "gt_contact", "gt_hand_force", "gt_joints"):
+        for key in _FLOAT_FIELDS + _OPTIONAL_FLOAT_FIELDS:
             value = getattr(self, key)
             if value is not None:
                 require_finite(key, value, where)
+        g = float(np.linalg.norm(self.gravity))
+        if g > MAX_GRAVITY:
+            raise HprError(f"{where}: gravity has magnitude {g:.4g} m/s^2, over {MAX_GRAVITY:g} (is it in cm/s^2 or mm/s^2?)")
+        if self.gt_contact is not None and self.gt_contact.size and (self.gt_contact.min() < 0 or self.gt_contact.max() > 1):
+            raise HprError(f"{where}: gt_contact must lie in [0, 1], found {self.gt_contact.min():.3g}..{self.gt_contact.max():.3g}")
+
+    def _validate_scalars(self, where: str) -> None:
+        """Types and ranges of the non-array fields (a header can hold any JSON value)."""
+        if not isinstance(self.name, str):
+            raise HprError(f"sequence name must be a string, not {type(self.name).__name__}")
+        if not isinstance(self.object, ObjectMesh):
+            raise HprError(f"{where}: object must be an ObjectMesh, not {type(self.object).__name__}")
+        for key in ("side", "hand_model", "pose_space"):
+            if not isinstance(getattr(self, key), str):
+                raise HprError(f"{where}: {key} must be a string, not {type(getattr(self, key)).__name__}")
+        if self.side not in ("right", "left"):
+            raise HprError(f"{where}: side must be 'right' or 'left', not {self.side!r}")
+        if self.pose_space not in ("pca", "axis_angle"):
+            raise HprError(f"{where}: pose_space must be 'pca' or 'axis_angle', not {self.pose_space!r}")
+        if isinstance(self.ncomps, bool) or not isinstance(self.ncomps, (int, np.integer)) or not 1 <= self.ncomps <= MAX_NCOMPS:
+            raise HprError(f"{where}: ncomps must be an integer in 1..{MAX_NCOMPS}, not {self.ncomps!r:.40}")
+        if not isinstance(self.flat_hand_mean, (bool, np.bool_)):
+            raise HprError(f"{where}: flat_hand_mean must be true or false, not {self.flat_hand_mean!r:.40}")
+        fps = self.fps
+        if isinstance(fps, bool) or not isinstance(fps, (int, float, np.integer, np.floating)):
+            raise HprError(f"{where}: fps must be a number (frames per second), not {type(fps).__name__} {fps!r:.40}")
+        if not (np.isfinite(fps) and fps > 0):
+            raise HprError(f"{where}: fps must be positive, not {fps}")
+        if not FPS_RANGE[0] <= fps <= FPS_RANGE[1]:
+            raise HprError(f"{where}: fps {fps:g} is outside the plausible range {FPS_RANGE[0]:g}..{FPS_RANGE[1]:g}")
+        if not isinstance(self.meta, dict):
+            raise HprError(f"{where}: meta must be a dictionary, not {type(self.meta).__name__}")
 
     def replace(self, **changes) -> "Sequence":
         """A copy with some fields changed (validated again)."""
@@ -183,25 +242,68 @@ class Sequence:
 
     @classmethod
     def load(cls, path: str | Path) -> "Sequence":
-        """Read a sequence file written by :meth:`save` or by a user's own code."""
+        """Read a sequence file written by :meth:`save` or by a user's own code.
+
+        Raises
+        ------
+        HprError
+            An unreadable file, a header field of the wrong type, an array that is not
+            numeric or has the wrong shape, non-finite values, values out of their
+            physical range, or an object mesh :func:`~hpr.objects.loader.object_from_arrays`
+            refuses (implausible extent: probably the wrong unit): one line naming the
+            file and the field.
+        """
         from hpr.objects.loader import object_from_arrays
 
         from hpr.io import read_npz_with_header
 
         path = Path(path)
+        where = f"sequence file {path}"
         required = ("object_vertices", "object_faces", "object_rotvec", "object_transl", "hand_global_orient", "hand_transl", "hand_pose")
-        header, arrays = read_npz_with_header(path, "sequence file", SEQUENCE_FORMAT, required)
-        obj = object_from_arrays(
-            header.get("object_name", "object"),
-            arrays.pop("object_vertices"),
-            arrays.pop("object_faces"),
-            mass=header.get("object_mass"),
-            source=str(path),
-        )
-        kwargs = {k: header[k] for k in ("side", "hand_model", "ncomps", "flat_hand_mean", "pose_space", "fps") if k in header}
         try:
+            header, arrays = read_npz_with_header(path, "sequence file", SEQUENCE_FORMAT, required)
+        except zlib.error as exc:
+            # A corrupt deflate stream; read_npz_with_header does not catch zlib's error.
+            raise HprError(f"{where} is not a readable hpr .npz file (corrupt compressed data: {exc})") from None
+        except NotImplementedError as exc:
+            # zipfile's answer to a damaged directory entry (an unknown compression method
+            # or zip version), which read_npz_with_header does not catch either.
+            raise HprError(f"{where} is not a readable hpr .npz file (damaged zip directory: {exc})") from None
+        for key, (types, wanted) in _HEADER_TYPES.items():
+            # JSON true is a Python int too; only flat_hand_mean may be a boolean.
+            if key in header and (isinstance(header[key], bool) and bool not in types or not isinstance(header[key], types)):
+                raise HprError(f"{where}: header field '{key}' must be {wanted}, not {type(header[key]).__name__} {header[key]!r:.40}")
+        unknown = sorted(set(arrays) - set(_ARRAYS))
+        if unknown:
+            raise HprError(f"{where}: unknown array(s) {', '.join(unknown)} (known: {', '.join(_ARRAYS)})")
+        for key, arr in arrays.items():
+            if arr.dtype.kind not in "iuf":
+                raise HprError(f"{where}: field '{key}' must hold numbers, not {arr.dtype} data")
+        try:
+            obj = object_from_arrays(
+                header.get("object_name", "object"),
+                arrays.pop("object_vertices"),
+                arrays.pop("object_faces"),
+                mass=header.get("object_mass"),
+                source=str(path),
+            )
+            kwargs = {k: header[k] for k in ("side", "hand_model", "ncomps", "flat_hand_mean", "pose_space", "fps") if k in header}
             return cls(name=header.get("name", path.stem), object=obj, meta=header.get("meta", {}), **kwargs, **arrays)
-        except TypeError as exc:
-            raise HprError(f"sequence file {path} has unexpected content ({exc})") from None
         except HprError as exc:
-            raise HprError(f"{path}: {exc}") from None
+            message = str(exc)
+            for prefix, label in ((f"sequence '{header.get('name', path.stem)}'", ""), (f"object {path}", ": object mesh")):
+                if message.startswith(prefix):
+                    raise HprError(f"{where}{label}{message[len(prefix):]}") from None
+            raise HprError(f"{where}: {message}") from None
+
+
+def _float_field(value, key: str, where: str) -> np.ndarray:
+    """A float64 copy of a numeric array field; strings, objects and complex numbers are
+    refused instead of being parsed or cast."""
+    try:
+        arr = np.asarray(value)
+    except (TypeError, ValueError) as exc:
+        raise HprError(f"{where}: {key} is not a numeric array ({exc})") from None
+    if arr.dtype.kind not in "iuf":
+        raise HprError(f"{where}: {key} must hold numbers, not {arr.dtype} data")
+    return arr.astype(np.float64)

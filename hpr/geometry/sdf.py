@@ -51,6 +51,13 @@ SDF_FORMAT_VERSION = 2  # 2: grids built since the structure-of-arrays kernel (3
 # (node, triangle) pairs evaluated at once while rasterising the band.
 _PAIR_BUDGET = 1 << 21
 
+#: Most grid nodes :meth:`ObjectSDF.from_mesh` builds (``HPR_MAX_SDF_NODES`` overrides).
+#: Building holds about 40 bytes per node at its peak (float32 values, int64 nearest
+#: triangles, the distance transform's indices), so 2e8 nodes is about 8 GB; the YCB mug
+#: at 1.5 mm cells with the default 20 mm band has 7.8e5. A grid past it means a mesh
+#: in the wrong unit or a cell far too fine, and is refused before anything is allocated.
+MAX_SDF_NODES = 200_000_000
+
 
 def default_cache_dir() -> Path:
     """Where grids are cached: ``$HPR_CACHE_DIR/sdf``, else ``~/.cache/hpr/sdf``."""
@@ -146,7 +153,7 @@ class ObjectSDF:
                 warnings.warn(f"SDF cache {path} is unreadable ({exc}); rebuilding it", stacklevel=2)
         start = time.perf_counter()
         lo = vertices.min(axis=0) - band
-        shape = tuple(int(n) for n in np.ceil((vertices.max(axis=0) + band - lo) / cell).astype(int) + 1)
+        shape = _grid_shape(vertices, lo, band, float(cell))
         values = _grid_values(vertices, faces, lo, shape, float(cell), exact_band)
         sdf = cls(lo, float(cell), values, float(band), exact_band, key, time.perf_counter() - start)
         if cache:
@@ -261,6 +268,39 @@ class ObjectSDF:
                 mesh_hash=mesh_hash,
                 build_seconds=0.0,
             )
+
+
+def max_sdf_nodes() -> int:
+    """:data:`MAX_SDF_NODES`, or the positive integer in ``HPR_MAX_SDF_NODES``."""
+    import os
+
+    from hpr.errors import HprError
+
+    raw = os.environ.get("HPR_MAX_SDF_NODES", "").strip()
+    if not raw:
+        return MAX_SDF_NODES
+    if not (raw.isascii() and raw.isdigit()) or int(raw) <= 0:
+        raise HprError(f"environment variable HPR_MAX_SDF_NODES={raw!r} must be a positive integer")
+    return int(raw)
+
+
+def _grid_shape(vertices: np.ndarray, lo: np.ndarray, band: float, cell: float) -> tuple[int, int, int]:
+    """Node counts per axis; :class:`HprError` past :func:`max_sdf_nodes`, computed in
+    floating point so that an absurd extent cannot overflow the count."""
+    from hpr.errors import HprError
+
+    span = vertices.max(axis=0) + band - lo
+    counts = np.ceil(span / cell) + 1
+    total = float(np.prod(counts))
+    limit = max_sdf_nodes()
+    if total > limit:
+        extent = float(np.max(np.ptp(vertices, axis=0)))
+        raise HprError(
+            f"object mesh of extent {extent:.3g} m needs a signed-distance grid of {total:.3g} nodes at "
+            f"{cell * 1000:.3g} mm cells, more than the limit of {limit:.3g} (HPR_MAX_SDF_NODES); "
+            "is the mesh in metres? Otherwise use a coarser cell (refine.fast.sdf_cell)"
+        )
+    return tuple(int(n) for n in counts)
 
 
 def _cache_key(vertices: np.ndarray, faces: np.ndarray, cell: float, band: float, exact_band: float) -> str:

@@ -61,7 +61,7 @@ from pathlib import Path
 import numpy as np
 
 from hpr.errors import HprError
-from hpr.hand.model import MANO_PARENTS, MANO_TIP_VERTEX_IDS, HandModel
+from hpr.hand.model import MANO_PARENTS, MANO_TIP_VERTEX_IDS, HandModel, integer_array
 
 log = logging.getLogger(__name__)
 
@@ -170,12 +170,21 @@ class SparseStandIn:
             raise TypeError(f"sparse matrix state is a {type(state).__name__}, expected a dict")
         self.state = dict(state)
 
+    def declared_shape(self) -> tuple[int, int]:
+        """``(rows, cols)`` as the pickled state declares them; ValueError if absent."""
+        shape = self.state.get("_shape", self.state.get("shape"))
+        if not isinstance(shape, tuple) or len(shape) != 2 or not all(isinstance(s, (int, np.integer)) for s in shape):
+            raise ValueError(f"its sparse {self.format} matrix has no (rows, cols) shape")
+        return int(shape[0]), int(shape[1])
+
     def toarray(self) -> np.ndarray:
-        """Dense (rows, cols) float64 array; ValueError if the storage is inconsistent."""
+        """Dense (rows, cols) float64 array; ValueError if the storage is inconsistent.
+
+        Callers check :meth:`declared_shape` first: the dense array is allocated from it.
+        """
         st = self.state
-        shape = st.get("_shape", st.get("shape"))
         try:
-            rows, cols = (int(s) for s in shape)
+            rows, cols = self.declared_shape()
             data = np.asarray(st["data"], dtype=np.float64).ravel()
             indices = np.asarray(st["indices"]).ravel()
             indptr = np.asarray(st["indptr"]).ravel()
@@ -212,9 +221,13 @@ _NP_SCALAR = np.float64(0).__reduce__()[0]
 
 
 def _safe_reconstruct(subtype, shape, dtype):
-    """numpy's ``_reconstruct``, for plain ndarrays only."""
+    """numpy's ``_reconstruct``, for plain ndarrays only, and only the empty placeholder
+    numpy pickles (shape ``(0,)``; the real shape and data follow in the state), so a
+    file cannot make it allocate from a shape it invents."""
     if subtype is not np.ndarray:
         raise TypeError(f"_reconstruct of {subtype!r}, expected numpy.ndarray")
+    if not isinstance(shape, tuple) or not all(isinstance(n, int) and 0 <= n <= 1 for n in shape):
+        raise ValueError(f"_reconstruct of shape {shape!r:.60}, expected numpy's placeholder (0,)")
     return _NP_RECONSTRUCT(subtype, shape, dtype)
 
 
@@ -301,8 +314,8 @@ _ALLOWED["_codecs.encode"] = _DataOnly(_safe_latin1_encode)
 _IDENTIFIER = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
 
 
-class RestrictedUnpickler(pickle.Unpickler):
-    """A :class:`pickle.Unpickler` that resolves only MANO's data types.
+class RestrictedUnpickler(pickle._Unpickler):
+    """A pickle unpickler that resolves only MANO's data types.
 
     Parameters
     ----------
@@ -316,6 +329,11 @@ class RestrictedUnpickler(pickle.Unpickler):
     Reads Python-2 pickles with ``encoding="latin1"`` (numpy's own advice for
     Python-2 array pickles). ``find_class`` gets the names as written in the file
     (``copy_reg``, ``__builtin__``), so both spellings are on the allow-list.
+
+    It extends the pure-Python unpickler, not the C one: the C unpickler sizes its memo
+    table from the indices in the file, so ``LONG_BINPUT 0x0fffffff`` (six bytes) makes
+    it allocate and clear 4 GiB; the Python one keeps the memo in a dict. A MANO file
+    is a few hundred opcodes around large byte strings, so it loads as fast.
     """
 
     def __init__(self, file, path: str | Path) -> None:
@@ -381,21 +399,45 @@ def _one_line(exc: BaseException) -> str:
 # --------------------------------------------------------------------------- conversion
 
 
-def _to_array(value, key: str, path: Path) -> np.ndarray:
-    """A pickled value (ndarray, stand-in, list) -> numeric ndarray; HprError if not."""
+def _to_array(value, key: str, path: Path, shape: tuple[int, ...]) -> np.ndarray:
+    """A pickled value (ndarray, stand-in, list) -> numeric ndarray; HprError if not.
+
+    Sizes are checked against MANO's ``shape`` before anything is allocated from them:
+    a sparse matrix's declared shape before densifying, a nested list's lengths before
+    :func:`numpy.asarray` (a few bytes of memo references can declare a list of
+    millions of lists).
+    """
     try:
-        if isinstance(value, SparseStandIn):
-            value = value.toarray()
-        elif isinstance(value, ChumpyStandIn):
+        if isinstance(value, ChumpyStandIn):
             value = value.r
-            if isinstance(value, SparseStandIn):
-                value = value.toarray()
+        if isinstance(value, SparseStandIn):
+            declared = value.declared_shape()
+            if declared != shape:
+                raise HprError(f"MANO file {path}: '{key}' has shape {declared}, expected {shape}")
+            value = value.toarray()
+        elif isinstance(value, (list, tuple)):
+            nested = _nested_lengths(value, len(shape))
+            if int(np.prod(nested, dtype=np.float64)) > int(np.prod(shape)):
+                raise HprError(f"MANO file {path}: '{key}' has shape {tuple(nested)}, expected {shape}")
         arr = np.asarray(value)
     except (TypeError, ValueError, RecursionError) as exc:
         raise HprError(f"MANO file {path}: '{key}' is unusable: {_one_line(exc)}") from None
     if arr.dtype.kind not in "biuf":
         raise HprError(f"MANO file {path}: '{key}' holds {arr.dtype} data, expected numbers")
     return arr
+
+
+def _nested_lengths(value, depth: int) -> list[int]:
+    """Lengths along the first element of each level (numpy's shape, if not ragged)."""
+    lengths = []
+    for _ in range(depth + 1):
+        if not isinstance(value, (list, tuple)):
+            break
+        lengths.append(len(value))
+        if not value:
+            break
+        value = value[0]
+    return lengths
 
 
 def shapedirs_x_consistency(v_template: np.ndarray, shapedirs: np.ndarray) -> float:
@@ -503,28 +545,43 @@ def load_mano_pickle(
 
     arrays: dict[str, np.ndarray] = {}
     for key, shape in MANO_SHAPES.items():
-        arr = _to_array(data[key], key, path)
+        arr = _to_array(data[key], key, path, shape)
         if arr.shape != shape:
             raise HprError(f"MANO file {path}: '{key}' has shape {arr.shape}, expected {shape}")
         if arr.dtype.kind == "f" and not np.all(np.isfinite(arr)):
             raise HprError(f"MANO file {path}: '{key}' has non-finite values")
         arrays[key] = arr
 
-    kintree = arrays["kintree_table"].astype(np.int64)
+    kintree = integer_array(arrays["kintree_table"], "kintree_table", f"MANO file {path}")
     # MANO stores the root's parent as 2**32 - 1 (an unsigned -1).
     kintree[0, 0] = -1 if kintree[0, 0] in (-1, 2**32 - 1) else kintree[0, 0]
     if not np.array_equal(kintree[0], MANO_PARENTS):
         raise HprError(
             f"MANO file {path}: kintree_table parents {kintree[0].tolist()} differ from MANO's {MANO_PARENTS.tolist()}"
         )
-    faces = arrays["f"].astype(np.int64)
+    faces = integer_array(arrays["f"], "f", f"MANO file {path}")
     if faces.min() < 0 or faces.max() >= 778:
         raise HprError(f"MANO file {path}: faces index vertices outside 0..777")
 
-    v_template = arrays["v_template"].astype(np.float64)
-    shapedirs = arrays["shapedirs"].astype(np.float64)
+    # Validated before any arithmetic on the arrays (the left-hand test, the winding):
+    # a template of 1e300 would overflow there instead of being reported.
+    model = HandModel(
+        v_template=arrays["v_template"].astype(np.float64),
+        shapedirs=arrays["shapedirs"].astype(np.float64),
+        posedirs=arrays["posedirs"].astype(np.float64),
+        J_regressor=arrays["J_regressor"].astype(np.float64),
+        weights=arrays["weights"].astype(np.float64),
+        kintree_table=kintree,
+        f=faces,
+        hands_components=arrays["hands_components"].astype(np.float64),
+        hands_mean=arrays["hands_mean"].astype(np.float64).ravel(),
+        side=side,
+        tip_vertex_ids=MANO_TIP_VERTEX_IDS.copy(),
+        source=str(path),
+    )
+    shapedirs = model.shapedirs
     if side == "left":
-        score = shapedirs_x_consistency(v_template, shapedirs)
+        score = shapedirs_x_consistency(model.v_template, shapedirs)
         fix = score < 0 if fix_left_shapedirs is None else bool(fix_left_shapedirs)
         if fix_left_shapedirs is None and abs(score) < UNCERTAIN_SCORE:
             log.warning(
@@ -536,18 +593,4 @@ def load_mano_pickle(
             log.info("%s: left-hand shapedirs were not mirrored (score %.3f); negating x", path, score)
             shapedirs = shapedirs.copy()
             shapedirs[:, 0, :] *= -1.0
-
-    return HandModel(
-        v_template=v_template,
-        shapedirs=shapedirs,
-        posedirs=arrays["posedirs"].astype(np.float64),
-        J_regressor=arrays["J_regressor"].astype(np.float64),
-        weights=arrays["weights"].astype(np.float64),
-        kintree_table=kintree,
-        f=_orient_faces_outward(v_template, faces, path),
-        hands_components=arrays["hands_components"].astype(np.float64),
-        hands_mean=arrays["hands_mean"].astype(np.float64).ravel(),
-        side=side,
-        tip_vertex_ids=MANO_TIP_VERTEX_IDS.copy(),
-        source=str(path),
-    )
+    return model.replace(shapedirs=shapedirs, f=_orient_faces_outward(model.v_template, faces, path))

@@ -33,6 +33,7 @@ hpr adds a few keys that MANO lacks but downstream stages need:
 from __future__ import annotations
 
 import dataclasses
+import zlib
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -66,6 +67,29 @@ _ARRAY_KEYS = (
 _OPTIONAL_ARRAY_KEYS = ("joint_axes", "joint_limits")
 
 NPZ_FORMAT = "hpr-hand-model/1"
+
+#: Each row of ``J_regressor`` must sum to 1 within this: a joint is a weighted average
+#: of vertices, and only then does it move with the mesh when the mesh is translated
+#: (MANO's and the built-in hand's rows sum to 1 to float precision). A row of zeros puts
+#: the joint at the origin whatever the pose.
+REGRESSOR_ROW_SUM_TOLERANCE = 0.05
+#: Skinning-weight rows must be non-negative and sum to 1 within this (linear blend
+#: skinning of a rigid motion is rigid only then).
+WEIGHT_ROW_SUM_TOLERANCE = 0.01
+#: Shortest accepted bone (template joint to its parent), metres: the shortest human
+#: finger bone is about 15 mm; coincident joints leave the joint axes undefined.
+MIN_BONE_LENGTH = 1e-3
+#: Plausible extent of a hand template (largest side of its bounding box), metres; a
+#: template in millimetres is 1000 times too large.
+PLAUSIBLE_HAND_EXTENT_M = (0.02, 1.0)
+#: Largest accepted magnitude of a blend-shape entry, metres per unit beta or per unit of
+#: (R - I): a displacement beyond a metre is no hand, and values like 1e300 overflow.
+MAX_BLEND_OFFSET = 1.0
+#: Largest accepted magnitude of a finger-pose PCA entry (``hands_components``,
+#: ``hands_mean``) and of a joint limit, radians.
+MAX_POSE_VALUE = 2 * np.pi
+
+_INTEGER_KEYS = ("kintree_table", "f", "tip_vertex_ids")
 
 
 @dataclass
@@ -111,8 +135,11 @@ class HandModel:
         return np.array([j for j in range(1, len(parents)) if j not in parents[1:]], dtype=np.int64)
 
     def validate(self) -> None:
-        """Check shapes and values; raise :class:`HprError` naming the first problem."""
+        """Check types, shapes, values and ranges; raise :class:`HprError` naming the first problem."""
         where = self.source or "hand model"
+        if not isinstance(self.v_template, np.ndarray) or self.v_template.ndim != 2:
+            got = getattr(self.v_template, "shape", type(self.v_template).__name__)
+            raise HprError(f"{where}: 'v_template' has shape {got}, expected (V, 3)")
         v = self.num_vertices
         expected = {
             "v_template": (v, 3),
@@ -133,20 +160,77 @@ class HandModel:
             ):
                 got = getattr(arr, "shape", type(arr).__name__)
                 raise HprError(f"{where}: '{key}' has shape {got}, expected {shape}")
+            kinds = "iu" if key in _INTEGER_KEYS else "iuf"
+            if arr.dtype.kind not in kinds:
+                raise HprError(f"{where}: '{key}' holds {arr.dtype} data, expected {'integers' if kinds == 'iu' else 'numbers'}")
             if arr.dtype.kind == "f" and not np.all(np.isfinite(arr)):
                 raise HprError(f"{where}: '{key}' has non-finite values")
-        if self.side not in ("right", "left"):
-            raise HprError(f"{where}: side must be 'right' or 'left', not {self.side!r}")
+        if not isinstance(self.side, str) or self.side not in ("right", "left"):
+            raise HprError(f"{where}: side must be 'right' or 'left', not {self.side!r:.40}")
+        if v < 4 or self.f.shape[0] < 4:
+            raise HprError(f"{where}: a hand mesh needs at least 4 vertices and 4 faces, not {v} and {self.f.shape[0]}")
+        if not 1 <= self.hands_components.shape[0] <= 45:
+            raise HprError(f"{where}: 'hands_components' has {self.hands_components.shape[0]} rows, expected 1..45")
         if self.f.min() < 0 or self.f.max() >= v:
             raise HprError(f"{where}: faces index vertices outside 0..{v - 1}")
         if self.tip_vertex_ids.min() < 0 or self.tip_vertex_ids.max() >= v:
             raise HprError(f"{where}: tip_vertex_ids outside 0..{v - 1}")
+        parents = self.kintree_table[0]
         if not np.array_equal(self.kintree_table[0, 1:] >= 0, np.ones(15, bool)):
             raise HprError(f"{where}: kintree_table has more than one root")
+        # The layer composes joint transforms in index order, so a parent must come first.
+        if np.any(parents[1:] >= np.arange(1, 16)):
+            raise HprError(f"{where}: kintree_table parents {parents.tolist()} must each precede their joint")
         for key, shape in (("joint_axes", (15, 3, 3)), ("joint_limits", (15, 3, 2))):
             arr = getattr(self, key)
-            if arr is not None and arr.shape != shape:
-                raise HprError(f"{where}: '{key}' has shape {arr.shape}, expected {shape}")
+            if arr is None:
+                continue
+            if not isinstance(arr, np.ndarray) or arr.shape != shape or arr.dtype.kind not in "iuf":
+                got = getattr(arr, "shape", type(arr).__name__)
+                raise HprError(f"{where}: '{key}' has shape {got}, expected {shape} numbers")
+            if not np.all(np.isfinite(arr)):
+                raise HprError(f"{where}: '{key}' has non-finite values")
+        self._validate_rig(where)
+
+    def _validate_rig(self, where: str) -> None:
+        """Joint regressor, skinning weights, bone lengths and template size: arrays of the
+        right shape that still make no hand (a zero regressor row, coincident joints)."""
+        row_sums = self.J_regressor.sum(axis=1)
+        bad = np.flatnonzero(np.abs(row_sums - 1.0) > REGRESSOR_ROW_SUM_TOLERANCE)
+        if bad.size:
+            j = int(bad[0])
+            raise HprError(
+                f"{where}: 'J_regressor' row {j} ({JOINT_NAMES[j]}) sums to {row_sums[j]:.4g}, expected 1 "
+                f"(each joint is a weighted average of vertices); {bad.size} row(s) unusable"
+            )
+        weights = self.weights
+        if weights.min() < -1e-6 or np.any(np.abs(weights.sum(axis=1) - 1.0) > WEIGHT_ROW_SUM_TOLERANCE):
+            raise HprError(f"{where}: 'weights' rows must be non-negative and sum to 1 (linear blend skinning)")
+        extent = float(np.max(np.ptp(self.v_template, axis=0)))
+        low, high = PLAUSIBLE_HAND_EXTENT_M
+        if not low <= extent <= high:
+            hint = " (is it in millimetres?)" if extent > high else ""
+            raise HprError(f"{where}: 'v_template' spans {extent:.4g} m, outside the plausible {low:g}..{high:g} m of a hand{hint}")
+        for key, limit, unit in (
+            ("shapedirs", MAX_BLEND_OFFSET, "m"), ("posedirs", MAX_BLEND_OFFSET, "m"),
+            ("hands_components", MAX_POSE_VALUE, "rad"), ("hands_mean", MAX_POSE_VALUE, "rad"),
+        ):  # fmt: skip
+            arr = getattr(self, key)
+            if arr.size and np.abs(arr).max() > limit:
+                raise HprError(f"{where}: '{key}' has values up to {np.abs(arr).max():.3g} {unit}, over the plausible {limit:.3g}")
+        if self.joint_limits is not None and np.abs(self.joint_limits).max() > MAX_POSE_VALUE:
+            raise HprError(f"{where}: 'joint_limits' exceed {MAX_POSE_VALUE:.3g} rad")
+        if np.abs(self.J_regressor).max() > 1.0 + REGRESSOR_ROW_SUM_TOLERANCE:
+            raise HprError(f"{where}: 'J_regressor' has weights of magnitude over 1 (a weighted average's weights are in [0, 1])")
+        joints = self.J_regressor @ self.v_template
+        parents = self.parents
+        bones = np.linalg.norm(joints[1:] - joints[parents[1:]], axis=1)
+        if bones.min() < MIN_BONE_LENGTH:
+            j = int(np.argmin(bones)) + 1
+            raise HprError(
+                f"{where}: 'J_regressor' puts joint {j} ({JOINT_NAMES[j]}) {bones.min() * 1000:.3g} mm from its parent, "
+                f"under {MIN_BONE_LENGTH * 1000:g} mm: the joints do not make a hand"
+            )
 
     def save_npz(self, path: str | Path) -> Path:
         """Write the model as a plain ``.npz`` (no pickles), atomically."""
@@ -164,14 +248,41 @@ class HandModel:
         """Read a model written by :meth:`save_npz` (pickles are refused)."""
         from hpr.io import read_npz_with_header
 
-        header, arrays = read_npz_with_header(path, "hand model file", NPZ_FORMAT, _ARRAY_KEYS)
-        arrays["f"] = arrays["f"].astype(np.int64)
-        arrays["kintree_table"] = arrays["kintree_table"].astype(np.int64)
-        arrays["tip_vertex_ids"] = arrays["tip_vertex_ids"].astype(np.int64)
+        where = f"hand model file {path}"
+        try:
+            header, arrays = read_npz_with_header(path, "hand model file", NPZ_FORMAT, _ARRAY_KEYS)
+        except zlib.error as exc:
+            # A corrupt deflate stream; read_npz_with_header does not catch zlib's error.
+            raise HprError(f"{where} is not a readable hpr .npz file (corrupt compressed data: {exc})") from None
+        except NotImplementedError as exc:
+            # zipfile's answer to a damaged directory entry (an unknown compression method
+            # or zip version), which read_npz_with_header does not catch either.
+            raise HprError(f"{where} is not a readable hpr .npz file (damaged zip directory: {exc})") from None
+        unknown = sorted(set(arrays) - set(_ARRAY_KEYS) - set(_OPTIONAL_ARRAY_KEYS))
+        if unknown:
+            raise HprError(f"{where}: unknown array(s) {', '.join(unknown)}")
+        for key in _INTEGER_KEYS:
+            arrays[key] = integer_array(arrays[key], key, where)
         return cls(side=header.get("side", "right"), source=str(path), **arrays)
 
     def replace(self, **changes) -> "HandModel":
         return dataclasses.replace(self, **changes)
+
+
+def integer_array(arr: np.ndarray, key: str, where: str) -> np.ndarray:
+    """``arr`` as int64: integers as they are, floats only if finite and integral (a cast
+    of NaN or of an out-of-range float is undefined), anything else an :class:`HprError`."""
+    arr = np.asarray(arr)
+    if arr.dtype.kind == "f":
+        # In float64: 2**62 overflows a float16, and the comparison would warn.
+        wide = arr.astype(np.float64)
+        if not np.all(np.isfinite(wide)) or np.any(wide != np.round(wide)) or (wide.size and np.abs(wide).max() > 2**62):
+            raise HprError(f"{where}: '{key}' must hold integers")
+    elif arr.dtype.kind not in "iu":
+        raise HprError(f"{where}: '{key}' holds {arr.dtype} data, expected integers")
+    if arr.dtype.kind == "u" and arr.size and arr.max() > 2**62:
+        raise HprError(f"{where}: '{key}' holds integers too large to be indices")
+    return arr.astype(np.int64)
 
 
 def builtin_model_path(side: str = "right") -> Path:

@@ -126,7 +126,7 @@ class RunConfig:
     """
 
     #: Ranges of the numbers that are not [0, inf) (hpr.config.check_ranges).
-    RANGES: ClassVar[dict[str, str]] = {"workers": "[1, inf)"}
+    RANGES: ClassVar[dict[str, str]] = {"workers": "[1, 1024]", "torch_threads": "[0, 1024]", "seed": "[0, 4294967295]", "limit": "[0, 1000000000]"}
 
     refine: RefineConfig = field(default_factory=default_config)
     validate: ValidateConfig = field(default_factory=ValidateConfig)

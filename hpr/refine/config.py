@@ -219,7 +219,7 @@ class ScheduleConfig:
     """
 
     #: Ranges of the numbers that are not [0, inf) (hpr.config.check_ranges).
-    RANGES: ClassVar[dict[str, str]] = {"batch_frames": "[1, inf)", "object_samples": "[1, inf)", "z_start": "(0, inf)", "z_end": "(0, inf)"}
+    RANGES: ClassVar[dict[str, str]] = {"epochs": "[0, 1000000]", "batch_frames": "[1, inf)", "object_samples": "[1, inf)", "z_start": "(0, inf)", "z_end": "(0, inf)"}
 
     epochs: int = 300
     batch_frames: int = 40

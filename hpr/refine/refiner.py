@@ -115,6 +115,10 @@ class _HandToObject:
         return signed_distance(flat, self.vertices, self.topology, k=8).distance.reshape(points.shape[:-1])
 
 
+#: The largest seed a refinement takes (32 bits: what numpy's and torch's generators
+#: are seeded from without surprises, and what ``hpr run``'s per-grasp seeds stay under).
+MAX_SEED = 2**32 - 1
+
 def resolve_device(spec: str | torch.device) -> torch.device:
     """The torch device ``spec`` names, checked to exist here.
 
@@ -177,6 +181,8 @@ class Refiner:
         self._check_config()
         self.sequence = sequence
         self.seed = int(seed)
+        if not 0 <= self.seed <= MAX_SEED:
+            raise HprError(f"seed must be in 0..{MAX_SEED}, not {seed}")
         self.device = resolve_device(device)
         self.dtype = torch.float64 if cfg.dtype == "float64" else torch.float32
         dt_, dev = self.dtype, self.device
