@@ -393,7 +393,8 @@ def run_case(case: Case, work: Path) -> Outcome:
                 fh.write(b"\0" * (256 * 1024 - 8 * 1024))
         argv, watched = case.setup(work)
         before = set(listing(watched))
-        command = "hpr " + " ".join(a if not a.startswith(str(work)) else a.replace(str(work), "$W") for a in argv[3:])
+        # $W: the case's folder; $IN: the valid inputs made once (both temporary).
+        command = "hpr " + " ".join(a.replace(str(work), "$W").replace(str(work.parent), "$IN") for a in argv[3:])
         t0 = time.perf_counter()
         try:
             proc = run(argv, env=case.env)
@@ -412,7 +413,7 @@ def run_case(case: Case, work: Path) -> Outcome:
         first = errors[0].strip() if errors else proc_first[-1]
     else:
         first = ""
-    return Outcome(case, command, code, first.replace(str(work), "$W"), "Traceback (most recent call last)" in text, hang, left, seconds)
+    return Outcome(case, command, code, first.replace(str(work), "$W").replace(str(work.parent), "$IN"), "Traceback (most recent call last)" in text, hang, left, seconds)
 
 
 def write_report(outcomes: list[Outcome], path: Path, seconds: float) -> None:
@@ -420,7 +421,8 @@ def write_report(outcomes: list[Outcome], path: Path, seconds: float) -> None:
         "# Bad input: what every case of the bad-input issue does now",
         "",
         f"Made by `python benchmarks/bad_input_report.py` on {time.strftime('%Y-%m-%d')} ({seconds:.0f} s, "
-        "2-core CPU). Each case runs the real `hpr` command in a subprocess; `$W` is the case's scratch folder. "
+        "2-core CPU). Each case runs the real `hpr` command in a subprocess; `$W` is the case's scratch folder, "
+        "`$IN` the folder of valid inputs (a two-grasp data set and a sequence file made from it). "
         "'Files left' lists files the command created in the output location (the lock file of `hpr run` and "
         "`hpr evaluate` aside where the case expects it). OK means: the expected exit code, no traceback, no hang "
         "and no stray file.",

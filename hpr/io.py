@@ -5,6 +5,7 @@ from __future__ import annotations
 import contextlib
 import errno
 import json
+import math
 import os
 import shutil
 import tempfile
@@ -24,19 +25,25 @@ def cache_dir(kind: str) -> Path:
 MIN_FREE_BYTES = 50 * 1024 * 1024
 
 
-def _min_free_bytes() -> int:
+def _env_bytes(variable: str, default: int, *, zero_allowed: bool) -> int:
+    """A size in bytes from environment ``variable`` (in megabytes), else ``default``."""
     from hpr.errors import HprError
 
-    raw = os.environ.get("HPR_MIN_FREE_MB")
+    raw = os.environ.get(variable)
     if raw is None:
-        return MIN_FREE_BYTES
+        return default
     try:
         value = float(raw)
     except ValueError:
-        value = -1.0
-    if not value >= 0:
-        raise HprError(f"HPR_MIN_FREE_MB must be a number of megabytes >= 0, not {raw!r}")
-    return int(value * 1024 * 1024)
+        value = math.nan
+    if not (value >= 0 if zero_allowed else value > 0) or not math.isfinite(value):
+        least = ">= 0" if zero_allowed else "> 0"
+        raise HprError(f"{variable} must be a number of megabytes {least}, not {raw!r}")
+    return int(value * 2**20)
+
+
+def _min_free_bytes() -> int:
+    return _env_bytes("HPR_MIN_FREE_MB", MIN_FREE_BYTES, zero_allowed=True)
 
 
 def check_output_dir(path: str | Path, what: str = "output folder") -> Path:
@@ -193,35 +200,13 @@ def read_npz_with_header(path: str | Path, what: str, expected_format: str, requ
         Missing, truncated or unreadable file, malformed header, another format, or
         missing arrays: one line naming the file.
     """
-    import zipfile
-
-    import numpy as np
-
     from hpr.errors import HprError
 
-    import zlib
-
     path = Path(path)
-    if not path.is_file():
-        raise HprError(f"{what} {path} does not exist")
-    try:
-        # The central directory declares each array's unpacked size, and zipfile stops
-        # at it: summing it first refuses a zip bomb before anything is unpacked.
-        with zipfile.ZipFile(path) as archive:
-            unpacked = sum(info.file_size for info in archive.infolist())
-        limit = _max_npz_bytes()
-        if unpacked > limit:
-            raise HprError(
-                f"{what} {path} unpacks to {unpacked / 2**20:,.1f} MB, more than the limit of "
-                f"{limit / 2**20:,.0f} MB (set HPR_MAX_NPZ_MB to change)"
-            )
-        with np.load(path, allow_pickle=False) as data:
-            raw_header = str(data["header"])
-            arrays = {k: data[k] for k in data.files if k != "header"}
-    except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile, NotImplementedError, zlib.error) as exc:
-        # NotImplementedError: a compression method zipfile lacks; zlib.error: a damaged stream.
-        reason = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
-        raise HprError(f"{what} {path} is not a readable hpr .npz file ({reason})") from None
+    arrays = read_npz_arrays(path, what, kind="hpr .npz")
+    if "header" not in arrays:
+        raise HprError(f"{what} {path} is not a readable hpr .npz file (no header)")
+    raw_header = str(arrays.pop("header"))
     try:
         header = json.loads(raw_header)
     except json.JSONDecodeError as exc:
@@ -235,24 +220,66 @@ def read_npz_with_header(path: str | Path, what: str, expected_format: str, requ
     return header, arrays
 
 
+def read_npz_arrays(path: str | Path, what: str, kind: str = ".npz") -> dict:
+    """Every array of a plain ``.npz`` file (no pickles), read defensively.
+
+    The size each member declares is summed before anything is unpacked (at most
+    :data:`MAX_NPZ_BYTES`), and every way a damaged archive fails becomes one line.
+
+    Parameters
+    ----------
+    path : str or Path
+    what : str
+        What the file is, for messages ("sequence file", "DexYCB pose file").
+    kind : str
+        What a readable file is called in the message ("hpr .npz").
+
+    Raises
+    ------
+    HprError
+        Missing, damaged or oversized file: one line naming it.
+    """
+    import zipfile
+    import zlib
+
+    import numpy as np
+
+    from hpr.errors import HprError
+
+    path = Path(path)
+    if not path.is_file():
+        raise HprError(f"{what} {path} does not exist")
+    try:
+        # The central directory declares each member's unpacked size, and zipfile stops
+        # at it: summing it first refuses a zip bomb before anything is unpacked.
+        with zipfile.ZipFile(path) as archive:
+            unpacked = sum(info.file_size for info in archive.infolist())
+        limit = _max_npz_bytes()
+        if unpacked > limit:
+            raise HprError(
+                f"{what} {path} unpacks to {unpacked / 2**20:,.1f} MB, more than the limit of "
+                f"{limit / 2**20:,.0f} MB (set HPR_MAX_NPZ_MB to change)"
+            )
+        data = np.load(path, allow_pickle=False)
+        if not isinstance(data, np.lib.npyio.NpzFile):
+            # zipfile reads the directory at the end; np.load looks at the start, and a
+            # file whose start is gone can look like a single .npy array to it.
+            raise HprError(f"{what} {path} is not a readable {kind} file (its start is not a zip archive)")
+        with data:
+            return {k: data[k] for k in data.files}
+    except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile, NotImplementedError, zlib.error) as exc:
+        # NotImplementedError: a compression method zipfile lacks; zlib.error: a damaged stream.
+        reason = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        raise HprError(f"{what} {path} is not a readable {kind} file ({reason})") from None
+
+
 #: The most an hpr ``.npz`` may unpack to, in bytes: a 10,000-frame sequence of a
 #: 500,000-vertex object is under 100 MB. ``HPR_MAX_NPZ_MB`` overrides it.
 MAX_NPZ_BYTES = 2 * 2**30
 
 
 def _max_npz_bytes() -> int:
-    from hpr.errors import HprError
-
-    raw = os.environ.get("HPR_MAX_NPZ_MB")
-    if raw is None:
-        return MAX_NPZ_BYTES
-    try:
-        value = float(raw)
-    except ValueError:
-        value = 0.0
-    if not value > 0:
-        raise HprError(f"HPR_MAX_NPZ_MB must be a positive number of megabytes, not {raw!r}")
-    return int(value * 2**20)
+    return _env_bytes("HPR_MAX_NPZ_MB", MAX_NPZ_BYTES, zero_allowed=False)
 
 
 def _jsonable_or_str(value: Any) -> Any:

@@ -544,6 +544,70 @@ def _read_config(fixture, case, folder: Path):
     return lambda: load_config(_config_classes()[which], path)
 
 
+# DexYCB and HO-3D sequence folders ---------------------------------------------
+def _build_folder(folder: Path, write) -> dict:
+    """A data-set folder written by ``write(root) -> sequence folder``, with every
+    file's bytes kept, for the two sequence-folder readers below."""
+    from conftest import make_tiny_hand_model
+
+    root = folder / "base"
+    sequence = write(root)
+    files = {str(p.relative_to(root)): p.read_bytes() for p in sorted(root.rglob("*")) if p.is_file()}
+    return {"model": make_tiny_hand_model(), "root": root, "sequence": sequence.relative_to(root), "files": files}
+
+
+def _build_dexycb(folder: Path):
+    from test_dexycb import random_dexycb_params, write_dexycb_sequence
+
+    return _build_folder(folder, lambda root: write_dexycb_sequence(root, random_dexycb_params("right", seed=5)))
+
+
+def _build_ho3d(folder: Path):
+    from test_ho3d import random_ho3d_params, write_ho3d_sequence
+
+    return _build_folder(folder, lambda root: write_ho3d_sequence(root, random_ho3d_params(5)))
+
+
+def _folder_cases(fixture):
+    names = sorted(fixture["files"])
+    raw_case = st.tuples(st.just("raw"), st.sampled_from(names), byte_cases.map(lambda c: c[1]))
+    drop_case = st.tuples(st.just("remove"), st.sampled_from(names))
+    return st.one_of(raw_case, drop_case)
+
+
+def _read_folder(fixture, case, folder: Path, read_sequence, check_sequence):
+    root = _fresh(folder) / "data"
+    shutil.copytree(fixture["root"], root)
+    target = root / case[1]
+    if case[0] == "raw":
+        target.write_bytes(damage_bytes(fixture["files"][case[1]], case[2]))
+    else:
+        target.unlink()
+    sequence = root / fixture["sequence"]
+
+    def read():
+        from hpr.data.loading import detect_format
+
+        # The checker lists problems without raising; detection looks at names only.
+        check_sequence(sequence, hand_model=fixture["model"])
+        detect_format(sequence)
+        return read_sequence(sequence, hand_model=fixture["model"])
+
+    return read
+
+
+def _read_dexycb(fixture, case, folder: Path):
+    from hpr.data.dexycb import check_dexycb_sequence, read_dexycb_sequence
+
+    return _read_folder(fixture, case, folder, read_dexycb_sequence, check_dexycb_sequence)
+
+
+def _read_ho3d(fixture, case, folder: Path):
+    from hpr.data.ho3d import check_ho3d_sequence, read_ho3d_sequence
+
+    return _read_folder(fixture, case, folder, read_ho3d_sequence, check_ho3d_sequence)
+
+
 READERS: dict[str, Reader] = {
     r.name: r
     for r in (
@@ -552,5 +616,7 @@ READERS: dict[str, Reader] = {
         Reader("contactpose_folder", _build_contactpose, _contactpose_cases, _read_contactpose),
         Reader("mesh_file", _build_mesh, _mesh_cases, _read_mesh),
         Reader("toml_config", _build_config, _config_cases, _read_config),
+        Reader("dexycb_folder", _build_dexycb, _folder_cases, _read_dexycb),
+        Reader("ho3d_folder", _build_ho3d, _folder_cases, _read_ho3d),
     )
 }

@@ -445,3 +445,14 @@ def test_the_cli_converts_checks_and_refines_a_dexycb_folder(tmp_path, capsys):
     assert (tmp_path / "r" / "result.npz").is_file()
     assert main(["data", "convert", str(folder), "--format", "ho3d", "--out", str(tmp_path / "x.npz")]) == 2
     assert not (tmp_path / "x.npz").exists()
+
+
+def test_a_pose_file_whose_first_byte_is_gone_is_one_line(tmp_path):
+    # Found by benchmarks/fuzz_readers.py: np.load read the rest as something other
+    # than an archive and the reader failed with a TypeError.
+    folder = write_dexycb_sequence(tmp_path, random_dexycb_params("right", seed=3))
+    pose = folder / "pose.npz"
+    pose.write_bytes(pose.read_bytes()[1:])
+    with pytest.raises(HprError, match="DexYCB pose file .*pose.npz is not a readable .npz file") as info:
+        read_dexycb_sequence(folder, hand_model=make_tiny_hand_model())
+    assert "\n" not in str(info.value)

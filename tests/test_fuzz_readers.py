@@ -70,6 +70,8 @@ def _identity_case(name):
         "contactpose_folder": ("raw", "annotations.json", ()),
         "mesh_file": (("bytes", "ply", ()), "m", None),
         "toml_config": ("text", "RunConfig", ()),
+        "dexycb_folder": ("raw", "20200709-subject-01/20200709_141754/meta.yml", ()),
+        "ho3d_folder": ("raw", "train/MC1/meta/0000.pkl", ()),
     }[name]
 
 
@@ -91,6 +93,14 @@ def test_fuzz_mesh_file(workspace):
 
 def test_fuzz_toml_config(workspace):
     _fuzz("toml_config", workspace)
+
+
+def test_fuzz_dexycb_folder(workspace):
+    _fuzz("dexycb_folder", workspace)
+
+
+def test_fuzz_ho3d_folder(workspace):
+    _fuzz("ho3d_folder", workspace)
 
 
 def test_property_catches_a_bad_reader():

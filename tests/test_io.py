@@ -147,3 +147,22 @@ def test_an_npz_with_an_unknown_compression_method_is_one_line(tmp_path):
     with pytest.raises(HprError, match="not a readable hpr .npz file") as info:
         read_npz_with_header(path, "sequence file", "f")
     assert "\n" not in str(info.value)
+
+
+def test_an_npz_whose_start_is_cut_is_one_line(tmp_path):
+    import numpy as np
+
+    from hpr.errors import HprError
+    from hpr.io import read_npz_arrays
+
+    path = tmp_path / "pose.npz"
+    np.savez(path, a=np.arange(5.0))  # stored, not deflated, as DexYCB's pose.npz
+    # Cut the first member's local header: the file now starts with that member's .npy
+    # bytes, which np.load reads as a lone array, while zipfile still finds the
+    # directory at the end.
+    raw = path.read_bytes()
+    path.write_bytes(raw[raw.index(b"\x93NUMPY") :])
+    assert isinstance(np.load(path), np.ndarray)
+    with pytest.raises(HprError, match="its start is not a zip archive") as info:
+        read_npz_arrays(path, "pose file")
+    assert "\n" not in str(info.value)

@@ -71,7 +71,6 @@ Conventions implemented here:
 from __future__ import annotations
 
 import re
-import zipfile
 from pathlib import Path
 from typing import Any
 
@@ -86,6 +85,7 @@ from hpr.data.contactpose import (
 )
 from hpr.data.sequence import Sequence
 from hpr.errors import HprError
+from hpr.io import read_npz_arrays
 
 META_FILE = "meta.yml"
 POSE_FILE = "pose.npz"
@@ -492,11 +492,7 @@ def read_pose_npz(path: Path, num_frames: int, num_objects: int, num_hands: int)
     where = f"DexYCB pose file {path}"
     if not path.is_file():
         raise HprError(f"{where} is missing")
-    try:
-        with np.load(path, allow_pickle=False) as data:
-            arrays = {k: data[k] for k in ("pose_y", "pose_m") if k in data.files}
-    except (OSError, ValueError, zipfile.BadZipFile, EOFError) as exc:
-        raise HprError(f"{where} is not a readable .npz file ({' '.join(str(exc).split())[:120]})") from None
+    arrays = read_npz_arrays(path, "DexYCB pose file")
     out = []
     for key, shape in (("pose_y", (num_frames, num_objects, 7)), ("pose_m", (num_frames, num_hands, POSE_M_SIZE))):
         if key not in arrays:

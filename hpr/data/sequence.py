@@ -24,7 +24,6 @@ estimator. Layout of the file:
 from __future__ import annotations
 
 import dataclasses
-import zlib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -260,15 +259,7 @@ class Sequence:
         path = Path(path)
         where = f"sequence file {path}"
         required = ("object_vertices", "object_faces", "object_rotvec", "object_transl", "hand_global_orient", "hand_transl", "hand_pose")
-        try:
-            header, arrays = read_npz_with_header(path, "sequence file", SEQUENCE_FORMAT, required)
-        except zlib.error as exc:
-            # A corrupt deflate stream; read_npz_with_header does not catch zlib's error.
-            raise HprError(f"{where} is not a readable hpr .npz file (corrupt compressed data: {exc})") from None
-        except NotImplementedError as exc:
-            # zipfile's answer to a damaged directory entry (an unknown compression method
-            # or zip version), which read_npz_with_header does not catch either.
-            raise HprError(f"{where} is not a readable hpr .npz file (damaged zip directory: {exc})") from None
+        header, arrays = read_npz_with_header(path, "sequence file", SEQUENCE_FORMAT, required)
         for key, (types, wanted) in _HEADER_TYPES.items():
             # JSON true is a Python int too; only flat_hand_mean may be a boolean.
             if key in header and (isinstance(header[key], bool) and bool not in types or not isinstance(header[key], types)):

@@ -33,7 +33,6 @@ hpr adds a few keys that MANO lacks but downstream stages need:
 from __future__ import annotations
 
 import dataclasses
-import zlib
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -249,15 +248,7 @@ class HandModel:
         from hpr.io import read_npz_with_header
 
         where = f"hand model file {path}"
-        try:
-            header, arrays = read_npz_with_header(path, "hand model file", NPZ_FORMAT, _ARRAY_KEYS)
-        except zlib.error as exc:
-            # A corrupt deflate stream; read_npz_with_header does not catch zlib's error.
-            raise HprError(f"{where} is not a readable hpr .npz file (corrupt compressed data: {exc})") from None
-        except NotImplementedError as exc:
-            # zipfile's answer to a damaged directory entry (an unknown compression method
-            # or zip version), which read_npz_with_header does not catch either.
-            raise HprError(f"{where} is not a readable hpr .npz file (damaged zip directory: {exc})") from None
+        header, arrays = read_npz_with_header(path, "hand model file", NPZ_FORMAT, _ARRAY_KEYS)
         unknown = sorted(set(arrays) - set(_ARRAY_KEYS) - set(_OPTIONAL_ARRAY_KEYS))
         if unknown:
             raise HprError(f"{where}: unknown array(s) {', '.join(unknown)}")
