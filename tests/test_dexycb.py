@@ -429,7 +429,7 @@ def test_longest_valid_run():
     assert longest_valid_run(np.zeros(3, bool)) == (0, 0)
 
 
-def test_the_cli_converts_checks_and_refines_a_dexycb_folder(tmp_path, capsys):
+def test_the_cli_converts_checks_refines_and_validates_a_dexycb_folder(tmp_path, capsys, monkeypatch):
     from hpr.cli import main
 
     folder = write_dexycb_sequence(tmp_path, random_dexycb_params("left", seed=21))
@@ -445,6 +445,14 @@ def test_the_cli_converts_checks_and_refines_a_dexycb_folder(tmp_path, capsys):
     assert (tmp_path / "r" / "result.npz").is_file()
     assert main(["data", "convert", str(folder), "--format", "ho3d", "--out", str(tmp_path / "x.npz")]) == 2
     assert not (tmp_path / "x.npz").exists()
+    # And MuJoCo replays it: the random fixture hand need not hold the mug, but the
+    # replay must run (a row with status ok and a verdict).
+    monkeypatch.setenv("HPR_CACHE_DIR", str(tmp_path / "cache"))
+    assert main(["validate", str(tmp_path / "s.npz"), "--out", str(tmp_path / "v"), "--set", "static_test=false"]) == 0
+    import pandas as pd
+
+    row = pd.read_csv(tmp_path / "v" / "validation.csv").iloc[0]
+    assert row["status"] == "ok" and row["verdict"] in ("held", "held_by_penetration", "dropped")
 
 
 def test_a_pose_file_whose_first_byte_is_gone_is_one_line(tmp_path):

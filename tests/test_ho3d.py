@@ -234,7 +234,7 @@ def test_saves_loads_and_refines(tmp_path):
     assert np.all(np.isfinite(result.hand_joints)) and result.hand_joints.shape == (NUM_FRAMES, 21, 3)
 
 
-def test_the_cli_converts_checks_and_refines_an_ho3d_folder(tmp_path, capsys):
+def test_the_cli_converts_checks_refines_and_validates_an_ho3d_folder(tmp_path, capsys, monkeypatch):
     from hpr.cli import main
 
     folder = write_ho3d_sequence(tmp_path, random_ho3d_params(3))
@@ -246,3 +246,10 @@ def test_the_cli_converts_checks_and_refines_an_ho3d_folder(tmp_path, capsys):
     fast = ["--set", "schedule.batch_frames=15", "--set", "schedule.object_samples=200"]
     assert main(["refine", str(folder), "--out", str(tmp_path / "r"), "--epochs", "2", "--quiet", *fast]) == 0
     assert (tmp_path / "r" / "result.npz").is_file()
+    # And MuJoCo replays it (the random fixture hand need not hold the object).
+    monkeypatch.setenv("HPR_CACHE_DIR", str(tmp_path / "cache"))
+    assert main(["validate", str(tmp_path / "s.npz"), "--out", str(tmp_path / "v"), "--set", "static_test=false"]) == 0
+    import pandas as pd
+
+    row = pd.read_csv(tmp_path / "v" / "validation.csv").iloc[0]
+    assert row["status"] == "ok" and row["verdict"] in ("held", "held_by_penetration", "dropped")
