@@ -149,10 +149,6 @@ class BenchConfig:
                 f"frames must be at least {min_frames(self.trajectory)} (a rest of {self.trajectory.initial_rest} s and one "
                 f"{self.trajectory.min_segment_duration} s segment at {self.trajectory.fps} fps), not {self.frames}"
             )
-        if self.grasps_per_object < 1:
-            raise HprError(f"grasps_per_object must be at least 1, not {self.grasps_per_object}")
-        if self.rounds < 1 or self.trajectory_tries < 1:
-            raise HprError("rounds and trajectory_tries must be at least 1")
         if not self.intent.isalpha():
             raise HprError(f"intent must be a single word of letters (ContactPose's 'use'/'handoff'), not {self.intent!r}")
         if self.max_drift <= 0 or self.max_static_displacement <= 0:

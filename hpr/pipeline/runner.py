@@ -523,11 +523,9 @@ def run_dataset(
     t0 = time.perf_counter()
     config = config or RunConfig()
     job = job or process_grasp
-    if config.workers < 1:
-        raise HprError(f"workers must be at least 1, not {config.workers}")
+    check_ranges(config)  # workers >= 1 among them
     if config.engine not in ("local", "ray"):
         raise HprError(f"engine must be 'local' or 'ray', not {config.engine!r}")
-    check_ranges(config)
     _device(config.device)  # an unknown or absent device fails here, not once per grasp
     dataset_dir, out_dir = Path(dataset_dir), Path(out_dir)
     check_output_dir(out_dir, what="run folder")

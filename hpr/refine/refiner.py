@@ -294,27 +294,10 @@ class Refiner:
         from hpr.config import check_ranges
 
         cfg = self.cfg
+        # Each number's own range (RANGES of the config classes); then what relates two.
         check_ranges(cfg)
-        p, s = cfg.physics, cfg.schedule
-        problems = []
-        if not 0.0 < p.p0 < 1.0:
-            problems.append(f"physics.p0 must be in (0, 1), not {p.p0}")
-        if not 0.0 < cfg.fast.p_tol < p.p0:
-            problems.append(f"fast.p_tol must be in (0, physics.p0), not {cfg.fast.p_tol}")
-        if s.epochs < 0:
-            problems.append(f"schedule.epochs must be >= 0, not {s.epochs}")
-        if not (s.z_start > 0 and s.z_end > 0):
-            problems.append("schedule.z_start and schedule.z_end must be positive")
-        if s.object_samples < 1:
-            problems.append(f"schedule.object_samples must be >= 1, not {s.object_samples}")
-        if p.f_max < 0 or p.mu_s < 0 or p.max_pressure < 0:
-            problems.append("physics.f_max, physics.mu_s and physics.max_pressure must be >= 0")
-        if cfg.weights.attraction < 0 or cfg.attraction.reach <= 0 or cfg.attraction.falloff < 0:
-            problems.append("weights.attraction and attraction.falloff must be >= 0 and attraction.reach > 0")
-        if cfg.force.width < 1 or cfg.force.layers < 2:
-            problems.append("force.width must be >= 1 and force.layers >= 2")
-        if problems:
-            raise HprError("refine config: " + "; ".join(problems))
+        if not cfg.fast.p_tol < cfg.physics.p0:
+            raise HprError(f"refine config: fast.p_tol must be in (0, physics.p0), not {cfg.fast.p_tol}")
 
     # ------------------------------------------------------------ kinematics
     def _rows(self, params: list[torch.Tensor], frames, detach: bool) -> torch.Tensor:
