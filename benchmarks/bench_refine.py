@@ -17,7 +17,7 @@
 The grasp comes from ``--sequence`` (a sequence file or a ContactPose grasp folder),
 re-timed to ``--frames`` frames with a new trajectory (:mod:`hpr.bench.trajectory`)
 keeping its hand-in-object pose and finger pose; without ``--sequence`` one is
-synthesised for ``--object`` (:mod:`hpr.bench.grasp`, a few minutes) and cached.
+synthesised for ``--object`` (:mod:`hpr.bench.synthesis`, a few minutes) and cached.
 
 Usage (repository root)::
 
@@ -45,9 +45,9 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 def retime(seq, frames: int, seed: int):
     """The grasp of ``seq`` (frame 0) carried along a new ``frames``-frame trajectory."""
     from hpr.bench.trajectory import make_trajectory
-    from hpr.data.contactpose import hand_params_to_matrix, layer_joints21, matrix_to_hand_params, wrist_joint
+    from hpr.data.hand_frames import hand_params_to_matrix, layer_joints21, matrix_to_hand_params, wrist_joint
     from hpr.geometry.rotations import axis_angle_to_matrix_np, rigid_transform_np
-    from hpr.hand.model import load_hand_model
+    from hpr.hand.loading import load_hand_model
 
     model = load_hand_model(seq.hand_model, seq.side)
     wrist = wrist_joint(model, seq.betas)
@@ -75,11 +75,12 @@ def retime(seq, frames: int, seed: int):
 
 def synthesised_sequence(object_name: str, seed: int, cache_dir: Path):
     """A grasp of a built-in YCB object by the built-in hand (cached as a sequence file)."""
-    from hpr.bench.grasp import GraspConfig, synthesize_grasps
-    from hpr.bench.make import grasp_contact_map, grasp_sequence
+    from hpr.bench.grasp import GraspConfig
+    from hpr.bench.ground_truth import grasp_contact_map, grasp_sequence
+    from hpr.bench.synthesis import synthesize_grasps
     from hpr.bench.trajectory import make_trajectory
     from hpr.data.sequence import Sequence
-    from hpr.hand.model import load_hand_model
+    from hpr.hand.loading import load_hand_model
     from hpr.objects.ycb import builtin_object
 
     path = cache_dir / f"grasp_{object_name}_{seed}.npz"

@@ -35,7 +35,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 
 def load_hand(spec: str):
-    from hpr.hand.model import load_hand_model
+    from hpr.hand.loading import load_hand_model
 
     if spec == "tiny":
         sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
@@ -46,7 +46,7 @@ def load_hand(spec: str):
 
 
 def load_object(name: str):
-    from validation.fixtures import box_object
+    from hpr.testing import box_object
 
     if name == "box":
         return box_object((0.06, 0.06, 0.06), mass=0.2, subdivisions=3)
@@ -57,7 +57,7 @@ def load_object(name: str):
 
 def hand_trajectory(num_frames: int, fps: float):
     """(T, 3) wrist translations and (T, 3) yaw rotvecs (about +y): minimum-jerk legs."""
-    from validation.fixtures import minimum_jerk
+    from hpr.testing import minimum_jerk
 
     legs = [  # (position m, yaw deg) waypoints
         ((0.0, 0.0, 0.0), 0.0),
@@ -89,7 +89,7 @@ def palm_carry_sequence(hand, obj, *, num_frames: int, fps: float, penetration: 
     from scipy.spatial.transform import Rotation
 
     from hpr.data.sequence import Sequence
-    from validation.coacd_cache import MeshDistance
+    from hpr.geometry.distances import MeshDistanceField
     from validation.hand_parts import pose_hand
 
     palm_up = Rotation.from_rotvec([np.pi, 0.0, 0.0])  # built-in hand: palm faces -y at rest
@@ -113,12 +113,12 @@ def palm_carry_sequence(hand, obj, *, num_frames: int, fps: float, penetration: 
     centre = palm.mean(0) if len(palm) else verts.mean(0)
     # Lower the object (COM over the palm centre) until the deepest hand vertex is
     # `penetration` inside it.
-    dist = MeshDistance(obj.vertices, obj.faces)
+    dist = MeshDistanceField(obj.vertices, obj.faces, close_holes=True)
     extent = float(np.ptp(obj.vertices, axis=0).max())
 
     def depth(height):
         t = np.array([centre[0], height, centre[2]]) - obj.center_of_mass
-        return -dist.signed(verts - t).min()
+        return -dist.signed_by_trimesh(verts - t).min()
 
     lo, hi = centre[1] - extent, centre[1] + 2 * extent  # deep inside / clear above
     for _ in range(24):  # 0.3 m / 2^24: far below a micrometre
@@ -166,7 +166,7 @@ def curl_fingers(hand, base, dist, obj_t, penetration: float) -> np.ndarray:
     def depth(c, joints):
         verts = pose_hand(hand, base.replace(hand_pose=curled(c, joints)), np.array([0])).vertices[0]
         mine = np.isin(owner, joints)
-        return -dist.signed(verts[mine] - obj_t).min()
+        return -dist.signed_by_trimesh(verts[mine] - obj_t).min()
 
     for joints in FINGER_CHAINS.values():
         hi = 1.6  # rad of proximal flexion at most

@@ -142,7 +142,7 @@ def _split_sections(out: Path, title: str, cold: Path | None = None) -> list[str
 
 
 HOW_AND_NOTES = [
-        "## How the grasps are made (hpr/bench/grasp.py, hpr/bench/make.py)",
+        "## How the grasps are made (hpr/bench/synthesis.py, hpr/bench/make.py)",
         "",
         "- Four grasp types (cylindrical and spherical power, tripod, four-finger prismatic",
         "  pinch), each an open and a closed hand in joint angles; one closing progress per",

@@ -89,7 +89,7 @@ def main(argv=None) -> int:
 
     from hpr.data.loading import iter_dataset, load_grasp
     from hpr.data.noise import NoiseParams
-    from hpr.hand.model import load_hand_model
+    from hpr.hand.loading import load_hand_model
 
     hand = load_hand_model("builtin")
     clean = [load_grasp(ref, hand_model=hand) for ref in iter_dataset(args.data)]

@@ -55,7 +55,7 @@ from hpr.data.loading import iter_dataset, load_grasp  # noqa: E402
 from hpr.geometry.distances import MeshTopology, signed_distance  # noqa: E402
 from hpr.geometry.rotations import axis_angle_to_matrix_np  # noqa: E402
 from hpr.hand.layer import HandLayer  # noqa: E402
-from hpr.hand.model import load_hand_model  # noqa: E402
+from hpr.hand.loading import load_hand_model  # noqa: E402
 from hpr.metrics import mpjpe  # noqa: E402
 
 

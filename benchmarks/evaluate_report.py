@@ -47,7 +47,7 @@ def with_force_columns(per: pd.DataFrame, folder: Path) -> pd.DataFrame:
     """Fill the learned-force columns from ``folder/results/`` for runs made before hpr wrote them."""
     if all(c in per.columns for c in FORCE_COLUMNS) or not (folder / "results").is_dir():
         return per
-    from hpr.evaluate import learned_force_metrics
+    from hpr.scoring import learned_force_metrics
     from hpr.refine.result import RefinementResult
 
     rows = []

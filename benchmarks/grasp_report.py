@@ -46,7 +46,7 @@ def grasp_row(ref, hand, fill, samples) -> tuple[dict, dict]:
     """One grasp's statistics (a CSV row) and what the contact sheet draws of it.
 
     ``fill`` closes the hand mesh; ``samples`` are the hand's skin samples (the
-    generator's, :class:`hpr.bench.grasp.HandSamples`), both made once per report.
+    generator's, :class:`hpr.bench.hand_samples.HandSamples`), both made once per report.
     """
     import torch
 
@@ -153,10 +153,10 @@ def main(argv=None) -> int:
     import pandas as pd
     import torch
 
-    from hpr.bench.grasp import HandSamples
+    from hpr.bench.hand_samples import HandSamples
     from hpr.data.loading import iter_dataset
     from hpr.geometry.distances import fill_holes
-    from hpr.hand.model import load_hand_model
+    from hpr.hand.loading import load_hand_model
     from hpr.io import write_text_atomic
 
     hand = load_hand_model("builtin")
@@ -170,7 +170,7 @@ def main(argv=None) -> int:
     table = pd.DataFrame(rows)
     summary = Path(args.data) / "bench_summary.csv"
     if summary.is_file():
-        from hpr.bench.grasp import PRESHAPES
+        from hpr.bench.preshapes import PRESHAPES
         from hpr.bench.make import GRASP_CLASSES
 
         made = pd.read_csv(summary)

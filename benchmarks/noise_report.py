@@ -30,7 +30,7 @@ def grasp_row(seq, clean, hand, seed: int, *, simulate: bool) -> dict:
     from calibrate_noise import input_errors
 
     from hpr import metrics
-    from hpr.evaluate import result_metrics
+    from hpr.scoring import result_metrics
     from hpr.refine import Refiner
 
     refiner = Refiner(seq, None, seed=seed, hand_model=hand)
@@ -66,7 +66,7 @@ def main(argv=None) -> int:
 
     from hpr.data.loading import iter_dataset, load_grasp
     from hpr.data.noise import apply_noise
-    from hpr.hand.model import load_hand_model
+    from hpr.hand.loading import load_hand_model
     from hpr.io import write_text_atomic
 
     hand = load_hand_model("builtin")

@@ -24,12 +24,13 @@ import pandas as pd
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from hpr.hand.model import load_hand_model  # noqa: E402
+from hpr.hand.loading import load_hand_model  # noqa: E402
 from validation.hand_parts import pose_hand  # noqa: E402
 from validation.pybullet_protocol import matched_settings, simulation_displacement  # noqa: E402
 from validation.replay import ReplayConfig  # noqa: E402
 from validation.summary import agreement  # noqa: E402
-from validation.validate import _safe_name, load_inputs  # noqa: E402
+from hpr.commands.validate import load_inputs  # noqa: E402
+from validation.validate import _safe_name  # noqa: E402
 
 
 def main(argv=None) -> int:

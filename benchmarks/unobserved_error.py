@@ -26,9 +26,10 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from hpr.data.loading import iter_dataset, load_grasp  # noqa: E402
 from hpr.geometry.distances import MeshTopology, signed_distance  # noqa: E402
 from hpr.geometry.rotations import axis_angle_to_matrix_np  # noqa: E402
-from hpr.hand.builtin import CHAINS, TIP_ORDER  # noqa: E402
+from hpr.hand.generator.skeleton import CHAINS, TIP_ORDER  # noqa: E402
 from hpr.hand.layer import pose_sequence_hand  # noqa: E402
-from hpr.hand.model import OPENPOSE_ORDER, load_hand_model  # noqa: E402
+from hpr.hand.loading import load_hand_model  # noqa: E402
+from hpr.hand.model import OPENPOSE_ORDER  # noqa: E402
 
 
 def finger_joints21(digit: str) -> np.ndarray:

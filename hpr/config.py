@@ -149,9 +149,19 @@ def _set(obj: Any, path: list[str], raw: str, full: str) -> Any:
 
 
 def load_config(
-    cls: type[C], toml_path: str | Path | None = None, overrides: Iterable[str] = (), *, base: C | None = None
+    cls: type[C],
+    toml_path: str | Path | None = None,
+    overrides: Iterable[str] = (),
+    *,
+    base: C | None = None,
+    flags: Iterable[str] = (),
 ) -> C:
-    """Defaults of ``cls`` (or ``base``), then the TOML file (if given), then the overrides.
+    """Defaults of ``cls`` (or ``base``), then the TOML file (if given), then the
+    overrides, then the flags.
+
+    This is every command's precedence rule: preset (``base``), ``--config`` file,
+    ``--set key=value``, then the command's own options (``--epochs``, ``--seed``, ...),
+    so that an option typed on the command line always wins.
 
     Parameters
     ----------
@@ -159,9 +169,12 @@ def load_config(
     toml_path : str or Path, optional
         A TOML file whose tables mirror the dataclass fields.
     overrides : iterable of str
-        ``key=value`` strings applied last.
+        ``key=value`` strings (``--set``).
     base : cls instance, optional
         Start from this instead of ``cls()`` (a preset, for instance).
+    flags : iterable of str
+        ``key=value`` strings that explicit command-line options stand for, applied
+        last.
     """
     cfg = base if base is not None else cls()
     if toml_path is not None:
@@ -183,7 +196,7 @@ def load_config(
             check_ranges(cfg)
         except HprError as exc:
             raise HprError(f"config file {path}: {exc}") from None
-    cfg = apply_overrides(cfg, overrides)
+    cfg = apply_overrides(cfg, [*overrides, *flags])
     check_ranges(cfg)
     return cfg
 

@@ -1,4 +1,5 @@
-"""Small I/O helpers shared by every writer: output checks, atomic files, JSON, the cache folder."""
+"""Small I/O helpers shared by every writer: output checks, atomic files (text, JSON, CSV),
+safe file names, the cache folder."""
 
 from __future__ import annotations
 
@@ -152,6 +153,22 @@ def write_text_atomic(path: str | Path, text: str) -> Path:
 
 def write_json_atomic(path: str | Path, data: Any) -> Path:
     return write_text_atomic(path, json.dumps(data, indent=2, sort_keys=True, default=_jsonable) + "\n")
+
+
+def write_csv_atomic(path: str | Path, frame, **to_csv) -> Path:
+    """Write a pandas DataFrame as CSV without its index, atomically.
+
+    ``to_csv`` keywords (``float_format``, ...) go to ``DataFrame.to_csv``.
+    """
+    with atomic_path(path) as tmp:
+        frame.to_csv(tmp, index=False, **to_csv)
+    return Path(path)
+
+
+def safe_name(name: Any, default: str) -> str:
+    """``name`` as a file or folder name: characters other than letters, digits and
+    ``-_.`` become ``_``, leading and trailing dots go; ``default`` if nothing is left."""
+    return "".join(c if c.isalnum() or c in "-_." else "_" for c in str(name)).strip(".") or default
 
 
 def _jsonable(value: Any) -> Any:

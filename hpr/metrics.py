@@ -49,6 +49,10 @@ Definitions
 
 The hand mesh may be open at the wrist (real MANO): openings are closed with a fan
 (:func:`hpr.geometry.distances.fill_holes`) before inside/outside tests.
+
+One file because this docstring is the one place where every reported number is
+defined, and each definition sits a page away from its code; the geometry the
+metrics need lives in :mod:`hpr.geometry`.
 """
 
 from __future__ import annotations
@@ -283,7 +287,7 @@ def penetration_depths(
     -------
     PenetrationDepths
     """
-    from hpr.geometry.distances import MeshTopology, fill_holes, signed_distance
+    from hpr.geometry.distances import MeshDistanceField, fill_holes
 
     obj_v, obj_f, rot, transl = _object_frames(object_vertices, object_faces, object_rotvec, object_transl)
     hand = _as_array(hand_vertices, "hand vertices")
@@ -292,29 +296,27 @@ def penetration_depths(
     rot, transl, hand = _select_frames(frames, rot, transl, hand)
     n_frames = hand.shape[0]
     hand_local = _into_object_frame(hand, rot, transl)
-    obj_topo = MeshTopology(obj_f, num_vertices=obj_v.shape[0])
+    obj_field = MeshDistanceField(torch.from_numpy(obj_v), obj_f)
     fill = fill_holes(np.asarray(hand_faces), num_vertices=hand.shape[1])
     hand_topo = fill.topology()
-    hand_faces_closed = fill.faces.numpy()
-    obj_index = _ColumnIndex(obj_v, obj_f)
 
     # Exact distances only for the vertices a ray-parity test finds inside the other
     # mesh: those are few, and their depth is their exact distance to the surface.
     hand_in = np.zeros(n_frames)
-    inside = obj_index.inside(hand_local.reshape(-1, 3)).reshape(n_frames, -1)
+    inside = obj_field.inside(hand_local.reshape(-1, 3)).reshape(n_frames, -1)
     if inside.any():
         with torch.no_grad():
-            d = signed_distance(torch.from_numpy(hand_local[inside]), torch.from_numpy(obj_v), obj_topo, k=1).distance.numpy()
+            d = obj_field.exact(torch.from_numpy(hand_local[inside])).distance.numpy()
         np.maximum.at(hand_in, np.nonzero(inside)[0], np.maximum(-d, 0.0))
 
     obj_in = np.zeros(n_frames)
     for t in range(n_frames):
-        hv = fill.vertices(torch.from_numpy(hand_local[t]))
-        inside = _ColumnIndex(hv.numpy(), hand_faces_closed).inside(obj_v)
+        hand_field = MeshDistanceField(fill.vertices(torch.from_numpy(hand_local[t])), topology=hand_topo)
+        inside = hand_field.inside(obj_v)
         if not inside.any():
             continue
         with torch.no_grad():
-            d = signed_distance(torch.from_numpy(obj_v[inside]), hv, hand_topo, k=1).distance.numpy()
+            d = hand_field.exact(torch.from_numpy(obj_v[inside])).distance.numpy()
         obj_in[t] = float(np.maximum(-d, 0.0).max())
     return PenetrationDepths(hand_in, obj_in)
 
@@ -337,7 +339,7 @@ def surface_distances(hand_vertices, obj, object_rotvec, object_transl, *, withi
     within : float
         Metres.
     """
-    from hpr.geometry.distances import MeshTopology, signed_distance
+    from hpr.geometry.distances import MeshDistanceField
     from hpr.geometry.sdf import ObjectSDF
 
     local = _world_to_object(hand_vertices, object_rotvec, object_transl)
@@ -350,9 +352,8 @@ def surface_distances(hand_vertices, obj, object_rotvec, object_transl, *, withi
     out = np.full(flat.shape[0], np.inf)
     candidates = np.flatnonzero(screened <= within + cell)
     if candidates.size:
-        topo = MeshTopology(faces, num_vertices=verts.shape[0])
         with torch.no_grad():
-            d = signed_distance(flat[candidates], torch.from_numpy(verts), topo, k=8).distance.abs().numpy()
+            d = MeshDistanceField(torch.from_numpy(verts), faces).exact(flat[candidates]).distance.abs().numpy()
         out[candidates] = np.where(d <= within, d, np.inf)
     return out.reshape(local.shape[:2])
 
@@ -455,7 +456,7 @@ def intersection_volume(
     -------
     float or (T,) ndarray
     """
-    from hpr.geometry.distances import fill_holes
+    from hpr.geometry.distances import MeshDistanceField, fill_holes
 
     if not voxel > 0:
         raise ValueError("voxel must be positive")
@@ -466,21 +467,22 @@ def intersection_volume(
     rot, transl, hand = _select_frames(frames, rot, transl, hand)
     hand_local = _into_object_frame(hand, rot, transl)
     fill = fill_holes(np.asarray(hand_faces), num_vertices=hand.shape[1])
-    hand_faces_closed = fill.faces.numpy()
+    hand_topo = fill.topology()
     # One grid in the object frame for every frame; the object's occupancy is computed once.
     origin = obj_v.min(axis=0) + 0.5 * voxel
     shape = tuple(int(n) for n in np.floor((obj_v.max(axis=0) - origin) / voxel).astype(int) + 1)
-    inside_obj = _inside_by_parity(obj_v, obj_f, origin, shape, voxel)
+    inside_obj = MeshDistanceField(torch.from_numpy(obj_v), obj_f).inside_grid(origin, shape, voxel)
     volumes = np.zeros(hand.shape[0])
     for t in range(hand.shape[0]):
-        hv = fill.vertices(torch.from_numpy(hand_local[t])).numpy()
+        hand_field = MeshDistanceField(fill.vertices(torch.from_numpy(hand_local[t])), topology=hand_topo)
+        hv = hand_field.vertices.numpy()
         lo = np.maximum(np.floor((hv.min(axis=0) - origin) / voxel).astype(int), 0)
         hi = np.minimum(np.ceil((hv.max(axis=0) - origin) / voxel).astype(int), np.array(shape) - 1)
         if np.any(hi < lo):
             continue
         sub_shape = tuple(int(n) for n in hi - lo + 1)
         sub_origin = origin + lo * voxel
-        inside_hand = _inside_by_parity(hv, hand_faces_closed, sub_origin, sub_shape, voxel)
+        inside_hand = hand_field.inside_grid(sub_origin, sub_shape, voxel)
         both = inside_hand & inside_obj[lo[0] : hi[0] + 1, lo[1] : hi[1] + 1, lo[2] : hi[2] + 1]
         volumes[t] = float(both.sum()) * voxel**3
     if reduce == "none":
@@ -632,102 +634,3 @@ def _object_frames(object_vertices, object_faces, rotvec, transl):
         rots.append(r)
         trs.append(c - r @ centre)
     return ref, faces, np.stack(rots), np.stack(trs)
-
-
-def _inside_by_parity(vertices: np.ndarray, faces: np.ndarray, origin, shape, h: float) -> np.ndarray:
-    """Which grid points ``origin + h * (i, j, k)`` lie inside a closed mesh, (nx, ny, nz) bool.
-
-    Each column (i, j) is a ray along +z; a point is inside when an odd number of
-    triangle crossings lie below it. Columns are shifted by a tiny irrational fraction of
-    a voxel so that no ray meets an edge or vertex exactly (which would count twice).
-    """
-    nx, ny, nz = shape
-    count = np.zeros((nx, ny, nz + 1), dtype=np.int32)
-    jitter = h * 1e-6 * np.array([np.sqrt(2.0), np.sqrt(3.0)])
-    tri = vertices[faces]  # (F, 3, 3)
-    xy = tri[:, :, :2]
-    i_lo = np.ceil((xy[:, :, 0].min(axis=1) - origin[0] - jitter[0]) / h).astype(int)
-    i_hi = np.floor((xy[:, :, 0].max(axis=1) - origin[0] - jitter[0]) / h).astype(int)
-    j_lo = np.ceil((xy[:, :, 1].min(axis=1) - origin[1] - jitter[1]) / h).astype(int)
-    j_hi = np.floor((xy[:, :, 1].max(axis=1) - origin[1] - jitter[1]) / h).astype(int)
-    i_lo, j_lo = np.maximum(i_lo, 0), np.maximum(j_lo, 0)
-    i_hi, j_hi = np.minimum(i_hi, nx - 1), np.minimum(j_hi, ny - 1)
-    ni = np.maximum(i_hi - i_lo + 1, 0)
-    nj = np.maximum(j_hi - j_lo + 1, 0)
-    cnt = ni * nj
-    if cnt.sum() == 0:
-        return np.zeros(shape, dtype=bool)
-    face = np.repeat(np.arange(len(faces)), cnt)
-    offset = np.arange(cnt.sum()) - np.repeat(np.cumsum(cnt) - cnt, cnt)
-    ci = i_lo[face] + offset // nj[face]
-    cj = j_lo[face] + offset % nj[face]
-    px = origin[0] + jitter[0] + ci * h
-    py = origin[1] + jitter[1] + cj * h
-    a, b, c = tri[face, 0], tri[face, 1], tri[face, 2]
-    # Edge functions of the projected triangle; inside when all share the area's sign.
-    w0 = (b[:, 0] - px) * (c[:, 1] - py) - (c[:, 0] - px) * (b[:, 1] - py)
-    w1 = (c[:, 0] - px) * (a[:, 1] - py) - (a[:, 0] - px) * (c[:, 1] - py)
-    w2 = (a[:, 0] - px) * (b[:, 1] - py) - (b[:, 0] - px) * (a[:, 1] - py)
-    area = w0 + w1 + w2
-    hit = (area != 0) & (((w0 > 0) & (w1 > 0) & (w2 > 0)) | ((w0 < 0) & (w1 < 0) & (w2 < 0)))
-    z = (w0 * a[:, 2] + w1 * b[:, 2] + w2 * c[:, 2])[hit] / area[hit]
-    k = np.clip(np.ceil((z - origin[2]) / h).astype(int), 0, nz)  # first point above the crossing
-    np.add.at(count, (ci[hit], cj[hit], k), 1)
-    return (np.cumsum(count, axis=2)[:, :, :nz] % 2) == 1
-
-
-class _ColumnIndex:
-    """Exact point-in-closed-mesh tests by ray parity along +z, with triangles binned by xy.
-
-    A point is inside when an odd number of triangles cross the vertical ray above it.
-    The ray is moved by a tiny irrational offset (1e-9 m scale) so that it never meets an
-    edge or a vertex exactly (which would count a crossing twice or not at all); only
-    points within that offset of the surface can be misjudged, and their depth is ~0.
-    """
-
-    def __init__(self, vertices: np.ndarray, faces: np.ndarray):
-        self.tri = np.asarray(vertices, dtype=np.float64)[np.asarray(faces)]
-        lo = self.tri[:, :, :2].min(axis=1)
-        hi = self.tri[:, :, :2].max(axis=1)
-        self.offset = 1e-9 * np.array([np.sqrt(2.0), np.sqrt(3.0)])
-        self.origin = lo.min(axis=0)
-        size = np.median(np.max(hi - lo, axis=1))
-        self.bin = float(max(size, 1e-6))
-        self.nbins = np.floor((hi.max(axis=0) - self.origin) / self.bin).astype(int) + 1
-        b_lo = np.floor((lo - self.origin) / self.bin).astype(int)
-        b_hi = np.floor((hi - self.origin) / self.bin).astype(int)
-        ni, nj = b_hi[:, 0] - b_lo[:, 0] + 1, b_hi[:, 1] - b_lo[:, 1] + 1
-        cnt = ni * nj
-        face = np.repeat(np.arange(len(self.tri)), cnt)
-        off = np.arange(cnt.sum()) - np.repeat(np.cumsum(cnt) - cnt, cnt)
-        bins = (b_lo[face, 0] + off // nj[face]) * self.nbins[1] + (b_lo[face, 1] + off % nj[face])
-        order = np.argsort(bins, kind="stable")
-        self.faces_by_bin = face[order]
-        self.bin_start = np.searchsorted(bins[order], np.arange(self.nbins.prod() + 1))
-
-    def inside(self, points: np.ndarray) -> np.ndarray:
-        """(n, 3) points -> (n,) bool."""
-        pts = np.asarray(points, dtype=np.float64)
-        out = np.zeros(len(pts), dtype=bool)
-        xy = pts[:, :2] + self.offset
-        b = np.floor((xy - self.origin) / self.bin).astype(int)
-        ok = np.all((b >= 0) & (b < self.nbins), axis=1)
-        idx = np.nonzero(ok)[0]
-        if idx.size == 0:
-            return out
-        flat = b[idx, 0] * self.nbins[1] + b[idx, 1]
-        start, stop = self.bin_start[flat], self.bin_start[flat + 1]
-        cnt = stop - start
-        point = np.repeat(idx, cnt)
-        face = self.faces_by_bin[np.repeat(start, cnt) + np.arange(cnt.sum()) - np.repeat(np.cumsum(cnt) - cnt, cnt)]
-        px, py = xy[point, 0], xy[point, 1]
-        a, bb, c = self.tri[face, 0], self.tri[face, 1], self.tri[face, 2]
-        w0 = (bb[:, 0] - px) * (c[:, 1] - py) - (c[:, 0] - px) * (bb[:, 1] - py)
-        w1 = (c[:, 0] - px) * (a[:, 1] - py) - (a[:, 0] - px) * (c[:, 1] - py)
-        w2 = (a[:, 0] - px) * (bb[:, 1] - py) - (bb[:, 0] - px) * (a[:, 1] - py)
-        area = w0 + w1 + w2
-        hit = (area != 0) & (((w0 > 0) & (w1 > 0) & (w2 > 0)) | ((w0 < 0) & (w1 < 0) & (w2 < 0)))
-        z = (w0 * a[:, 2] + w1 * bb[:, 2] + w2 * c[:, 2])[hit] / area[hit]
-        above = z > pts[point[hit], 2]
-        crossings = np.bincount(point[hit][above], minlength=len(pts))
-        return (crossings % 2) == 1

@@ -111,7 +111,7 @@ class RecordConfig:
 
 
 # --------------------------------------------------------------------- helpers
-def posed_hand(sequence, hand_model, frames: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+def hand_vertices_and_joints(sequence, hand_model, frames: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """World-frame hand vertices and joints of a sequence's hand poses.
 
     Parameters
@@ -301,7 +301,7 @@ def record_grasp(
                 )
 
             rec.log("world/hand/initial", rr.Mesh3D.from_fields(triangle_indices=faces_h, albedo_factor=np.asarray(_COLOURS["hand_initial"], dtype=np.uint8)), static=True)
-            hand_init, joints_init = posed_hand(seq, hand_model, frames)
+            hand_init, joints_init = hand_vertices_and_joints(seq, hand_model, frames)
             _log_points(rec, "world/joints/initial", frames, joints_init, (200, 120, 200, 255))
             if seq.gt_joints is not None:
                 _log_points(rec, "world/joints/gt", frames, seq.gt_joints[frames], (20, 20, 20, 255))

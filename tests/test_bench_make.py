@@ -13,9 +13,9 @@ import pytest
 
 from hpr.bench.grasp import GraspConfig
 from hpr.bench.make import (
+    BENCH_SUMMARY_CSV,
     GENERATOR_VERSION,
     OBJECTS_CSV,
-    SUMMARY_CSV,
     BenchConfig,
     load_objects,
     make_benchmark,
@@ -89,7 +89,7 @@ def test_dataset_is_complete_and_passes_the_check(made):
     assert meta["object_masses"] == {"cylinder": 0.2}
     gen = meta["generator"]
     assert gen["version"] == GENERATOR_VERSION and gen["seed"] == 3 and gen["config"]["frames"] == 31
-    summary = pd.read_csv(out / SUMMARY_CSV)
+    summary = pd.read_csv(out / BENCH_SUMMARY_CSV)
     row = summary.iloc[0]
     assert row.object_name == "cylinder" and row.participant == 1
     assert max(row.hand_penetration_mm, row.object_penetration_mm) <= 2.0
@@ -102,7 +102,7 @@ def test_dataset_is_complete_and_passes_the_check(made):
 @pytest.mark.slow
 def test_written_grasp_reads_back_and_holds_in_mujoco(made, env):
     from hpr.data.contactpose import read_contactpose_grasp
-    from hpr.hand.model import load_hand_model
+    from hpr.hand.loading import load_hand_model
     from validation.replay import ReplayConfig, replay
     from validation.scene import build_scene
 
@@ -137,7 +137,7 @@ def test_written_grasp_reads_back_and_holds_in_mujoco(made, env):
 @pytest.mark.slow
 def test_ground_truth_holds_without_penetration_and_every_negative_control_drops(made, env):
     from hpr.data.contactpose import read_contactpose_grasp
-    from hpr.hand.model import load_hand_model
+    from hpr.hand.loading import load_hand_model
     from validation.controls import CONTROLS
     from validation.validate import ValidateConfig, validate_many
 
@@ -191,7 +191,7 @@ def test_an_ungraspable_object_is_reported_after_writing_what_was_found(env):
     assert OBJECTS_CSV in str(info.value)
     objects = pd.read_csv(out / OBJECTS_CSV)
     assert objects.iloc[0].object_name == "big_box" and objects.iloc[0].grasps_written == 0
-    assert (out / SUMMARY_CSV).is_file() and (out / "hpr_dataset.json").is_file()
+    assert (out / BENCH_SUMMARY_CSV).is_file() and (out / "hpr_dataset.json").is_file()
 
 
 def test_existing_output_needs_overwrite(env):

@@ -92,3 +92,40 @@ def test_the_parsers_names_agree_with_the_modules_they_stand_for():
     from hpr.data.loading import DATA_FORMATS
 
     assert FORMATS == DATA_FORMATS
+
+
+def test_every_command_lets_an_explicit_option_win_over_set(monkeypatch, tmp_path):
+    """One precedence rule (hpr.config.load_config): preset, --config, --set, then the options."""
+    from hpr.cli import build_parser
+    from hpr.commands.refine import build_config
+
+    args = build_parser().parse_args(["refine", "x.npz", "--out", str(tmp_path / "r"), "--set", "schedule.epochs=7", "--epochs", "3"])
+    assert build_config(args).schedule.epochs == 3
+
+    seen = {}
+
+    def run_dataset(dataset, out, config):
+        seen["run"] = config
+        raise SystemExit(0)
+
+    monkeypatch.setattr("hpr.pipeline.runner.run_dataset", run_dataset)
+    with pytest.raises(SystemExit):
+        main(["run", str(tmp_path), "--out", str(tmp_path / "o"), "--set", "seed=7", "--seed", "3", "--set", "refine.schedule.epochs=9", "--epochs", "2"])
+    assert seen["run"].seed == 3 and seen["run"].refine.schedule.epochs == 2
+
+    def load_objects(*a, **k):
+        raise SystemExit(0)
+
+    monkeypatch.setattr("hpr.bench.make.load_objects", load_objects)
+    import hpr.config
+
+    original = hpr.config.load_config
+
+    def capture(cls, *a, **k):
+        seen["bench"] = cfg = original(cls, *a, **k)
+        return cfg
+
+    monkeypatch.setattr("hpr.config.load_config", capture)
+    with pytest.raises(SystemExit):
+        main(["bench", "make", "--objects", "builtin", "--out", str(tmp_path / "b"), "--set", "frames=40", "--frames", "30"])
+    assert seen["bench"].frames == 30

@@ -126,7 +126,7 @@ def test_every_shipped_config_and_preset_passes_its_own_ranges():
     from hpr.bench.make import BenchConfig
     from hpr.config import field_range, in_range
     from hpr.demo import DemoConfig
-    from hpr.hand.builtin import BuiltinHandConfig
+    from hpr.hand.generator.config import BuiltinHandConfig
     from hpr.hand.poses import PoseCorpusConfig
     from hpr.pipeline.runner import RunConfig
     from hpr.refine.config import PRESETS, preset_config
@@ -179,3 +179,11 @@ def test_run_config_bounds_workers_threads_and_seed():
     for bad in ("workers=1e300", "torch_threads=100000000000", "seed=99999999999999999999", "seed=-1"):
         with pytest.raises(HprError, match="must be in"):
             load_config(RunConfig, None, [bad])
+
+
+def test_flags_apply_after_the_file_and_the_overrides(tmp_path):
+    toml = tmp_path / "c.toml"
+    toml.write_text("epochs = 10\n")
+    cfg = load_config(Outer, toml, ["epochs=20", "mode=x"], flags=["epochs=30"])
+    assert cfg.epochs == 30 and cfg.mode == "x"
+    assert load_config(Outer, toml, ["epochs=20"]).epochs == 20

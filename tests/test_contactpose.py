@@ -19,13 +19,11 @@ from scipy.spatial.transform import Rotation
 from conftest import make_tiny_hand_model
 from hpr.data.contactpose import (
     contactpose_texture_proc,
-    hand_params_to_matrix,
-    matrix_to_hand_params,
     pose_to_matrix,
     read_contactpose_grasp,
-    wrist_joint,
     write_contactpose_grasp,
 )
+from hpr.data.hand_frames import hand_params_to_matrix, matrix_to_hand_params, wrist_joint
 from hpr.data.sequence import Sequence
 from hpr.errors import HprError
 from hpr.hand.layer import HandLayer
@@ -357,7 +355,7 @@ def test_texture_proc_maps_observed_range():
 
 
 def test_builtin_hand_round_trip_if_present(tmp_path):
-    from hpr.hand.model import builtin_model_path, load_hand_model
+    from hpr.hand.loading import builtin_model_path, load_hand_model
 
     if not builtin_model_path().is_file():
         pytest.skip("built-in hand not generated yet")

@@ -17,13 +17,12 @@ from hpr.data.dexycb import (
     dexycb_hand_side,
     is_dexycb_sequence,
     longest_valid_run,
-    parse_yaml_subset,
     read_dexycb_sequence,
 )
 from hpr.data.sequence import Sequence
 from hpr.errors import HprError
 from hpr.hand.layer import pose_sequence_hand
-from hpr.hand.model import load_hand_model
+from hpr.hand.loading import load_hand_model
 
 NUM_FRAMES = 32
 OBJECT_ID = 14  # 025_mug
@@ -260,7 +259,7 @@ def test_a_switched_convention_is_detected(tmp_path, builtin_models, variant):
 def test_translation_without_root_offset_correction_is_detected(tmp_path, builtin_models):
     """Moving only (R, t) to the tag frame, without the wrist-offset correction
     (dex-ycb-toolkit #23), is off by centimetres."""
-    from hpr.data.contactpose import matrix_to_hand_params
+    from hpr.data.hand_frames import matrix_to_hand_params
 
     model = builtin_models["right"]
     params = random_dexycb_params("right", seed=7)
@@ -401,27 +400,6 @@ def test_saves_loads_and_refines(tmp_path):
     torch.manual_seed(0)
     result = Refiner(back, cfg, hand_model=model).run()
     assert np.all(np.isfinite(result.hand_joints)) and result.hand_joints.shape == (NUM_FRAMES, 21, 3)
-
-
-# -------------------------------------------------------------------- YAML subset
-def test_yaml_subset_reads_pyyaml_styles():
-    text = (
-        "# comment\n---\nextrinsics: '2020_1'   # trailing\nnum_frames: 72\nscale: -1.5e-3\n"
-        "mano_sides:\n- right\nserials:\n  - '0123'\n  - \"x#y\"\nflag: true\nnothing: null\n"
-        "nested:\n  inner: [1, 2,\n    3.5, [4, 5]]\n  empty: []\n"
-    )
-    assert parse_yaml_subset(text, "t") == {
-        "extrinsics": "2020_1", "num_frames": 72, "scale": -1.5e-3, "mano_sides": ["right"],
-        "serials": ["0123", "x#y"], "flag": True, "nothing": None,
-        "nested": {"inner": [1, 2, 3.5, [4, 5]], "empty": []},
-    }  # fmt: skip
-
-
-@pytest.mark.parametrize("text", ["a: &x 1\n", "a: {b: 1}\n", "a: |\n  text\n", "a: [1, 2\n", "a: 1\na: 2\n", "- a: 1\n", "a: 1\n  b: 2\n"])
-def test_yaml_subset_refuses_what_it_does_not_read(text):
-    with pytest.raises(HprError) as exc:
-        parse_yaml_subset(text, "file.yml")
-    assert str(exc.value).startswith("file.yml: line ")
 
 
 def test_longest_valid_run():

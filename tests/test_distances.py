@@ -15,6 +15,7 @@ from hpr.geometry.distances import (
     FEATURE_EDGES,
     FEATURE_FACE,
     FEATURE_VERTICES,
+    MeshDistanceField,
     MeshTopology,
     closest_point_on_triangle,
     fill_holes,
@@ -357,13 +358,85 @@ def test_a_constant_mesh_is_prepared_once_and_again_after_an_in_place_change(mon
 def test_the_brute_force_start_bound_off_the_cpu_equals_the_k_d_tree_one():
     # The CUDA path takes the nearest-vertex bound by chunked brute force; run it on the
     # CPU against the k-d tree (both only over the vertices a face uses).
-    from hpr.geometry.distances import _nearest_vertex_sq_dist, _search_structures
+    from hpr.geometry.bvh import nearest_vertex_sq_dist, search_structures
 
     mesh = trimesh.creation.icosphere(subdivisions=2, radius=0.04)
     verts = torch.cat([_t(mesh.vertices), _t([[0.0, 0.0, 0.0]])])[None]  # + an unused vertex
     topo = MeshTopology(mesh.faces, num_vertices=verts.shape[1])
     pts = torch.cat([_t(_near_and_far(mesh, 60, 60, seed=10)), _t([[0.001, 0.0, 0.0]])])[None]
-    surface, trees = _search_structures(verts, topo)[4:]
-    brute = _nearest_vertex_sq_dist(pts, surface, None)
-    np.testing.assert_allclose(brute.numpy(), _nearest_vertex_sq_dist(pts, surface, trees).numpy(), rtol=1e-12, atol=1e-15)
+    surface, trees = search_structures(verts, topo)[4:]
+    brute = nearest_vertex_sq_dist(pts, surface, None)
+    np.testing.assert_allclose(brute.numpy(), nearest_vertex_sq_dist(pts, surface, trees).numpy(), rtol=1e-12, atol=1e-15)
     assert float(brute[-1]) > 0.03**2  # not the unused centre vertex 1 mm away
+
+
+def test_signed_distance_by_trimesh_matches_analytic_box():
+    from hpr.testing import box_object
+
+    half = np.array([0.02, 0.015, 0.01])
+    box = box_object(tuple(2 * half))
+    rng = np.random.default_rng(1)
+    # Points all around, many near edges and corners where the sign is delicate.
+    pts = rng.uniform(-1.6, 1.6, size=(3000, 3)) * half
+    pts[:500] = np.sign(pts[:500]) * half * rng.uniform(0.97, 1.03, size=(500, 3))
+    q = np.abs(pts) - half
+    exact = np.linalg.norm(np.maximum(q, 0), axis=1) + np.minimum(q.max(axis=1), 0)
+    got = MeshDistanceField(box.vertices, box.faces, close_holes=True).signed_by_trimesh(pts)
+    assert np.array_equal(np.sign(got), np.sign(exact))
+    outside = exact > 0
+    assert np.allclose(got[outside], exact[outside], atol=1e-9)
+    # trimesh's closest point is a little off for a few points inside (<= ~15 um).
+    assert np.allclose(got, exact, atol=2e-5)
+
+
+def test_the_field_strategies_are_the_functions_they_name():
+    mesh = trimesh.creation.icosphere(subdivisions=2, radius=0.03)
+    verts = _t(mesh.vertices)
+    topo = MeshTopology(mesh.faces)
+    field = MeshDistanceField(verts, topology=topo)
+    pts = _t(_near_and_far(mesh, 200, 100, seed=3))
+    assert torch.equal(field.exact(pts).distance, signed_distance(pts, verts, topo).distance)
+    assert torch.equal(field.bruteforce(pts).distance, signed_distance_bruteforce(pts, verts, topo).distance)
+    cand = field.candidates(pts, k=4)
+    assert torch.equal(cand, find_candidates(pts, verts, topo, k=4))
+    assert torch.equal(field.exact(pts, candidates=cand).distance, signed_distance(pts, verts, topo, candidates=cand).distance)
+    assert torch.equal(field.on_faces(pts, cand[:, 0]).distance, signed_distance_to_faces(pts, verts, topo, cand[:, 0]).distance)
+    # From faces alone, the same mesh.
+    assert torch.equal(MeshDistanceField(mesh.vertices, mesh.faces).exact(pts).distance, field.exact(pts).distance)
+
+
+def test_inside_by_parity_agrees_with_the_sign():
+    mesh = trimesh.creation.icosphere(subdivisions=3, radius=0.03)
+    field = MeshDistanceField(mesh.vertices, mesh.faces)
+    pts = np.random.default_rng(4).uniform(-0.04, 0.04, size=(2000, 3))
+    d = field.exact(_t(pts)).distance.numpy()
+    clear = np.abs(d) > 1e-6
+    assert np.array_equal(field.inside(pts)[clear], (d < 0)[clear])
+    origin, h = np.array([-0.035, -0.035, -0.035]), 0.005
+    grid = field.inside_grid(origin, (15, 15, 15), h)
+    nodes = origin + h * np.stack(np.meshgrid(*(np.arange(15),) * 3, indexing="ij"), -1).reshape(-1, 3)
+    dn = field.exact(_t(nodes)).distance.numpy()
+    clear = np.abs(dn) > 1e-6
+    assert np.array_equal(grid.reshape(-1)[clear], (dn < 0)[clear])
+
+
+def test_nearest_centroid_candidates_match_the_exact_search_on_small_triangles():
+    mesh = trimesh.creation.icosphere(subdivisions=4, radius=0.03)
+    field = MeshDistanceField(mesh.vertices, mesh.faces)
+    pts = _t(_near_and_far(mesh, 300, 0, seed=5)).requires_grad_(True)
+    d, normal = field.exact_by_centroids(pts, k=12)
+    ref = field.exact(pts.detach())
+    np.testing.assert_allclose(d.detach().numpy(), ref.distance.numpy(), atol=1e-12)
+    np.testing.assert_allclose(normal.numpy(), ref.normal.numpy(), atol=1e-12)
+    (grad,) = torch.autograd.grad(d.sum(), pts)
+    assert torch.isfinite(grad).all()
+
+
+def test_close_holes_appends_the_loop_centroids():
+    mesh = trimesh.creation.icosphere(subdivisions=2, radius=0.03)
+    open_faces = mesh.faces[mesh.triangles_center[:, 2] < 0.025]
+    field = MeshDistanceField(mesh.vertices, open_faces, close_holes=True)
+    assert field.hole_fill is not None and len(field.hole_fill.loops) == 1
+    assert field.vertices.shape == (len(mesh.vertices) + 1, 3) and field.topology.is_closed
+    with pytest.raises(ValueError):
+        MeshDistanceField(mesh.vertices)

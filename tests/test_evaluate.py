@@ -10,9 +10,10 @@ from conftest import make_tiny_hand_model
 from hpr.cli import main
 from hpr.config import load_config
 from hpr.data.contactpose import write_contactpose_grasp
-from hpr.evaluate import METRICS, SUMMARY_COLUMNS, evaluate_dataset, summarise
+from hpr.evaluate import SUMMARY_COLUMNS, evaluate_dataset, summarise
+from hpr.scoring import METRICS
 from hpr.refine import RefineConfig, RefinementResult
-from hpr.refine.toy import toy_sequence
+from hpr.testing import toy_sequence
 
 FAST = ["schedule.epochs=3", "schedule.batch_frames=3", "schedule.object_samples=60"]
 

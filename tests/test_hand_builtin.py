@@ -1,4 +1,4 @@
-"""The built-in hand (hpr.hand.builtin and its shipped npz)."""
+"""The built-in hand (hpr.hand.generator and its shipped npz)."""
 
 from __future__ import annotations
 
@@ -6,10 +6,12 @@ import numpy as np
 import pytest
 import torch
 
-from hpr.hand.builtin import CHAINS, TIP_ORDER, build_skeleton, generate_builtin_hand
+from hpr.hand.generator import generate_builtin_hand
+from hpr.hand.generator.skeleton import CHAINS, TIP_ORDER, build_skeleton
 from hpr.hand.layer import HandLayer
-from hpr.hand.model import MANO_PARENTS, HandModel, builtin_model_path, load_hand_model
-from hpr.hand.poses import FINGER_JOINTS, angles_to_axis_angle, named_pose
+from hpr.hand.loading import builtin_model_path, load_hand_model
+from hpr.hand.model import MANO_PARENTS, HandModel
+from hpr.hand.poses import DIGIT_POSE_ROWS, angles_to_axis_angle, named_pose
 from hpr.hand.quality import (
     face_joint_rotations,
     hand_dimensions,
@@ -147,7 +149,7 @@ FINGER_BENDS = [(f, k) for f in ("index", "middle", "ring", "pinky") for k in ra
 
 @pytest.mark.parametrize("finger,k", FINGER_BENDS)
 def test_single_joint_bends_90_degrees_cleanly(model, layer, finger, k):
-    q = _quality(model, _pose(layer, _flexion(model, [FINGER_JOINTS[finger][k]], 90.0)))
+    q = _quality(model, _pose(layer, _flexion(model, [DIGIT_POSE_ROWS[finger][k]], 90.0)))
     assert len(q.self_intersections) == 0
     assert len(q.inverted_faces) == 0
     assert q.min_area_ratio > MIN_AREA_RATIO
@@ -155,7 +157,7 @@ def test_single_joint_bends_90_degrees_cleanly(model, layer, finger, k):
 
 @pytest.mark.parametrize("finger", ["index", "middle", "ring", "pinky"])
 def test_whole_finger_bends_90_degrees_at_every_joint(model, layer, finger):
-    q = _quality(model, _pose(layer, _flexion(model, FINGER_JOINTS[finger], 90.0)))
+    q = _quality(model, _pose(layer, _flexion(model, DIGIT_POSE_ROWS[finger], 90.0)))
     assert len(q.self_intersections) == 0 and len(q.inverted_faces) == 0
     assert q.min_area_ratio > MIN_AREA_RATIO
 
@@ -163,9 +165,9 @@ def test_whole_finger_bends_90_degrees_at_every_joint(model, layer, finger):
 @pytest.mark.parametrize("dof,degrees", [(0, 50.0), (0, -20.0), (1, 60.0), (1, -10.0), (2, 45.0), (2, -20.0)])
 def test_thumb_base_moves_to_its_limits_cleanly(model, layer, dof, degrees):
     # The CMC joint's range ends before 90 degrees: test each limit instead.
-    lim = np.degrees(model.joint_limits[FINGER_JOINTS["thumb"][0], dof])
+    lim = np.degrees(model.joint_limits[DIGIT_POSE_ROWS["thumb"][0], dof])
     assert np.isclose(lim, degrees).any()
-    q = _quality(model, _pose(layer, _flexion(model, [FINGER_JOINTS["thumb"][0]], degrees, dof)))
+    q = _quality(model, _pose(layer, _flexion(model, [DIGIT_POSE_ROWS["thumb"][0]], degrees, dof)))
     assert len(q.self_intersections) == 0 and len(q.inverted_faces) == 0
     assert q.min_area_ratio > MIN_AREA_RATIO
 
@@ -173,7 +175,7 @@ def test_thumb_base_moves_to_its_limits_cleanly(model, layer, dof, degrees):
 def test_flexion_curls_towards_the_palm(model, layer):
     flat = _pose(layer, np.zeros(45)).vertices[0].numpy()[model.tip_vertex_ids]
     for i, digit in enumerate(TIP_ORDER):
-        bent = _pose(layer, _flexion(model, FINGER_JOINTS[digit][1:], 30.0)).vertices[0].numpy()[model.tip_vertex_ids]
+        bent = _pose(layer, _flexion(model, DIGIT_POSE_ROWS[digit][1:], 30.0)).vertices[0].numpy()[model.tip_vertex_ids]
         assert bent[i, 1] < flat[i, 1] - 0.005, digit  # tips move palmwards (-y)
 
 

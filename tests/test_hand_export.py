@@ -8,8 +8,8 @@ import trimesh
 
 from hpr.cli import main
 from hpr.errors import HprError
-from hpr.hand.export import export_posed_hand, posed_hand
-from hpr.hand.model import load_hand_model
+from hpr.hand.export import export_posed_hand, named_pose_mesh
+from hpr.hand.loading import load_hand_model
 from hpr.hand.quality import hand_dimensions, self_intersections, surface_report
 
 
@@ -55,8 +55,8 @@ def test_mean_pose_and_other_formats(tmp_path):
 
 
 def test_left_hand_is_the_mirror_image(tmp_path):
-    right = posed_hand(pose="fist", side="right")
-    left = posed_hand(pose="fist", side="left")
+    right = named_pose_mesh(pose="fist", side="right")
+    left = named_pose_mesh(pose="fist", side="left")
     assert left.side == "left"
     np.testing.assert_allclose(left.vertices, right.vertices * [-1.0, 1.0, 1.0], atol=1e-12)
     export_posed_hand(tmp_path / "left.ply", pose="fist", side="left")
@@ -113,7 +113,7 @@ def test_unsupported_output_format_and_unknown_pose(tmp_path, capsys):
     rc, _, err = _run(capsys, "--out", tmp_path / "hand.xyz")
     assert rc == 2 and "unsupported mesh format" in err
     with pytest.raises(HprError, match="unknown hand pose"):
-        posed_hand(pose="wave")
+        named_pose_mesh(pose="wave")
     with pytest.raises(SystemExit) as exc:  # argparse refuses names outside --pose's choices
         main(["hand", "export", "--pose", "wave", "--out", str(tmp_path / "h.ply")])
     assert exc.value.code == 2

@@ -9,7 +9,8 @@ import torch
 from conftest import make_tiny_hand_model
 from hpr.geometry.rotations import axis_angle_to_matrix_np
 from hpr.hand.layer import HandLayer
-from hpr.hand.model import JOINT_NAMES, HandModel, builtin_model_path
+from hpr.hand.loading import builtin_model_path
+from hpr.hand.model import JOINT_NAMES, HandModel
 from hpr.hand.mirror import MIRROR, mirror_hand_model, mirror_pose
 
 POSE_SPACES = ("pca", "axis_angle")

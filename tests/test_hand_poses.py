@@ -8,13 +8,13 @@ import torch
 from scipy.spatial.transform import Rotation
 
 from hpr.errors import HprError
-from hpr.hand.builtin import TIP_ORDER, build_skeleton
+from hpr.hand.generator.skeleton import TIP_ORDER, build_skeleton
 from hpr.hand.layer import HandLayer
 from hpr.hand.mirror import mirror_hand_model, mirror_rotvecs
-from hpr.hand.model import load_hand_model
+from hpr.hand.loading import load_hand_model
 from hpr.hand.poses import (
-    FINGER_JOINTS,
-    FINGERS,
+    DIGIT_POSE_ROWS,
+    LONG_FINGERS,
     NAMED_POSES_DEG,
     POSE_NAMES,
     PoseCorpusConfig,
@@ -49,7 +49,7 @@ def test_axes_are_right_handed_orthonormal_frames(model):
     tips = np.stack([sk.tips[d] for d in TIP_ORDER])
     np.testing.assert_allclose(estimate_joint_axes(sk.joints, "right", tips), axes, atol=1e-12)
     # Twist axes follow the bones; finger flexion axes are roughly the hand's -z.
-    for name, rows in FINGER_JOINTS.items():
+    for name, rows in DIGIT_POSE_ROWS.items():
         for r in rows[:2]:
             bone = sk.joints[r + 2] - sk.joints[r + 1]
             np.testing.assert_allclose(axes[r, 2], bone / np.linalg.norm(bone), atol=1e-12)
@@ -87,13 +87,13 @@ def test_limits_are_clinical_ranges_around_the_flat_hand(model):
     lim = np.degrees(model.joint_limits)
     np.testing.assert_allclose(model.joint_limits, joint_limits())
     assert np.all(lim[..., 0] < 0) and np.all(lim[..., 1] > 0)  # the flat template is inside
-    for name in FINGERS:
-        mcp, pip, dip = FINGER_JOINTS[name]
+    for name in LONG_FINGERS:
+        mcp, pip, dip = DIGIT_POSE_ROWS[name]
         np.testing.assert_allclose(lim[mcp, 0], [-30, 90])
         np.testing.assert_allclose(lim[pip, 0], [-5, 110])
         np.testing.assert_allclose(lim[dip, 0], [-10, 80])
         assert lim[mcp, 1, 1] - lim[mcp, 1, 0] >= 25  # sideways range at the knuckle only
-    cmc, mcp, ip = FINGER_JOINTS["thumb"]
+    cmc, mcp, ip = DIGIT_POSE_ROWS["thumb"]
     np.testing.assert_allclose(lim[cmc, 0], [-20, 50])
     np.testing.assert_allclose(lim[mcp, 0], [-10, 60])
     np.testing.assert_allclose(lim[ip, 0], [-10, 80])
@@ -150,8 +150,8 @@ def test_corpus_is_deterministic_within_limits_and_coupled():
     assert a.shape == (cfg.n_samples + len(cfg.grasps), 15, 3)
     lim = joint_limits()
     assert np.all(a >= lim[..., 0]) and np.all(a <= lim[..., 1])
-    for name in FINGERS:
-        pip, dip = a[:, FINGER_JOINTS[name][1], 0], a[:, FINGER_JOINTS[name][2], 0]
+    for name in LONG_FINGERS:
+        pip, dip = a[:, DIGIT_POSE_ROWS[name][1], 0], a[:, DIGIT_POSE_ROWS[name][2], 0]
         slope = np.polyfit(pip, dip, 1)[0]
         assert 0.55 < slope < 0.75, name  # DIP ~ 2/3 PIP
         assert np.corrcoef(pip, dip)[0, 1] > 0.85

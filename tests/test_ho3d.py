@@ -17,7 +17,7 @@ from hpr.data.ho3d import check_ho3d_sequence, is_ho3d_sequence, read_ho3d_seque
 from hpr.data.sequence import Sequence
 from hpr.errors import HprError
 from hpr.hand.layer import pose_sequence_hand
-from hpr.hand.model import load_hand_model
+from hpr.hand.loading import load_hand_model
 
 NUM_FRAMES = 30
 OBJECT = "006_mustard_bottle"

@@ -31,7 +31,8 @@ from hpr.errors import HprError
 from hpr.hand import mano_pickle
 from hpr.hand.mano_pickle import load_mano_pickle, read_restricted_pickle, shapedirs_x_consistency
 from hpr.hand.mirror import mirror_hand_model
-from hpr.hand.model import MANO_PARENTS, MANO_TIP_VERTEX_IDS, HandModel, builtin_model_path, load_hand_model
+from hpr.hand.loading import builtin_model_path, load_hand_model
+from hpr.hand.model import MANO_PARENTS, MANO_TIP_VERTEX_IDS, HandModel
 
 V, F = 778, 1538
 STYLES = ("py2-proto2", "py2-proto1", "py3-proto2", "py3-proto5")
@@ -322,7 +323,7 @@ def test_loading_never_imports_chumpy(tmp_path, arrays, monkeypatch):
 def test_loads_in_a_fresh_interpreter_without_chumpy(mano_dir):
     code = (
         "import sys\n"
-        "from hpr.hand.model import load_hand_model\n"
+        "from hpr.hand.loading import load_hand_model\n"
         f"m = load_hand_model({str(mano_dir)!r}, 'left')\n"
         "assert 'chumpy' not in sys.modules and m.side == 'left' and m.num_vertices == 778\n"
         "print('ok')\n"

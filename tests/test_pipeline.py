@@ -104,7 +104,7 @@ def test_grasp_seed_depends_on_seed_and_name_only():
 
 def test_a_grasp_done_under_the_old_column_names_is_read_under_the_new(tmp_path):
     from hpr.pipeline.report import summary_table
-    from hpr.pipeline.runner import DONE_JSON, read_marker
+    from hpr.pipeline.grasps import DONE_JSON, read_marker
 
     (tmp_path / DONE_JSON).write_text(json.dumps({"status": "ok", "mpjpe_initial_mm": 2.0, "mpjpe_refined_mm": 1.5, "roc_auc_refined_pct": 99.0}))
     row = read_marker(tmp_path)
@@ -323,7 +323,7 @@ def tiny_dataset(root: Path, names=("boxa", "boxb")) -> tuple[Path, Path]:
     """A ContactPose-layout data set of toy grasps with the tiny hand; returns (root, hand.npz)."""
     from conftest import make_tiny_hand_model
     from hpr.data.contactpose import write_contactpose_grasp
-    from hpr.refine.toy import toy_sequence
+    from hpr.testing import toy_sequence
 
     hand = make_tiny_hand_model()
     npz = root / "tiny_hand.npz"
@@ -474,3 +474,28 @@ def test_ray_engine_matches_local(tmp_path):
     summary = run_dataset(ds, tmp_path / "ray", load_config(RunConfig, None, [*base, "engine=ray", "workers=2"]))
     assert [r["status"] for r in summary.rows] == ["ok", "ok"]
     pd.testing.assert_frame_equal(_numbers(tmp_path / "local" / "report.csv"), _numbers(tmp_path / "ray" / "report.csv"), rtol=1e-5)
+
+
+def test_every_validate_setting_of_a_run_reaches_validation(monkeypatch, tmp_path):
+    """`hpr run --set validate.X=...` is never accepted and then dropped: each
+    ValidateConfig field but those that choose what to validate reaches validate_sequence."""
+    from dataclasses import fields
+
+    from hpr.config import load_config
+    from hpr.pipeline import runner
+    from validation.validate import CHOOSING_FIELDS, ValidateConfig
+
+    cfg = load_config(runner.RunConfig, None, ["validate.mesh_metric_stride=3", "validate.min_force=0.2", "validate.static_test=false"])
+    seen = {}
+
+    def fake(sequence, hand, **kwargs):
+        seen.update(kwargs)
+        return "validated"
+
+    monkeypatch.setattr("validation.validate.validate_sequence", fake)
+    assert runner._validate("seq", "hand", cfg, None, tmp_path) == "validated"
+    renamed = {"scene": "scene_config", "replay": "replay_config"}
+    for f in fields(ValidateConfig):
+        if f.name not in CHOOSING_FIELDS:
+            assert seen[renamed.get(f.name, f.name)] == getattr(cfg.validate, f.name), f.name
+    assert seen["mesh_metric_stride"] == 3 and seen["min_force"] == 0.2 and seen["static_test"] is False

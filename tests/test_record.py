@@ -51,12 +51,12 @@ def _sequence(num_frames=7, name="g"):
 
 def _refinement(seq, hand, epochs=5, active=(3, 5, 6)):
     """A RefinementResult by hand: known forces on known vertices."""
-    from hpr.record import posed_hand
+    from hpr.record import hand_vertices_and_joints
     from hpr.refine.result import RefinementResult
 
     T, N = seq.num_frames, seq.object.num_vertices
     refined = seq.replace(object_transl=seq.object_transl + [0.0, 0.002, 0.0])
-    verts, joints = posed_hand(refined, hand)
+    verts, joints = hand_vertices_and_joints(refined, hand)
     normal = np.zeros((T, N, 3), np.float32)
     friction = np.zeros((T, N, 3), np.float32)
     normal[:, list(active)] = [0.0, 2.0, 0.0]

@@ -8,7 +8,7 @@ from conftest import make_tiny_hand_model
 
 from hpr.cli import main
 from hpr.refine import RefinementResult
-from hpr.refine.toy import toy_sequence
+from hpr.testing import toy_sequence
 
 
 @pytest.fixture(scope="module")

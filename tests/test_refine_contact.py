@@ -11,8 +11,9 @@ from hpr.config import load_config
 from hpr.geometry.distances import MeshTopology, signed_distance_bruteforce
 from hpr.geometry.sdf import ObjectSDF
 from hpr.refine import RefineConfig, Refiner
-from hpr.refine.contact import HandPenetrationCache, NearVertexCache, object_in_hand_frame, reference_distances
-from hpr.refine.toy import toy_sequence
+from hpr.refine.contact import NearVertexCache, object_in_hand_frame, reference_distances
+from hpr.refine.hand_penetration import HandPenetrationCache
+from hpr.testing import toy_sequence
 
 MODEL = make_tiny_hand_model()
 

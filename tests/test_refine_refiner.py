@@ -13,7 +13,7 @@ from hpr.config import load_config
 from hpr.errors import HprError
 from hpr.refine import RefineConfig, Refiner, refine
 from hpr.refine.contact import HandSurface, all_distances, object_in_hand_frame, reference_distances
-from hpr.refine.toy import toy_sequence
+from hpr.testing import toy_sequence
 
 MODEL = make_tiny_hand_model()
 
@@ -215,7 +215,7 @@ def test_normal_bias_starts_the_forces_small():
 def _distal_distances_mm(res, model) -> np.ndarray:
     """(T, 5) signed distance of each fingertip segment's closest vertex to the box, mm."""
     from hpr.geometry.rotations import axis_angle_to_matrix_np
-    from hpr.refine.refiner import segment_vertex_index
+    from hpr.refine.setup import segment_vertex_index
 
     rows = segment_vertex_index(model, "distal")
     seq = res.sequence
@@ -228,7 +228,7 @@ def _distal_distances_mm(res, model) -> np.ndarray:
 
 
 def test_segment_vertex_index_covers_each_fingertip_segment():
-    from hpr.refine.refiner import segment_vertex_index
+    from hpr.refine.setup import segment_vertex_index
 
     rows = segment_vertex_index(MODEL, "distal")
     owner = MODEL.segment_of_vertex
@@ -297,7 +297,7 @@ def test_a_config_built_in_python_is_range_checked_too(toy):
 
 @pytest.mark.parametrize("spec", ["tpu", "cuda:x", "meta"])
 def test_unknown_devices_are_one_line_errors(spec):
-    from hpr.refine.refiner import resolve_device
+    from hpr.refine.setup import resolve_device
 
     with pytest.raises(HprError, match="--device must be auto, cpu, cuda"):
         resolve_device(spec)
@@ -315,3 +315,17 @@ def test_the_global_rates_switch_at_their_epoch_and_only_they(toy):
     rates = [o.lr_object_transl, o.lr_object_rot, o.lr_hand_transl, o.lr_hand_rot, o.lr_finger, o.lr_force]
     assert seen[0] == seen[1] == pytest.approx(rates)
     assert seen[2] == pytest.approx([r * 0.25 for r in rates[:4]] + rates[4:])
+
+
+def test_refine_and_score_is_refine_plus_the_initial_and_refined_metrics(toy):
+    from hpr.refine import refine_and_score
+
+    cfg = _cfg("schedule.epochs=2", "schedule.batch_frames=4")
+    initial, scored = refine_and_score(toy, cfg, seed=2, hand_model=MODEL)
+    plain = refine(toy, cfg, seed=2, hand_model=MODEL)
+    np.testing.assert_array_equal(scored.hand_vertices, plain.hand_vertices)
+    np.testing.assert_array_equal(scored.normal_force, plain.normal_force)
+    assert initial.epochs_completed == 0
+    assert "mpjpe_mm_initial" in scored.metrics and "mpjpe_mm_refined" in scored.metrics
+    none, alone = refine_and_score(toy, cfg, seed=2, hand_model=MODEL, score_initial=False)
+    assert none is None and "mpjpe_mm_refined" in alone.metrics and "mpjpe_mm_initial" not in alone.metrics

@@ -12,7 +12,7 @@ from hpr.config import load_config
 from hpr.errors import HprError
 from hpr.refine import RefineConfig, RefinementResult, refine
 from hpr.refine.result import RESULT_NPZ, SUMMARY_JSON
-from hpr.refine.toy import toy_sequence
+from hpr.testing import toy_sequence
 
 
 @pytest.fixture(scope="module")
@@ -68,3 +68,10 @@ def test_load_errors_name_the_file(tmp_path):
     (bad / RESULT_NPZ).write_bytes(b"not a zip file")
     with pytest.raises(HprError, match="result.npz"):
         RefinementResult.load(bad)
+
+
+def test_a_result_is_the_learned_physics_the_validator_takes(small_result):
+    from hpr.learned import LearnedPhysics
+
+    assert isinstance(small_result, LearnedPhysics)
+    assert small_result.hand_force.shape == (small_result.sequence.num_frames, 3)

@@ -31,6 +31,14 @@ def test_min_jerk_profile_boundary_values_and_peaks():
     np.testing.assert_allclose(np.gradient(ds, h)[1:-1], dds[1:-1], atol=1e-5)
 
 
+def test_the_fixtures_minimum_jerk_path_uses_the_profile():
+    from hpr.testing import minimum_jerk
+
+    path = minimum_jerk(31, (0.0, 0.0, 0.0), (1.0, 2.0, 3.0), hold_frames=5)
+    np.testing.assert_array_equal(path[:6], 0.0)
+    np.testing.assert_allclose(path, min_jerk_profile(np.clip((np.arange(31) - 5) / 25, 0, 1))[0][:, None] * [1.0, 2.0, 3.0], atol=1e-14)
+
+
 @pytest.mark.parametrize("seed", [0, 1, 2, 3, 4, 5])
 def test_limits_hold_for_several_seeds(seed):
     cfg = TrajectoryConfig()

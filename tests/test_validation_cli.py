@@ -6,7 +6,7 @@ import pandas as pd
 import pytest
 
 from hpr.cli import main
-from validation.fixtures import pinch_grasp
+from hpr.testing import pinch_grasp
 
 
 @pytest.fixture

@@ -7,8 +7,8 @@ import pytest
 
 from hpr.errors import HprError
 from hpr.geometry.rotations import axis_angle_to_matrix_np
+from hpr.testing import box_object, pinch_grasp
 from validation.controls import OUT_OF_REACH, apply_control, open_fingers, palm_normal
-from validation.fixtures import box_object, pinch_grasp
 from validation.hand_parts import pose_hand
 from validation.scene import SceneConfig
 from validation.validate import ValidateConfig, validate_many
@@ -18,7 +18,7 @@ from validation.validate import ValidateConfig, validate_many
 def palm_grasp():
     """The built-in hand at its mean (grasp-like) pose, a 4 cm box pressed 3 mm into its palm."""
     from hpr.data.sequence import Sequence
-    from hpr.hand.model import load_hand_model
+    from hpr.hand.loading import load_hand_model
 
     hand = load_hand_model("builtin")
     t = 20

@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 from hpr.errors import HprError
+from hpr.testing import pinch_grasp
 from validation.controls import remove_hand
-from validation.fixtures import pinch_grasp
 from validation.hand_parts import pose_hand
 
 pytest.importorskip("pybullet")

@@ -6,7 +6,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from validation.fixtures import pinch_grasp, resting_box
+from hpr.testing import pinch_grasp, resting_box
 from validation.hand_parts import pose_hand
 from validation.replay import ReplayConfig, initial_penetration, interpolate, replay, static_hold_test
 from validation.contact_mixing import has_per_geom_solmix

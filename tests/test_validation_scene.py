@@ -9,7 +9,7 @@ import pytest
 from conftest import make_tiny_hand_model
 from hpr.errors import HprError
 from hpr.objects.mesh import ObjectMesh
-from validation.fixtures import INDEX3, THUMB3, box_object, pinch_grasp
+from hpr.testing import INDEX3, THUMB3, box_object, pinch_grasp
 from validation.hand_parts import build_hand_parts, pose_hand
 from validation.scene import SceneConfig, build_scene, resolve_mode, template_text
 
@@ -152,7 +152,7 @@ def curved_plate(radius=0.04, thickness=0.008, width=0.06, angle=np.radians(120)
 def test_concave_part_is_split():
     # A cupped palm: the hull of a 120-degree arc of radius 4 cm fills its inside,
     # 2 cm beyond the skin (the sagitta); four pieces of 30 degrees bulge ~1.4 mm.
-    from validation.fixtures import pad_hand_model
+    from hpr.testing import pad_hand_model
 
     base = pad_hand_model({})
     palm_v, palm_f = curved_plate()

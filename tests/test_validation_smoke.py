@@ -14,8 +14,8 @@ import pytest
 
 from conftest import make_tiny_hand_model
 from hpr.objects.mesh import ObjectMesh
-from test_validation_coacd_cache import l_prism
-from validation.fixtures import pinch_grasp, resting_box
+from test_validation_decomposition import l_prism
+from hpr.testing import pinch_grasp, resting_box
 from validation.scene import SceneConfig, build_scene
 
 
@@ -40,7 +40,7 @@ def _l_object():
 
 
 def _builtin_hand():
-    from hpr.hand.model import builtin_model_path, load_hand_model
+    from hpr.hand.loading import builtin_model_path, load_hand_model
 
     if not builtin_model_path().is_file():
         return None

@@ -9,9 +9,10 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from hpr.commands.validate import load_inputs
 from hpr.errors import HprError
 from hpr.objects.mesh import ObjectMesh
-from validation.fixtures import pinch_grasp
+from hpr.testing import pinch_grasp
 from validation.replay import ReplayConfig
 from validation.scene import SceneConfig
 from validation.validate import (
@@ -20,7 +21,6 @@ from validation.validate import (
     VALIDATION_CSV,
     ValidateConfig,
     ValidationItem,
-    load_inputs,
     simulated_contact_map,
     validate_many,
     validate_sequence,

@@ -57,7 +57,7 @@ class HandPart:
 
 
 @dataclass
-class PosedHand:
+class PosedHandFrames:
     """The hand layer's output for every frame of a sequence, numpy float64.
 
     Attributes
@@ -74,7 +74,7 @@ class PosedHand:
     faces: np.ndarray
 
 
-def pose_hand(hand: HandModel, sequence, frames: np.ndarray | None = None) -> PosedHand:
+def pose_hand(hand: HandModel, sequence, frames: np.ndarray | None = None) -> PosedHandFrames:
     """Run the hand layer on a sequence's hand poses.
 
     Parameters
@@ -91,7 +91,7 @@ def pose_hand(hand: HandModel, sequence, frames: np.ndarray | None = None) -> Po
     # FK composes exact rotations, but re-orthonormalise so MuJoCo quaternions are exact.
     u, _, vt = np.linalg.svd(frames_np[..., :3, :3])
     frames_np[..., :3, :3] = u @ vt
-    return PosedHand(vertices=out.vertices.numpy().copy(), joint_frames=frames_np, faces=np.asarray(hand.f, dtype=np.int64))
+    return PosedHandFrames(vertices=out.vertices.numpy().copy(), joint_frames=frames_np, faces=np.asarray(hand.f, dtype=np.int64))
 
 
 def build_hand_parts(
@@ -132,11 +132,13 @@ def build_hand_parts(
         Parts with at least 4 non-coplanar vertices, in joint order; joints without
         enough vertices get no part (a test hand may leave some joints bare).
     """
-    from validation.coacd_cache import MeshDistance, _cap_hull, collision_fidelity, hull_undercut
+    from hpr.geometry.distances import MeshDistanceField
+    from validation.decomposition import cap_hull
+    from validation.fidelity import collision_fidelity, hull_undercut
 
     owner = hand.segment_of_vertex
     faces = np.asarray(hand.f, dtype=np.int64)
-    skin = MeshDistance(vertices, faces) if measure else None
+    skin = MeshDistanceField(vertices, faces, close_holes=True) if measure else None
     parts = []
     for j in range(16):
         ids = np.flatnonzero(owner == j)
@@ -145,7 +147,7 @@ def build_hand_parts(
         rot, origin = joint_frames[j, :3, :3], joint_frames[j, :3, 3]
         local = (vertices - origin) @ rot  # row form of R^T (v - o): every vertex in joint j's frame
         try:
-            pieces = [_cap_hull(local[ids], max_hull_vertices, hull_tolerance)]
+            pieces = [cap_hull(local[ids], max_hull_vertices, hull_tolerance)]
         except HprError:
             continue  # a flat part (a single quad) has no volume to collide with
         bulge = _bulge(skin, pieces, rot, origin, collision_fidelity) if measure else float("nan")
@@ -193,7 +195,7 @@ def _partitions(points: np.ndarray, k: int):
 
 def _pieces_from_labels(local, ids, labels, faces, k, max_hull_vertices, hull_tolerance=0.0) -> list[Hull] | None:
     """Hulls of each labelled cluster grown by its one-ring; None if one is degenerate."""
-    from validation.coacd_cache import _cap_hull
+    from validation.decomposition import cap_hull
 
     member = np.zeros(local.shape[0], dtype=bool)
     pieces = []
@@ -206,7 +208,7 @@ def _pieces_from_labels(local, ids, labels, faces, k, max_hull_vertices, hull_to
         if grown.size < 4:
             return None
         try:
-            pieces.append(_cap_hull(local[grown], max_hull_vertices, hull_tolerance))
+            pieces.append(cap_hull(local[grown], max_hull_vertices, hull_tolerance))
         except HprError:
             return None
     return pieces

@@ -1,8 +1,8 @@
 """Exact collision culling for replays: check only hand-object hull pairs that can touch.
 
-A hand of 20 to 30 convex pieces around an object of 10 to 30 CoACD hulls has some
-100 pairs whose bounding boxes overlap, of which fewer than 10 touch; MuJoCo runs GJK
-on every one of them, and that is 75 % of a replay step (built-in hand on a YCB drill).
+A hand of a few dozen convex pieces around an object of a few dozen CoACD hulls has
+many pairs whose bounding boxes overlap, of which few touch; MuJoCo runs GJK on every
+one of them, and that is most of a replay step (``reports/replay_speed.md``).
 While the object keeps its pose relative to each hand body, only pairs that start
 close can ever touch. So the replay steps a copy of the scene in which automatic
 hand-object collisions are off and the pairs closer than ``margin`` at frame 0 are
@@ -19,6 +19,7 @@ from __future__ import annotations
 import numpy as np
 
 from validation.contact_mixing import mixed_parameters
+from validation.sim_warnings import warning_counts
 
 _BOX_CORNERS = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)], dtype=np.float64)
 
@@ -177,10 +178,8 @@ class Stepper:
 
     def warnings(self) -> dict[str, int]:
         """MuJoCo warnings of the whole run so far (both models)."""
-        from validation.replay import _warnings
-
         out = dict(self.earlier_warnings)
-        for k, v in _warnings(self.data).items():
+        for k, v in warning_counts(self.data).items():
             out[k] = out.get(k, 0) + v
         return out
 
@@ -203,9 +202,7 @@ class Stepper:
         """Continue in the full scene from the current state."""
         import mujoco
 
-        from validation.replay import _warnings
-
-        self.earlier_warnings = _warnings(self.data)
+        self.earlier_warnings = warning_counts(self.data)
         full = mujoco.MjData(self.scene.model)
         self._transfer(self.data, full, self.model, self.scene.model)
         self.switched_at = float(full.time)

@@ -209,12 +209,12 @@ def simulation_displacement(
 
 def hull_bulge(hull_file: str | Path, vertices: np.ndarray, faces: np.ndarray) -> float:
     """Largest distance of a hull vertex of ``hull_file`` outside the mesh, metres (0 if none)."""
-    from validation.coacd_cache import signed_distance_to_mesh
+    from hpr.geometry.distances import MeshDistanceField
 
     points = [line.split()[1:4] for line in Path(hull_file).read_text().splitlines() if line.startswith("v ")]
     if not points:
         return float("nan")
-    outside = signed_distance_to_mesh(np.asarray(points, dtype=np.float64), vertices, faces)
+    outside = MeshDistanceField(vertices, faces, close_holes=True).signed_by_trimesh(np.asarray(points, dtype=np.float64))
     return float(max(0.0, outside.max()))
 
 

@@ -7,11 +7,7 @@ on moves only under gravity and the hand's contacts. Per frame this records the
 simulated object pose, its drift from the sequence's trajectory, the hand-object
 contacts (position, world force on the object) and the net hand force.
 
-Contact forces: ``mj_contactForce`` gives a contact's force in its contact frame
-(normal first); rows of ``contact.frame`` are that frame's axes in world
-coordinates, so the world force is ``frame.T @ f[:3]``. MuJoCo's contact normal points
-from ``geom[0]`` to ``geom[1]`` and the force is the one acting on ``geom[1]``'s
-body; for the object as ``geom[0]`` the sign flips (facts.md section 4).
+Contacts and their world forces are read by :mod:`validation.contacts`.
 
 Net hand force, two estimates per frame (N, world frame, hand on object):
 
@@ -35,8 +31,8 @@ import numpy as np
 
 from hpr.errors import HprError
 from hpr.geometry.rotations import axis_angle_to_matrix_np
-
-_WARNING_NAMES = ("inertia", "contactfull", "cnstrfull", "badqpos", "badqvel", "badqacc", "badctrl")
+from validation.contacts import FrameContacts, _ContactReader
+from validation.sim_warnings import blew_up
 
 
 @dataclass
@@ -74,10 +70,9 @@ class ReplayConfig:
         Collision culling (:mod:`validation.pair_filter`): only hand-object hull pairs
         closer than this at frame 0 are checked while the object moves less than half of
         it relative to every hand body; then the replay continues with every pair.
-        Exact (same contacts). None: off. Default 6 mm: a held grasp slips 1 to 3 mm
-        (the benchmark's ground truth), so it stays culled, while a 2 cm margin keeps
-        almost every pair of a hand wrapped round a handle (the drill of
-        reports/replay_speed.md replayed 18.9x real time with 2 cm, 22.9x with 6 mm).
+        Exact (same contacts). None: off. Default 6 mm: a held grasp slips less than
+        that, so it stays culled, while a much wider margin keeps almost every pair of a
+        hand wrapped round a handle (speeds: ``reports/replay_speed.md``).
     target_lead : float or None
         Seconds by which the mocap targets run ahead of the poses. A weld pulls its
         body towards a mocap target whose velocity MuJoCo takes as zero, so its damping
@@ -102,38 +97,6 @@ class ReplayConfig:
     force_estimate: Literal["impulse", "contacts"] = "impulse"
     target_lead: float | None = None
     pair_margin: float | None = 0.006
-
-
-@dataclass
-class FrameContacts:
-    """Hand-object contacts at one frame.
-
-    Attributes
-    ----------
-    position_world : (n, 3) float
-    position_object : (n, 3) float
-        The same points in the object's frame (simulated pose), metres.
-    force_world : (n, 3) float
-        Force of the hand on the object at each contact, world frame, newtons.
-    depth : (n,) float
-        Penetration depth (positive inside), metres.
-    hand_geoms : (k,) int
-        Hand geoms touching the object.
-    hand_geom_pos, hand_geom_mat : (k, 3), (k, 3, 3) float
-        Their world poses (MuJoCo geom frames).
-    object_pos, object_mat : (3,), (3, 3) float
-        The object's simulated pose.
-    """
-
-    position_world: np.ndarray
-    position_object: np.ndarray
-    force_world: np.ndarray
-    depth: np.ndarray
-    hand_geoms: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
-    hand_geom_pos: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
-    hand_geom_mat: np.ndarray = field(default_factory=lambda: np.zeros((0, 3, 3)))
-    object_pos: np.ndarray = field(default_factory=lambda: np.zeros(3))
-    object_mat: np.ndarray = field(default_factory=lambda: np.eye(3))
 
 
 @dataclass
@@ -208,7 +171,7 @@ class ReplayResult:
     @property
     def stable(self) -> bool:
         """False if MuJoCo reported bad accelerations/positions/velocities (a blow-up)."""
-        return not any(self.warnings.get(k, 0) for k in ("badqpos", "badqvel", "badqacc"))
+        return not blew_up(self.warnings)
 
 
 @dataclass
@@ -286,7 +249,7 @@ def interpolate(scene, sequence, posed, config: ReplayConfig) -> Trajectory:
     ----------
     scene : Scene
     sequence : hpr.data.Sequence
-    posed : PosedHand
+    posed : PosedHandFrames
         The hand layer's output for every frame (:func:`validation.hand_parts.pose_hand`).
     config : ReplayConfig
     """
@@ -391,66 +354,6 @@ def _quat_to_matrix(q: np.ndarray) -> np.ndarray:
     return out.reshape(3, 3)
 
 
-class _ContactReader:
-    """Hand-object contacts of the current state, force on the object in world frame."""
-
-    def __init__(self, scene) -> None:
-        ngeom = scene.model.ngeom
-        self.is_obj = np.zeros(ngeom, dtype=bool)
-        self.is_obj[scene.object_geom_ids] = True
-        self.is_hand = np.zeros(ngeom, dtype=bool)
-        self.is_hand[scene.hand_geom_ids] = True
-        self.model = scene.model
-        self.buf = np.zeros(6)
-        import mujoco
-
-        self.elliptic = int(scene.model.opt.cone) == int(mujoco.mjtCone.mjCONE_ELLIPTIC)
-
-    def read(self, data) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Positions (n, 3), forces on the object (n, 3), depths (n,) of hand-object contacts."""
-        return self.read_all(data)[:3]
-
-    def read_all(self, data) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """As :meth:`read`, plus the (k,) hand geoms in contact."""
-        import mujoco
-
-        ncon = data.ncon
-        none = np.zeros(0, dtype=np.int64)
-        if ncon == 0:
-            return np.zeros((0, 3)), np.zeros((0, 3)), np.zeros(0), none
-        con = data.contact
-        geom = np.asarray(con.geom)[:ncon]
-        g0_obj, g1_obj = self.is_obj[geom[:, 0]], self.is_obj[geom[:, 1]]
-        pair = (g0_obj & self.is_hand[geom[:, 1]]) | (g1_obj & self.is_hand[geom[:, 0]])
-        pair &= np.asarray(con.efc_address)[:ncon] >= 0  # excluded/inactive contacts carry no force
-        idx = np.flatnonzero(pair)
-        if idx.size == 0:
-            return np.zeros((0, 3)), np.zeros((0, 3)), np.zeros(0), none
-        frames = np.asarray(con.frame)[:ncon][idx].reshape(-1, 3, 3)
-        local = np.zeros((idx.size, 3))
-        if self.elliptic:
-            # Elliptic cones store a contact's force in its own frame, normal first:
-            # what mj_contactForce returns, read for all contacts at once.
-            adr = np.asarray(con.efc_address)[:ncon][idx]
-            dim = np.asarray(con.dim)[:ncon][idx]
-            efc = data.efc_force
-            local[:, 0] = efc[adr]
-            full = dim >= 3
-            local[full, 1] = efc[adr[full] + 1]
-            local[full, 2] = efc[adr[full] + 2]
-        else:
-            for row, i in enumerate(idx):
-                mujoco.mj_contactForce(self.model, data, int(i), self.buf)
-                local[row] = self.buf[:3]
-        world = np.einsum("nij,ni->nj", frames, local)
-        # The force acts on geom[1]'s body; flip it where the object is geom[0].
-        world[g0_obj[idx]] *= -1.0
-        pos = np.asarray(con.pos)[:ncon][idx].copy()
-        depth = -np.asarray(con.dist)[:ncon][idx]
-        hand = np.unique(np.where(g0_obj[idx], geom[idx, 1], geom[idx, 0]))
-        return pos, world, depth, hand
-
-
 def initial_penetration(scene, sequence, posed=None, config: ReplayConfig | None = None) -> float:
     """Deepest hand-object penetration at frame 0 in the simulator's geometry, metres."""
     from validation.hand_parts import pose_hand
@@ -473,7 +376,7 @@ def replay(scene, sequence, config: ReplayConfig | None = None, *, posed=None) -
         From :func:`validation.scene.build_scene` for this sequence.
     sequence : hpr.data.Sequence
     config : ReplayConfig, optional
-    posed : PosedHand, optional
+    posed : PosedHandFrames, optional
         The hand layer's output for every frame, if already computed.
 
     Returns
@@ -579,7 +482,7 @@ def replay(scene, sequence, config: ReplayConfig | None = None, *, posed=None) -
     out = (drift > config.hold_translation) | (rot_drift > config.hold_rotation) | ~np.isfinite(rot_drift)
     times = traj.times[k_rec]
     drop_time = float(times[np.argmax(out)]) if out.any() else None
-    unstable = any(warnings.get(k, 0) for k in ("badqpos", "badqvel", "badqacc"))
+    unstable = blew_up(warnings)
     held = drop_time is None and not unstable
 
     # Tracking: simulated joint origins against the same points on the targets.
@@ -636,7 +539,7 @@ def static_hold_test(scene, sequence, config: ReplayConfig | None = None, *, pos
     scene : Scene
     sequence : hpr.data.Sequence
     config : ReplayConfig, optional
-    posed : PosedHand, optional
+    posed : PosedHandFrames, optional
     """
     import mujoco
     from scipy.spatial.transform import Rotation
@@ -675,12 +578,3 @@ def static_hold_test(scene, sequence, config: ReplayConfig | None = None, *, pos
         displacement_100_steps=after_100 if np.isfinite(after_100) else float("inf"),
         warnings=sim.warnings(),
     )
-
-
-def _warnings(data) -> dict[str, int]:
-    """Nonzero MuJoCo warning counters by name."""
-    out = {}
-    for i, name in enumerate(_WARNING_NAMES):
-        if i < len(data.warning) and data.warning[i].number:
-            out[name] = int(data.warning[i].number)
-    return out

@@ -44,7 +44,6 @@ import math
 from dataclasses import dataclass, field
 from typing import Any
 
-import numpy as np
 
 NAN = float("nan")
 

@@ -4,7 +4,7 @@ The scene starts from ``mjcf_templates/scene.xml`` (solver options and documente
 contact defaults) and adds, with MuJoCo's ``MjSpec``:
 
 - the object: a free body whose geoms are the CoACD hulls of the object mesh
-  (:mod:`validation.coacd_cache`), with mass, centre of mass and inertia set from
+  (:mod:`validation.decomposition`), with mass, centre of mass and inertia set from
   the true mesh (:class:`hpr.objects.ObjectMesh`) because overlapping hulls have the
   wrong volume;
 - the hand, in one of two modes:
@@ -253,7 +253,7 @@ def build_scene(sequence, hand: HandModel, config: SceneConfig | None = None, *,
     hand : HandModel
         The hand model the sequence's poses are for.
     config : SceneConfig, optional
-    posed : PosedHand, optional
+    posed : PosedHandFrames, optional
         The hand layer's output for every frame, if already computed.
 
     Returns
@@ -268,7 +268,7 @@ def build_scene(sequence, hand: HandModel, config: SceneConfig | None = None, *,
     check_dependencies()  # an unsupported MuJoCo fails here in one line, not mid-replay
     import mujoco
 
-    from validation.coacd_cache import decompose
+    from validation.decomposition import decompose
 
     config = config or SceneConfig()
     if not (0 < config.timestep <= 0.01):

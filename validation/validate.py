@@ -3,8 +3,9 @@
 :func:`validate_sequence` judges one sequence (optionally with the refiner's learned
 forces and contact), :func:`validate_many` a collection, writing
 ``validation.csv`` (one row per sequence) and per sequence ``<name>/per_frame.csv``
-and ``<name>/scene.xml``. :func:`load_inputs` turns the ``hpr validate`` INPUT (a
-sequence file, a refinement-result folder, a data set) into what these take.
+and ``<name>/scene.xml``. What a refinement hands the validator (its learned forces
+and contact) is :class:`hpr.learned.LearnedPhysics`; reading inputs from paths is the
+caller's (``hpr validate``: :func:`hpr.commands.validate.load_inputs`).
 
 Problems of one sequence (degenerate mesh, a hand starting deep in the object, an
 unstable simulation, a file that does not load within a data set) give a row with
@@ -14,13 +15,14 @@ unstable simulation, a file that does not load within a data set) give a row wit
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any, Callable, ClassVar, Iterable
 
 import numpy as np
 
 from hpr.errors import HprError
+from hpr.io import safe_name, write_csv_atomic
 from hpr.metrics import force_agreement
 from validation.replay import ReplayConfig, initial_penetration, replay, static_hold_test
 from validation.result import ValidationResult
@@ -53,15 +55,15 @@ class ValidateConfig:
     mesh_metrics : bool
         Compute penetration depth and intersection volume of the meshes (hpr.metrics).
     mesh_metric_stride : int
-        ... on every this-many-th frame and the last (voxel volumes cost about 0.1 s a
-        frame; a held grasp changes little between neighbouring frames).
+        ... on every this-many-th frame and the last (voxel volumes are costly; a held
+        grasp changes little between neighbouring frames).
     penetration_tolerance : float
         A sequence is ``held`` only if the hand's penetration of the object stays
         within this depth on the true meshes in every frame, and within this plus the
         scene's hull reach (object and hand hulls outside their meshes) in MuJoCo's
         geometry; a grasp that holds deeper is ``held_by_penetration``. Metres;
         3 mm: one millimetre beyond the 2 mm that the paper's penetration hinge
-        allows without cost (the benchmark's ground truth reaches 1.7 to 2.0 mm).
+        allows without cost.
     control : {"", "no_hand", "open", "away"}
         Negative control applied to every sequence first
         (:func:`validation.controls.apply_control`); empty: none.
@@ -97,7 +99,7 @@ class ValidationItem:
     """
 
     name: str
-    load: Callable[[], tuple[Any, Any]]  # -> (Sequence, learned or None)
+    load: Callable[[], tuple[Any, Any]]  # -> (Sequence, LearnedPhysics or None)
     hand: Any = None
 
 
@@ -124,9 +126,10 @@ def validate_sequence(
         The sequence to replay; None: ``learned.sequence`` (the refined one).
     hand : HandModel, optional
         Its hand model; default ``load_hand_model(sequence.hand_model, sequence.side)``.
-    learned : object, optional
-        The refiner's result: ``learned.sequence``, ``learned.hand_force`` (T, 3) N
-        (hand on object, world frame) and ``learned.contact_prob`` (T, N).
+    learned : hpr.learned.LearnedPhysics, optional
+        What the refinement learned (a ``RefinementResult`` is one):
+        ``learned.sequence``, ``learned.hand_force`` (T, 3) N (hand on object, world
+        frame) and ``learned.contact_prob`` (T, N).
     scene_config, replay_config : optional
     out_dir : str or Path, optional
         If given, ``per_frame.csv`` and ``scene.xml`` are written there.
@@ -156,7 +159,7 @@ def validate_sequence(
     result = ValidationResult(name=sequence.name, num_frames=sequence.num_frames)
     try:
         if hand is None:
-            from hpr.hand.model import load_hand_model
+            from hpr.hand.loading import load_hand_model
 
             hand = load_hand_model(sequence.hand_model, side=sequence.side)
         from validation.hand_parts import pose_hand
@@ -243,19 +246,26 @@ def validate_sequence(
     if not rep.stable:
         _failed(result, "simulation unstable (MuJoCo warnings: " + ", ".join(f"{k} x{v}" for k, v in rep.warnings.items()) + ")")
     if out_dir is not None:
-        write_csv(Path(out_dir) / PER_FRAME_CSV, result.per_frame)
+        write_csv_atomic(Path(out_dir) / PER_FRAME_CSV, result.per_frame)
     return result
 
 
+#: ValidateConfig fields that choose what to validate (:func:`validate_many` applies
+#: them), not how; every other field is a :func:`validate_sequence` parameter.
+CHOOSING_FIELDS = ("hand_model", "control", "control_clearance")
+
+#: ValidateConfig fields whose :func:`validate_sequence` parameter is named otherwise.
+_PARAMETER_NAMES = {"scene": "scene_config", "replay": "replay_config"}
+
+
 def validate_with_config(sequence, hand, config: ValidateConfig, *, learned=None, out_dir=None) -> ValidationResult:
-    """:func:`validate_sequence` with every setting taken from ``config`` (its
-    ``control`` and ``hand_model`` excepted: those choose what to validate)."""
-    return validate_sequence(
-        sequence, hand, learned=learned, scene_config=config.scene, replay_config=config.replay, out_dir=out_dir,
-        min_force=config.min_force, static_test=config.static_test, mesh_metrics=config.mesh_metrics,
-        mesh_metric_stride=config.mesh_metric_stride, penetration_tolerance=config.penetration_tolerance,
-        pybullet=config.pybullet,
-    )  # fmt: skip
+    """:func:`validate_sequence` with every setting taken from ``config``.
+
+    Every field of :class:`ValidateConfig` but :data:`CHOOSING_FIELDS` is passed on
+    (derived from the dataclass, so a new field reaches validation or fails loudly).
+    """
+    settings = {_PARAMETER_NAMES.get(f.name, f.name): getattr(config, f.name) for f in fields(config) if f.name not in CHOOSING_FIELDS}
+    return validate_sequence(sequence, hand, learned=learned, out_dir=out_dir, **settings)
 
 
 def _failed(result: ValidationResult, reason: str) -> ValidationResult:
@@ -381,48 +391,27 @@ def per_frame_table(rep, *, learned=None, learned_cos=None, gt=None, gt_cos=None
     return pd.DataFrame(cols)
 
 
-def write_csv(path: str | Path, frame) -> Path:
-    """Write a DataFrame as CSV atomically."""
-    from hpr.io import atomic_path
-
-    with atomic_path(path) as tmp:
-        frame.to_csv(tmp, index=False)
-    return Path(path)
-
-
-def _metrics_module():
-    try:
-        from hpr import metrics
-    except ImportError:
-        return None
-    return metrics
-
-
 def _mesh_metrics(sequence, hand, posed, stride: int) -> tuple[float, float]:
     """Deepest penetration over every frame (m) and largest intersection volume over
-    every ``stride``-th frame and the last (m^3), from :mod:`hpr.metrics`; NaN without it.
+    every ``stride``-th frame and the last (m^3), from :mod:`hpr.metrics`.
 
     Depth decides the verdict (a deep frame between strided ones must not hide), and
-    costs little; the voxel volume costs about 0.1 s a frame, so it is strided."""
-    metrics = _metrics_module()
-    if metrics is None or not hasattr(metrics, "max_penetration_depth"):
-        return math.nan, math.nan
+    costs little; the voxel volume is the costly one, so it is strided."""
+    from hpr import metrics
+
     frames = np.unique(np.r_[np.arange(0, sequence.num_frames, max(1, int(stride))), sequence.num_frames - 1])
     pose = dict(object_rotvec=sequence.object_rotvec, object_transl=sequence.object_transl)
     depth = float(metrics.max_penetration_depth(posed.vertices, hand.f, sequence.object.vertices, sequence.object.faces, **pose))
-    volume = math.nan
-    if hasattr(metrics, "intersection_volume"):
-        volume = float(
-            metrics.intersection_volume(posed.vertices, hand.f, sequence.object.vertices, sequence.object.faces, reduce="max", frames=frames, **pose)
-        )
+    volume = float(
+        metrics.intersection_volume(posed.vertices, hand.f, sequence.object.vertices, sequence.object.faces, reduce="max", frames=frames, **pose)
+    )
     return depth, volume
 
 
 def _auc(scores: np.ndarray, truth: np.ndarray, *, threshold: float) -> tuple[float, float]:
-    """(PR-AUC, ROC-AUC) via :func:`hpr.metrics.contact_auc`; NaN if unavailable or one class only."""
-    metrics = _metrics_module()
-    if metrics is None or not hasattr(metrics, "contact_auc"):
-        return math.nan, math.nan
+    """(PR-AUC, ROC-AUC) via :func:`hpr.metrics.contact_auc`; NaN for one class only."""
+    from hpr import metrics
+
     pr, roc = metrics.contact_auc(np.asarray(scores, dtype=np.float64), np.asarray(truth, dtype=np.float64), threshold=threshold)
     return float(pr), float(roc)
 
@@ -465,7 +454,6 @@ def validate_many(
 
         check_control(config.control)  # before any work, not once per sequence
     items = [_as_item(x) for x in items]
-    hands: dict[tuple[str, str], Any] = {}
     results: list[ValidationResult] = []
     used: set[str] = set()
     iterator = items
@@ -482,18 +470,12 @@ def validate_many(
         name = _unique(_safe_name(sequence.name), used)
         seq_hand = item.hand or hand
         if seq_hand is None:
-            spec = config.hand_model or sequence.hand_model
-            key = (str(spec), sequence.side)
-            if key not in hands:
-                try:
-                    from hpr.hand.model import load_hand_model
+            from hpr.hand.loading import load_hand_model
 
-                    hands[key] = load_hand_model(spec, side=sequence.side)
-                except HprError as exc:
-                    hands[key] = exc
-            seq_hand = hands[key]
-            if isinstance(seq_hand, HprError):
-                results.append(_failed(ValidationResult(name=sequence.name, num_frames=sequence.num_frames), str(seq_hand)))
+            try:
+                seq_hand = load_hand_model(config.hand_model or sequence.hand_model, side=sequence.side)
+            except HprError as exc:
+                results.append(_failed(ValidationResult(name=sequence.name, num_frames=sequence.num_frames), str(exc)))
                 continue
         if config.control:
             from validation.controls import apply_control
@@ -506,7 +488,7 @@ def validate_many(
         res = validate_with_config(sequence, seq_hand, config, learned=learned, out_dir=None if out_dir is None else Path(out_dir) / name)
         results.append(res)
     if out_dir is not None:
-        write_csv(Path(out_dir) / VALIDATION_CSV, pd.DataFrame([r.to_row() for r in results]))
+        write_csv_atomic(Path(out_dir) / VALIDATION_CSV, pd.DataFrame([r.to_row() for r in results]))
     return results
 
 
@@ -520,7 +502,7 @@ def _as_item(x) -> ValidationItem:
 
 
 def _safe_name(name: str) -> str:
-    return "".join(c if c.isalnum() or c in "-_." else "_" for c in str(name)).strip(".") or "sequence"
+    return safe_name(name, "sequence")
 
 
 def _unique(name: str, used: set[str]) -> str:
@@ -530,99 +512,3 @@ def _unique(name: str, used: set[str]) -> str:
         out = f"{name}_{k}"
     used.add(out)
     return out
-
-
-# -------------------------------------------------------------------- inputs
-
-
-def load_inputs(path: str | Path, *, hand_model: str = "", poses: str = "refined") -> list[ValidationItem]:
-    """What to validate for an ``hpr validate`` INPUT.
-
-    Parameters
-    ----------
-    path : str or Path
-        A sequence file (``.npz``); a refinement-result folder (``result.npz``
-        inside: its refined sequence with the learned forces and contact); a
-        ContactPose-layout data set or grasp folder; or a folder of ``.npz``
-        sequence files.
-    hand_model : str
-        Hand model for ContactPose grasps (empty: as the data set says).
-    poses : {"refined", "initial"}
-        For refinement results: the refined sequence with its learned forces and
-        contact, or the initial one it started from (the noisy input), alone.
-
-    Raises
-    ------
-    HprError
-        The path does not exist or is none of these.
-    """
-    path = Path(path)
-    if not path.exists():
-        raise HprError(f"input {path} does not exist")
-    if poses not in ("refined", "initial"):
-        raise HprError(f"poses must be 'refined' or 'initial', not {poses!r}")
-    loading = _loading_module()
-    if path.is_file():
-        if path.suffix != ".npz":
-            raise HprError(f"input {path} is not a .npz sequence file, a refinement-result folder or a data-set folder")
-        # A single named file: errors are the user's to fix now, not a failed row.
-        seq = _load_file(loading, path)
-        return [ValidationItem(name=seq.name, load=lambda s=seq: (s, None))]
-    if (path / "result.npz").is_file():
-        return [_result_item(path, poses)]
-    if loading is not None and (path / "annotations.json").is_file():
-        return [_grasp_item(loading, path, hand_model)]
-    npz = sorted(p for p in path.glob("*.npz"))
-    if npz:
-        return [ValidationItem(name=p.stem, load=lambda p=p: (_load_file(loading, p), None)) for p in npz]
-    results = sorted(p for p in path.iterdir() if (p / "result.npz").is_file())
-    if results:
-        return [_result_item(p, poses) for p in results]
-    if loading is not None:
-        refs = loading.iter_dataset(path)
-        if refs:
-            return [_grasp_item(loading, ref, hand_model, name=ref.name) for ref in refs]
-    raise HprError(f"input {path} holds no sequence files, refinement results or ContactPose grasps")
-
-
-def _loading_module():
-    try:
-        from hpr.data import loading
-    except ImportError:
-        return None
-    return loading
-
-
-def _load_file(loading, path: Path):
-    """A sequence file, with every way a damaged file can fail turned into HprError."""
-    import zipfile
-
-    from hpr.data.sequence import Sequence
-
-    try:
-        return loading.load_sequence(path) if loading is not None else Sequence.load(path)
-    except (zipfile.BadZipFile, EOFError, OSError) as exc:
-        # np.load lets a truncated zip's BadZipFile through Sequence.load's handler.
-        raise HprError(f"sequence file {path} is not a readable .npz sequence ({exc})") from None
-
-
-def _result_item(folder: Path, poses: str = "refined") -> ValidationItem:
-    def load():
-        from hpr.refine.result import RefinementResult
-
-        res = RefinementResult.load(folder)
-        return (res.sequence, res) if poses == "refined" else (res.initial, None)
-
-    return ValidationItem(name=folder.name, load=load)
-
-
-def _grasp_item(loading, ref, hand_model: str, name: str | None = None) -> ValidationItem:
-    def load():
-        model = None
-        if hand_model:
-            from hpr.hand.model import load_hand_model
-
-            model = load_hand_model(hand_model)
-        return loading.load_grasp(ref, hand_model=model), None
-
-    return ValidationItem(name=name or Path(ref).name, load=load)

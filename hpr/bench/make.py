@@ -2,7 +2,7 @@
 
 For each object (a mesh in metres, with its mass):
 
-1. **Grasps** (:mod:`hpr.bench.grasp`): candidates whose thumb and at least two other
+1. **Grasps** (:mod:`hpr.bench.synthesis`): candidates whose thumb and at least two other
    fingers touch, with at most 2 mm of penetration either way (exact distances), the
    finger pose in the 15-D PCA space.
 2. **Static hold** in MuJoCo (:func:`validation.replay.static_hold_test`: hand frozen at
@@ -16,9 +16,9 @@ For each object (a mesh in metres, with its mass):
    (:func:`validation.replay.replay`, hand driven along the poses, object free) holds
    the object within ``max_drift`` and ``max_rotation_drift_deg`` of the trajectory for
    every frame; otherwise up to ``trajectory_tries`` other trajectories are drawn.
-4. **Ground truth**: the contact map per object vertex as a simulated thermal capture
-   of the true hand behind the stored one (:mod:`hpr.bench.true_hand`,
-   :mod:`hpr.bench.contact_gt`), stored as ContactPose stores its captures (0 where
+4. **Ground truth** (:mod:`hpr.bench.ground_truth`): the contact map per object vertex
+   as a simulated thermal capture of the true hand behind the stored one
+   (:mod:`hpr.bench.true_hand`, :mod:`hpr.bench.contact_gt`), stored as ContactPose stores its captures (0 where
    unobserved, read back through ContactPose's ``texture_proc``); the hand's net force on the object per
    frame from the replay (impulse-averaged contact force, ``ReplayResult.hand_force_impulse``;
    the summary reports its RMS difference from Newton's ``m (a - g)`` along the planned
@@ -53,16 +53,19 @@ from pathlib import Path
 import numpy as np
 
 from hpr.bench.contact_gt import ContactMapParams
-from hpr.bench.grasp import PRESHAPES, Grasp, GraspConfig, GraspSynthesizer
-from hpr.bench.trajectory import TrajectoryConfig, make_trajectory
+from hpr.bench.grasp import Grasp, GraspConfig
+from hpr.bench.ground_truth import grasp_contact_capture, grasp_sequence
+from hpr.bench.preshapes import PRESHAPES
+from hpr.bench.synthesis import GraspSynthesizer
+from hpr.bench.trajectory import TrajectoryConfig, check_trajectory_limits, make_trajectory, min_frames
 from hpr.bench.true_hand import TrueHandParams
 from hpr.errors import HprError, SomeItemsFailed
-from validation.replay import ReplayConfig
-from validation.scene import SceneConfig
+from validation.replay import ReplayConfig, replay, static_hold_test
+from validation.scene import SceneConfig, build_scene
 
 GENERATOR_NAME = "hpr bench make"
 GENERATOR_VERSION = "hpr-bench/3"  # 3: wrapped grasps, power and precision in turn, thermal capture of a true hand
-SUMMARY_CSV = "bench_summary.csv"
+BENCH_SUMMARY_CSV = "bench_summary.csv"
 OBJECTS_CSV = "bench_objects.csv"
 
 #: YCB scans are z-up; the paper's world is y-up: the object starts rotated so that
@@ -140,7 +143,6 @@ class BenchConfig:
     true_hand: TrueHandParams = field(default_factory=TrueHandParams)
 
     def validate(self) -> None:
-        from hpr.bench.trajectory import min_frames
         from hpr.config import check_ranges
 
         check_ranges(self)
@@ -250,157 +252,13 @@ def hand_model_label(hand: str) -> str:
     return "builtin" if str(hand) == "builtin" else "mano"
 
 
-def grasp_sequence(obj, model, grasp: Grasp, trajectory, *, name: str, fps: float, hand_label: str = "builtin"):
-    """The ground-truth :class:`~hpr.data.Sequence` of ``grasp`` carried along ``trajectory``.
-
-    Parameters
-    ----------
-    obj : ObjectMesh
-    model : HandModel
-    grasp : Grasp
-        In the object's frame.
-    trajectory : Trajectory
-        Object-to-world poses per frame.
-    name : str
-    fps : float
-    hand_label : str
-        The sequence's ``hand_model`` reference.
-
-    Returns
-    -------
-    Sequence
-        Hand rigidly attached to the object; ``gt_joints`` from the hand layer.
-    """
-    from hpr.data.contactpose import hand_params_to_matrix, layer_joints21, matrix_to_hand_params, wrist_joint
-    from hpr.data.sequence import Sequence
-    from hpr.geometry.rotations import axis_angle_to_matrix_np, rigid_transform_np
-
-    betas = np.zeros(10)
-    wrist = wrist_joint(model, betas)
-    o_T_h = hand_params_to_matrix(grasp.global_orient, grasp.transl, wrist)  # hand map in the object frame
-    w_T_o = rigid_transform_np(axis_angle_to_matrix_np(trajectory.rotvec), trajectory.transl)
-    orient, transl = matrix_to_hand_params(w_T_o @ o_T_h, wrist)
-    joints = layer_joints21(model, grasp.hand_pose, orient, betas, transl)
-    return Sequence(
-        name=name,
-        object=obj,
-        object_rotvec=trajectory.rotvec,
-        object_transl=trajectory.transl,
-        hand_global_orient=orient,
-        hand_transl=transl,
-        hand_pose=grasp.hand_pose,
-        betas=betas,
-        side=model.side,
-        hand_model=hand_label,
-        ncomps=15,
-        flat_hand_mean=False,
-        fps=fps,
-        gt_joints=joints,
-    )
-
-
-def grasp_contact_capture(
-    obj,
-    model,
-    grasp: Grasp,
-    rng: np.random.Generator,
-    *,
-    sdf=None,
-    params: ContactMapParams | None = None,
-    true_hand: TrueHandParams | None = None,
-) -> np.ndarray:
-    """The simulated thermal capture of ``grasp`` per object vertex, (N,) float:
-    :func:`hand_contact_capture` of the grasp's hand mesh (same keyword arguments)."""
-    import torch
-
-    from hpr.hand.layer import HandLayer
-
-    layer = HandLayer(model, ncomps=15, flat_hand_mean=False, dtype=torch.float64)
-    with torch.no_grad():
-        out = layer(
-            hand_pose=torch.as_tensor(grasp.hand_pose)[None],
-            global_orient=torch.as_tensor(grasp.global_orient)[None],
-            transl=torch.as_tensor(grasp.transl)[None],
-        )
-    return hand_contact_capture(obj, model, out.vertices[0].numpy(), rng, sdf=sdf, params=params, true_hand=true_hand)
-
-
-def hand_contact_capture(
-    obj,
-    model,
-    hand_vertices: np.ndarray,
-    rng: np.random.Generator,
-    *,
-    sdf=None,
-    params: ContactMapParams | None = None,
-    true_hand: TrueHandParams | None = None,
-) -> np.ndarray:
-    """The simulated thermal capture of a stored hand's grasp, per object vertex.
-
-    Made from the true hand behind the stored one (:mod:`hpr.bench.true_hand`: the fit
-    error drawn from ``rng``, tangential where a segment presses, then the soft tissue),
-    through :func:`hpr.bench.contact_gt.thermal_capture` (0 where no camera sees the
-    vertex). ``contactpose_texture_proc`` of it is the ground-truth map.
-
-    Parameters
-    ----------
-    obj : ObjectMesh
-    model : HandModel
-    hand_vertices : (V, 3) float
-        The stored hand's mesh in the object's frame, metres.
-    rng : numpy.random.Generator
-    sdf : ObjectSDF, optional
-        The object's distance grid (for the cameras' rays); built when not given.
-    params : ContactMapParams, optional
-    true_hand : TrueHandParams, optional
-
-    Returns
-    -------
-    (N,) float
-        0 where unobserved, else in (0, 1].
-    """
-    import torch
-
-    from hpr.bench.contact_gt import observed_vertices, thermal_capture
-    from hpr.bench.true_hand import effective_distance, fit_error_offsets, segment_contact_normals
-    from hpr.geometry.distances import MeshTopology, fill_holes, signed_distance
-    from hpr.geometry.sdf import ObjectSDF
-
-    params = params or ContactMapParams()
-    fill = fill_holes(model.f, num_vertices=model.v_template.shape[0])
-    topology = fill.topology()
-    stored = torch.as_tensor(np.asarray(hand_vertices, dtype=np.float64))
-    with torch.no_grad():
-        to_object = signed_distance(stored, torch.as_tensor(obj.vertices), MeshTopology(obj.faces, num_vertices=obj.num_vertices))
-        normals = segment_contact_normals(
-            to_object.distance.numpy(), to_object.normal.numpy(), model.segment_of_vertex, model.weights.shape[1]
-        )
-        true = stored + torch.as_tensor(fit_error_offsets(model.weights, rng, true_hand, contact_normals=normals))
-        sd = signed_distance(torch.as_tensor(obj.vertices), fill.vertices(true), topology)
-    face_segment = fill.face_labels(model.segment_of_vertex)
-    distance = effective_distance(sd.distance.numpy(), face_segment[sd.face.numpy()], true_hand)
-    if sdf is None:
-        sdf = ObjectSDF.from_mesh(obj.vertices, obj.faces)
-    seen = observed_vertices(obj.vertices, obj.faces, sdf, params)
-    return thermal_capture(obj.vertices, obj.faces, distance, rng, observed=seen, params=params)
-
-
-def grasp_contact_map(obj, model, grasp: Grasp, rng: np.random.Generator, **kwargs) -> np.ndarray:
-    """The ground-truth contact map of ``grasp``, (N,) in [0, 1]: ContactPose's processing
-    (:func:`~hpr.data.contactpose.contactpose_texture_proc`) of :func:`grasp_contact_capture`
-    (same arguments)."""
-    from hpr.data.contactpose import contactpose_texture_proc
-
-    return contactpose_texture_proc(grasp_contact_capture(obj, model, grasp, rng, **kwargs))
-
-
 def _prepare_output(out: Path, overwrite: bool) -> None:
     from hpr.data.contactpose import DATASET_META_FILE, GRASPS_SUBDIR, MODELS_SUBDIR
 
     from hpr.io import check_output_dir
 
     check_output_dir(out, what="data-set folder")
-    ours = [out / GRASPS_SUBDIR, out / MODELS_SUBDIR, out / DATASET_META_FILE, out / SUMMARY_CSV, out / OBJECTS_CSV]
+    ours = [out / GRASPS_SUBDIR, out / MODELS_SUBDIR, out / DATASET_META_FILE, out / BENCH_SUMMARY_CSV, out / OBJECTS_CSV]
     present = [p for p in ours if p.exists()]
     if present and not overwrite:
         raise HprError(f"{out} already holds a data set ({present[0].name}); choose another --out or pass --overwrite")
@@ -478,12 +336,9 @@ def _make(objects, out, cfg, model, label, replay_cfg, synth, say, progress) -> 
     import pandas as pd
     from tqdm.auto import tqdm
 
-    from hpr.bench.trajectory import check_trajectory_limits
     from hpr.data.contactpose import update_dataset_metadata, write_contactpose_grasp
     from hpr.geometry.sdf import ObjectSDF
     from hpr.io import write_text_atomic
-    from validation.replay import replay, static_hold_test
-    from validation.scene import build_scene
 
     made: list[MadeGrasp] = []
     reports: list[ObjectReport] = []
@@ -509,7 +364,7 @@ def _make(objects, out, cfg, model, label, replay_cfg, synth, say, progress) -> 
                     continue
                 participant = len(kept) + 1
                 name = f"full{participant}_{cfg.intent}_{obj.name}"
-                trial = _try_grasp(obj, model, grasp, rng, cfg, replay_cfg, name, label, build_scene, static_hold_test, replay)
+                trial = _try_grasp(obj, model, grasp, rng, cfg, replay_cfg, name, label)
                 if trial.status == "static":
                     report.static_failed += 1
                     continue
@@ -525,7 +380,7 @@ def _make(objects, out, cfg, model, label, replay_cfg, synth, say, progress) -> 
                     out, participant, cfg.intent, obj.name, seq, model,
                     hand_model_name=label, update_metadata=False, contact_capture=capture,
                 )  # fmt: skip
-                made.append(_summary_row(obj, grasp, participant, trial, Path(path).relative_to(out), check_trajectory_limits))
+                made.append(_summary_row(obj, grasp, participant, trial, Path(path).relative_to(out)))
                 kept.append(grasp)
                 report.grasps_written += 1
                 say(
@@ -553,7 +408,7 @@ def _make(objects, out, cfg, model, label, replay_cfg, synth, say, progress) -> 
             },
         },
     )
-    write_text_atomic(out / SUMMARY_CSV, pd.DataFrame([asdict(m) for m in made], columns=_columns(MadeGrasp)).to_csv(index=False))
+    write_text_atomic(out / BENCH_SUMMARY_CSV, pd.DataFrame([asdict(m) for m in made], columns=_columns(MadeGrasp)).to_csv(index=False))
     write_text_atomic(out / OBJECTS_CSV, pd.DataFrame([asdict(r) for r in reports], columns=_columns(ObjectReport)).to_csv(index=False))
     result = BenchResult(made, reports, out, cfg.grasps_per_object, time.perf_counter() - start)
     short = result.incomplete
@@ -598,7 +453,7 @@ class _Trial:
     tries: int = 0
 
 
-def _try_grasp(obj, model, grasp, rng, cfg: BenchConfig, replay_cfg, name, label, build_scene, static_hold_test, replay) -> _Trial:
+def _try_grasp(obj, model, grasp, rng, cfg: BenchConfig, replay_cfg, name, label) -> _Trial:
     """Static hold, then up to ``trajectory_tries`` trajectories."""
 
     def draw():
@@ -622,7 +477,7 @@ def _try_grasp(obj, model, grasp, rng, cfg: BenchConfig, replay_cfg, name, label
     return _Trial("trajectory", hold=hold)
 
 
-def _summary_row(obj, grasp: Grasp, participant: int, trial: _Trial, path: Path, check_trajectory_limits) -> MadeGrasp:
+def _summary_row(obj, grasp: Grasp, participant: int, trial: _Trial, path: Path) -> MadeGrasp:
     traj, result, hold = trial.trajectory, trial.replay, trial.hold
     limits = check_trajectory_limits(traj.rotvec, traj.transl, traj.fps, pivot=obj.center_of_mass)
     force = result.hand_force_impulse

@@ -58,16 +58,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def _make(args: argparse.Namespace) -> int:
-    from dataclasses import replace
-
-    from hpr.bench.make import OBJECTS_CSV, SUMMARY_CSV, BenchConfig, load_objects, make_benchmark
+    from hpr.bench.make import BENCH_SUMMARY_CSV, OBJECTS_CSV, BenchConfig, load_objects, make_benchmark
     from hpr.config import load_config
 
-    cfg = load_config(BenchConfig, args.config, args.overrides)
-    for flag, key in (("grasps_per_object", "grasps_per_object"), ("frames", "frames"), ("seed", "seed"), ("hand", "hand")):
-        value = getattr(args, flag)
-        if value is not None:
-            cfg = replace(cfg, **{key: value})
+    flags = [f"{key}={getattr(args, key)}" for key in ("grasps_per_object", "frames", "seed", "hand") if getattr(args, key) is not None]
+    cfg = load_config(BenchConfig, args.config, args.overrides, flags=flags)
     only = [n.strip() for n in args.only.split(",") if n.strip()] if args.only else None
     objects = load_objects(args.objects, units=args.units, density=args.density, only=only)
     start = time.perf_counter()
@@ -79,6 +74,6 @@ def _make(args: argparse.Namespace) -> int:
     result = make_benchmark(objects, args.out, cfg, overwrite=args.overwrite, progress=args.progress, log=log)
     print(
         f"wrote {len(result.grasps)} grasps of {len(objects)} objects to {args.out} in {result.wall_seconds:.0f} s "
-        f"({SUMMARY_CSV}, {OBJECTS_CSV})"
+        f"({BENCH_SUMMARY_CSV}, {OBJECTS_CSV})"
     )
     return 0

@@ -1,4 +1,4 @@
-"""``hpr refine SEQUENCE --out DIR``: refine one sequence (:func:`hpr.refine.refine`)."""
+"""``hpr refine SEQUENCE --out DIR``: refine one sequence (:func:`hpr.refine.refine_and_score`)."""
 
 from __future__ import annotations
 
@@ -58,40 +58,36 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def build_config(args: argparse.Namespace):
-    """The RefineConfig from ``--config``, ``--set``, ``--epochs`` and ``--reference``."""
-    import dataclasses
-
+    """The RefineConfig from ``--preset``, ``--config``, ``--set``, then ``--epochs`` and
+    ``--reference`` (:func:`hpr.config.load_config`'s order)."""
     from hpr.config import load_config
     from hpr.refine.config import RefineConfig, preset_config
 
     if args.config is not None and not Path(args.config).is_file():
         raise HprError(f"config file {args.config} does not exist")
-    cfg = load_config(RefineConfig, args.config, args.overrides, base=preset_config(args.preset))
+    flags = []
     if args.epochs is not None:
         if args.epochs < 0:
             raise HprError(f"--epochs must be >= 0, not {args.epochs}")
-        cfg = dataclasses.replace(cfg, schedule=dataclasses.replace(cfg.schedule, epochs=args.epochs))
+        flags.append(f"schedule.epochs={args.epochs}")
     if args.reference:
-        cfg = dataclasses.replace(cfg, reference=True)
-    return cfg
+        flags.append("reference=true")
+    return load_config(RefineConfig, args.config, args.overrides, base=preset_config(args.preset), flags=flags)
 
 
 def resolve_hand_model(spec: str | None, side: str = "right"):
     if spec is None:
         return None
-    from hpr.hand.model import load_hand_model
+    from hpr.hand.loading import load_hand_model
 
     return load_hand_model(spec, side)
 
 
 def _run(args: argparse.Namespace) -> int:
-    from hpr.data.loading import load_sequence
-    from hpr.evaluate import metric_columns
+    from hpr.data.loading import load_sequence, sequence_side
     from hpr.io import check_output_dir
-    from hpr.refine import Refiner
-    from hpr.refine.refiner import resolve_device
-
-    from hpr.data.loading import sequence_side
+    from hpr.refine import refine_and_score
+    from hpr.refine.setup import resolve_device
 
     cfg = build_config(args)
     resolve_device(args.device)
@@ -99,12 +95,11 @@ def _run(args: argparse.Namespace) -> int:
     check_output_dir(args.out)
     hand_model = resolve_hand_model(args.hand_model, sequence_side(args.sequence) if Path(args.sequence).is_dir() else "right")
     sequence = load_sequence(args.sequence, hand_model=hand_model, noise=args.noise, seed=args.seed)
-    refiner = Refiner(sequence, cfg, seed=args.seed, device=args.device, hand_model=hand_model)
     has_truth = sequence.gt_joints is not None or sequence.gt_contact is not None
     # The input scored the same way as the output (the paper's Initial row), for the summary.
-    initial = refiner.initial_state() if has_truth else None
-    result = refiner.run(progress=not args.quiet)
-    result.metrics = metric_columns(result, initial)
+    _, result = refine_and_score(
+        sequence, cfg, seed=args.seed, device=args.device, hand_model=hand_model, progress=not args.quiet, score_initial=has_truth
+    )
     out = result.save(args.out)
     t = result.timings
     line = f"refined '{sequence.name}' ({sequence.num_frames} frames, {result.epochs_completed} epochs) in {t['total_s']:.1f} s -> {out}"

@@ -1,8 +1,8 @@
 """``hpr run``: refine then validate every grasp of a data set.
 
 A thin layer over :func:`hpr.pipeline.runner.run_dataset`; the options map onto
-:class:`hpr.pipeline.runner.RunConfig` fields (TOML ``--config`` first, then the
-options, then ``--set`` overrides). Exit status 0 when every grasp is done, 1 when some
+:class:`hpr.pipeline.runner.RunConfig` fields (preset, then TOML ``--config``, then
+``--set`` overrides, then the options: :func:`hpr.config.load_config`). Exit status 0 when every grasp is done, 1 when some
 failed (their errors are in ``report.csv``), 2 for a user error.
 """
 
@@ -81,7 +81,7 @@ def _run(args: argparse.Namespace) -> int:
     if args.limit is not None and args.limit < 1:
         raise HprError(f"--limit must be at least 1, not {args.limit} (leave it out for every grasp)")
     base = RunConfig(refine=preset_config(args.preset))
-    config = load_config(RunConfig, args.config, [*option_overrides(args), *args.overrides], base=base)
+    config = load_config(RunConfig, args.config, args.overrides, base=base, flags=option_overrides(args))
     summary = run_dataset(args.dataset, args.out, config)
     print(format_summary(summary.table))
     print(

@@ -58,7 +58,7 @@ from typing import Any
 
 import numpy as np
 
-from hpr.data.contactpose import wrist_joint
+from hpr.data.hand_frames import wrist_joint
 from hpr.data.dexycb import (
     GRAVITY_MAGNITUDE,
     MODEL_FILE,

@@ -112,6 +112,7 @@ def load_grasp(
     models_dir: str | Path | None = None,
     noise: str = "none",
     seed: int = 0,
+    noise_params=None,
     **reader_options,
 ) -> Sequence:
     """Read one grasp (a :class:`GraspRef` or a grasp folder) and apply a noise protocol.
@@ -124,12 +125,14 @@ def load_grasp(
     noise : {"none", "paper", "jitter", "calibrated", "estimator"}
         :func:`hpr.data.noise.apply_noise`.
     seed : int
+    noise_params : NoiseParams, optional
+        The noise's magnitudes (default: the protocols' documented values).
     **reader_options
         Passed to :func:`~hpr.data.contactpose.read_contactpose_grasp`.
     """
     path = ref.path if isinstance(ref, GraspRef) else Path(ref)
     seq = read_contactpose_grasp(path, mano_dir=mano_dir, hand_model=hand_model, models_dir=models_dir, **reader_options)
-    return apply_noise(seq, noise, seed)
+    return apply_noise(seq, noise, seed, noise_params)
 
 
 #: What :func:`load_sequence` reads; ``auto`` detects it from the file names.

@@ -92,3 +92,64 @@ def rigid_transform_np(rotation: np.ndarray, translation: np.ndarray) -> np.ndar
     out[..., :3, 3] = translation
     out[..., 3, 3] = 1.0
     return out
+
+
+def _unit_np(v: np.ndarray) -> np.ndarray:
+    return v / max(float(np.linalg.norm(v)), 1e-12)
+
+
+def axis_rotation_np(axis: np.ndarray, angle: float) -> np.ndarray:
+    """Rodrigues' formula in numpy: rotation by ``angle`` radians about ``axis``.
+
+    Parameters
+    ----------
+    axis : (3,) float
+        Any non-zero length (normalised here).
+    angle : float
+        Radians.
+
+    Returns
+    -------
+    (3, 3) float
+    """
+    axis = _unit_np(axis)
+    k = np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]])
+    return np.eye(3) + np.sin(angle) * k + (1 - np.cos(angle)) * k @ k
+
+
+def align_rotation_np(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Smallest rotation taking unit ``a`` to unit ``b``: (3,), (3,) -> (3, 3).
+
+    Opposite vectors have no unique smallest rotation: a half turn about an axis
+    orthogonal to ``a`` is returned.
+    """
+    v = np.cross(a, b)
+    c = float(np.dot(a, b))
+    if c < -1 + 1e-9:
+        helper = np.array([1.0, 0.0, 0.0]) if abs(a[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
+        return axis_rotation_np(_unit_np(np.cross(a, helper)), np.pi)
+    k = np.array([[0, -v[2], v[1]], [v[2], 0, -v[0]], [-v[1], v[0], 0]])
+    return np.eye(3) + k + k @ k / (1 + c)
+
+
+def matrix_to_axis_angle(r: torch.Tensor) -> torch.Tensor:
+    """(B, 3, 3) rotations -> (B, 3) axis-angle, differentiable away from angle 0 and pi.
+
+    Near 0 the first-order form ``vee(R - R^T) / 2`` is used. Near pi the value is
+    :func:`matrix_to_axis_angle_np`'s (exact) with the closed form's gradient, which
+    loses accuracy there (the grasp polish moves wrist rotations little).
+    """
+    tr = r[:, 0, 0] + r[:, 1, 1] + r[:, 2, 2]
+    cos = ((tr - 1) / 2).clamp(-1 + 1e-6, 1 - 1e-6)
+    angle = torch.acos(cos)
+    vee = torch.stack([r[:, 2, 1] - r[:, 1, 2], r[:, 0, 2] - r[:, 2, 0], r[:, 1, 0] - r[:, 0, 1]], -1)
+    sin = torch.sin(angle)
+    small = angle < 1e-3
+    scale = torch.where(small, torch.full_like(angle, 0.5), angle / (2 * torch.where(small, torch.ones_like(sin), sin)))
+    out = vee * scale.unsqueeze(-1)
+    near_pi = angle > np.pi - 1e-2
+    if bool(near_pi.any()):
+        exact = torch.as_tensor(matrix_to_axis_angle_np(r[near_pi].detach().numpy().astype(np.float64)), dtype=r.dtype)
+        out = out.clone()
+        out[near_pi] = exact + (out[near_pi] - out[near_pi].detach())
+    return out

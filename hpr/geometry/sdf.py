@@ -42,7 +42,9 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from hpr.geometry.distances import MeshTopology, _face_soa, _sq_dist_gather, signed_distance_to_faces
+from hpr.geometry.distances import signed_distance_to_faces
+from hpr.geometry.topology import MeshTopology
+from hpr.geometry.triangles import face_soa, squared_distance_soa
 from hpr.io import atomic_path
 
 #: Bump when the grid's meaning or file layout changes, to invalidate caches.
@@ -338,7 +340,7 @@ def _grid_values(vertices: np.ndarray, faces: np.ndarray, origin: np.ndarray, sh
         far_nodes = torch.nonzero(~in_band).squeeze(1)
         # Far from the surface float32 ranks triangles reliably (relative error ~1e-6
         # of the distance) at half the memory traffic; values are recomputed in float64.
-        soa = _face_soa(tri).float()
+        soa = face_soa(tri).float()
         _keep_nearer(final, far_nodes, face_of, soa, org, dims, cell)
         _descend(final, far_nodes, _face_neighbours(faces), soa, org, dims, cell)
         topology = MeshTopology(faces, num_vertices=vertices.shape[0])
@@ -377,7 +379,7 @@ def _rasterise_band(tri: torch.Tensor, origin: torch.Tensor, dims: torch.Tensor,
     values) above the face index lets one ``scatter_reduce(amin)`` keep both.
     """
     n_nodes = int(dims.prod())
-    soa = _face_soa(tri)
+    soa = face_soa(tri)
     best = torch.full((n_nodes,), torch.iinfo(torch.int64).max, dtype=torch.int64)
     upper = dims - 1
     lo_idx = torch.ceil((tri.amin(dim=1) - reach - origin) / cell).long().clamp_min(0)
@@ -406,7 +408,7 @@ def _rasterise_band(tri: torch.Tensor, origin: torch.Tensor, dims: torch.Tensor,
         ijk = lo_idx[face] + torch.stack([a, b, c], dim=1)
         node = (ijk[:, 0] * ny + ijk[:, 1]) * nz + ijk[:, 2]
         pos = origin + cell * ijk.double()
-        d2 = _sq_dist_gather(pos[:, 0], pos[:, 1], pos[:, 2], soa, face).float()
+        d2 = squared_distance_soa(pos[:, 0], pos[:, 1], pos[:, 2], soa, face).float()
         key = (d2.view(torch.int32).long() << 32) | face
         best.scatter_reduce_(0, node, key, reduce="amin")
     return torch.where(best == torch.iinfo(torch.int64).max, torch.full_like(best, -1), best)
@@ -422,8 +424,8 @@ def _keep_nearer(final: torch.Tensor, nodes: torch.Tensor, other: torch.Tensor, 
             continue
         chunk, alt = chunk[has], alt[has]
         px, py, pz = _node_positions(chunk, origin, dims, cell).t().to(soa.dtype).contiguous()
-        d_cur = _sq_dist_gather(px, py, pz, soa, final[chunk])
-        d_alt = _sq_dist_gather(px, py, pz, soa, alt)
+        d_cur = squared_distance_soa(px, py, pz, soa, final[chunk])
+        d_alt = squared_distance_soa(px, py, pz, soa, alt)
         better = d_alt < d_cur
         final[chunk[better]] = alt[better]
 
@@ -460,8 +462,8 @@ def _descend(final: torch.Tensor, nodes: torch.Tensor, neighbours: torch.Tensor,
             chunk = active[s : s + (1 << 15)]
             px, py, pz = _node_positions(chunk, origin, dims, cell).t().to(soa.dtype).contiguous()
             cand = neighbours[final[chunk]]  # (n, K), the face itself included
-            d2 = _sq_dist_gather(px[:, None], py[:, None], pz[:, None], soa, cand)
-            cur = _sq_dist_gather(px, py, pz, soa, final[chunk])
+            d2 = squared_distance_soa(px[:, None], py[:, None], pz[:, None], soa, cand)
+            cur = squared_distance_soa(px, py, pz, soa, final[chunk])
             best_d, best = d2.min(dim=1)
             better = best_d < cur * (1 - 4 * torch.finfo(soa.dtype).eps)
             final[chunk[better]] = cand[better].gather(1, best[better].unsqueeze(1)).squeeze(1)

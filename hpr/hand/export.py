@@ -15,8 +15,8 @@ MESH_SUFFIXES = (".ply", ".obj", ".stl", ".off")
 
 
 @dataclass
-class PosedHand:
-    """A posed hand mesh.
+class NamedPoseMesh:
+    """A hand mesh in a named pose.
 
     Attributes
     ----------
@@ -38,19 +38,19 @@ class PosedHand:
     pose: str
 
 
-def posed_hand(
+def named_pose_mesh(
     model: str | Path = "builtin",
     pose: str = "flat",
     betas: list[float] | np.ndarray | None = None,
     side: str = "right",
-) -> PosedHand:
+) -> NamedPoseMesh:
     """Pose a hand model with a named finger pose (zero global rotation and translation).
 
     Parameters
     ----------
     model : str or Path
         ``"builtin"``, a MANO ``.pkl``, a folder with MANO's files, or an hpr ``.npz``
-        (see :func:`hpr.hand.model.load_hand_model`).
+        (see :func:`hpr.hand.loading.load_hand_model`).
     pose : str
         A name from :data:`hpr.hand.poses.POSE_NAMES` ("flat", "fist", "mean", ...).
     betas : sequence of float, optional
@@ -65,7 +65,7 @@ def posed_hand(
     import torch
 
     from hpr.hand.layer import HandLayer
-    from hpr.hand.model import load_hand_model
+    from hpr.hand.loading import load_hand_model
     from hpr.hand.poses import named_pose
 
     try:
@@ -93,7 +93,7 @@ def posed_hand(
             hand_pose=torch.as_tensor(finger_pose, dtype=torch.float64)[None],
             betas=torch.as_tensor(beta_arr, dtype=torch.float64)[None],
         )
-    return PosedHand(
+    return NamedPoseMesh(
         vertices=out.vertices[0].numpy(),
         faces=np.asarray(hand.f, dtype=np.int64),
         joints=out.joints16[0].numpy(),
@@ -114,19 +114,19 @@ def export_posed_hand(
     pose: str = "flat",
     betas: list[float] | np.ndarray | None = None,
     side: str = "right",
-) -> PosedHand:
-    """Pose a hand (:func:`posed_hand`) and write its mesh atomically.
+) -> NamedPoseMesh:
+    """Pose a hand (:func:`named_pose_mesh`) and write its mesh atomically.
 
     Parameters
     ----------
     out : str or Path
         Output mesh; the suffix picks the format (``.ply``, ``.obj``, ``.stl``, ``.off``).
     model, pose, betas, side
-        As for :func:`posed_hand`.
+        As for :func:`named_pose_mesh`.
 
     Returns
     -------
-    PosedHand
+    NamedPoseMesh
         What was written.
     """
     import trimesh
@@ -136,7 +136,7 @@ def export_posed_hand(
     out = Path(out)
     if out.suffix.lower() not in MESH_SUFFIXES:
         raise HprError(f"output {out}: unsupported mesh format {out.suffix or '(none)'!r}; use {', '.join(MESH_SUFFIXES)}")
-    hand = posed_hand(model=model, pose=pose, betas=betas, side=side)
+    hand = named_pose_mesh(model=model, pose=pose, betas=betas, side=side)
     mesh = trimesh.Trimesh(hand.vertices, hand.faces, process=False)
     with atomic_path(out) as tmp:
         mesh.export(tmp)

@@ -36,15 +36,17 @@ import numpy as np
 
 from hpr.errors import HprError
 
-#: Rows of the (15, ...) finger-joint arrays: MANO joints 1..15.
-FINGER_JOINTS = {
+#: Rows of each digit's joints, base to tip, in the (15, ...) finger-joint arrays (row r
+#: is MANO joint r + 1). Not MANO's native joint numbers, which count the wrist as 0.
+DIGIT_POSE_ROWS = {
     "index": (0, 1, 2),
     "middle": (3, 4, 5),
     "pinky": (6, 7, 8),
     "ring": (9, 10, 11),
     "thumb": (12, 13, 14),
 }
-FINGERS = ("index", "middle", "ring", "pinky")
+#: The four long fingers: every digit but the thumb.
+LONG_FINGERS = ("index", "middle", "ring", "pinky")
 
 # (flexion, abduction, twist) ranges in degrees, per joint of a chain.
 _FINGER_LIMITS = (
@@ -68,7 +70,7 @@ _MCP_ABDUCTION = {"index": (-10.0, 20.0), "middle": (-15.0, 15.0), "ring": (-15.
 
 def _limits_table() -> np.ndarray:
     out = np.zeros((15, 3, 2))
-    for name, rows in FINGER_JOINTS.items():
+    for name, rows in DIGIT_POSE_ROWS.items():
         table = _THUMB_LIMITS if name == "thumb" else _FINGER_LIMITS
         out[list(rows)] = np.asarray(table)
         if name != "thumb":
@@ -130,7 +132,7 @@ def estimate_joint_axes(joints: np.ndarray, side: str = "right", tips: np.ndarra
     # For a right hand, cross(index1 - wrist, pinky1 - wrist) points out of the palm.
     palmar = _unit(np.cross(joints[1] - joints[0], joints[7] - joints[0]))
     axes = np.zeros((15, 3, 3))
-    for name, rows in FINGER_JOINTS.items():
+    for name, rows in DIGIT_POSE_ROWS.items():
         chain = [r + 1 for r in rows]
         pts = [joints[j] for j in chain]
         pts.append(tip_of[name] if name in tip_of else 2 * pts[2] - pts[1])
@@ -200,16 +202,16 @@ def axis_angle_to_angles(pose: np.ndarray, joint_axes: np.ndarray) -> np.ndarray
 def _pose_deg(fingers: dict, thumb: tuple, default=(0.0, 0.0, 0.0)) -> np.ndarray:
     """Build (15, 3) degrees from per-finger (mcp_flex, mcp_abd, pip_flex[, dip_flex])."""
     out = np.zeros((15, 3))
-    for name in FINGERS:
+    for name in LONG_FINGERS:
         spec = fingers.get(name, default)
         mcp_f, mcp_a, pip = spec[:3]
         dip = spec[3] if len(spec) > 3 else 2.0 / 3.0 * pip
-        r = FINGER_JOINTS[name]
+        r = DIGIT_POSE_ROWS[name]
         out[r[0], :2] = (mcp_f, mcp_a)
         out[r[1], 0] = pip
         out[r[2], 0] = dip
     cmc_f, cmc_a, cmc_t, mcp, ip = thumb
-    r = FINGER_JOINTS["thumb"]
+    r = DIGIT_POSE_ROWS["thumb"]
     out[r[0]] = (cmc_f, cmc_a, cmc_t)
     out[r[1], 0] = mcp
     out[r[2], 0] = ip
@@ -217,7 +219,7 @@ def _pose_deg(fingers: dict, thumb: tuple, default=(0.0, 0.0, 0.0)) -> np.ndarra
 
 
 def _all(spec: tuple) -> dict:
-    return {name: spec for name in FINGERS}
+    return {name: spec for name in LONG_FINGERS}
 
 
 #: Named poses as joint angles in degrees, (15, 3) each. DIP flexion is 2/3 of PIP
@@ -305,7 +307,7 @@ def named_pose(name: str, model=None) -> np.ndarray:
         Use with ``HandLayer(pose_space="axis_angle", flat_hand_mean=True)``.
     """
     if model is None:
-        from hpr.hand.model import load_hand_model
+        from hpr.hand.loading import load_hand_model
 
         model = load_hand_model("builtin")
     if name == "mean":
@@ -377,16 +379,16 @@ def build_pose_corpus(config: PoseCorpusConfig | None = None, seed: int = 0) -> 
     t_digit = np.clip(t + rng.normal(0.0, cfg.digit_jitter, size=(n, 5)), 0.0, 1.0)
     t_joint = np.zeros((n, 15))
     for k, name in enumerate(("index", "middle", "ring", "pinky", "thumb")):
-        t_joint[:, list(FINGER_JOINTS[name])] = t_digit[:, k : k + 1]
+        t_joint[:, list(DIGIT_POSE_ROWS[name])] = t_digit[:, k : k + 1]
     tj = t_joint[:, :, None]
     samples = (1.0 - tj) * grasps[a] + tj * grasps[b]
     noise = np.radians(cfg.noise_deg) * rng.normal(size=samples.shape)
     noise[:, :, 1:] *= 0.5
-    coupling = np.radians(cfg.coupling_noise_deg) * rng.normal(size=(n, len(FINGERS)))
-    for k, name in enumerate(FINGERS):
+    coupling = np.radians(cfg.coupling_noise_deg) * rng.normal(size=(n, len(LONG_FINGERS)))
+    for k, name in enumerate(LONG_FINGERS):
         # The grasps (and so their interpolations) carry the DIP-PIP coupling; the
         # noise keeps it too, up to a little independent DIP noise.
-        pip, dip = FINGER_JOINTS[name][1], FINGER_JOINTS[name][2]
+        pip, dip = DIGIT_POSE_ROWS[name][1], DIGIT_POSE_ROWS[name][2]
         noise[:, dip, 0] = cfg.dip_pip_ratio * noise[:, pip, 0] + coupling[:, k]
     samples = np.concatenate([grasps, samples + noise])
     lim = joint_limits()

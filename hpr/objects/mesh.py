@@ -1,9 +1,8 @@
-"""Rigid object meshes: loading with explicit units, normals, mass properties."""
+"""The rigid object type (:class:`ObjectMesh`): vertices in metres, faces, mass properties, normals."""
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from pathlib import Path
 
 import numpy as np
 
@@ -60,10 +59,3 @@ class ObjectMesh:
         import trimesh
 
         return trimesh.Trimesh(self.vertices, self.faces, process=False)
-
-
-def load_object(path: str | Path, **kwargs) -> ObjectMesh:
-    """Load an object mesh; see :func:`hpr.objects.loader.load_object_mesh`."""
-    from hpr.objects.loader import load_object_mesh
-
-    return load_object_mesh(path, **kwargs)

@@ -1,6 +1,6 @@
 """Where the grasps of a run execute: in-process, a local process pool, or Ray.
 
-Every engine runs :func:`hpr.pipeline.runner.run_grasp` once per grasp, in the
+Every engine runs :func:`hpr.pipeline.grasps.run_grasp` once per grasp, in the
 worker, and hands the returned row to the driver's callback as each grasp finishes.
 Seeds depend only on the run seed and the grasp name, so every engine gives the same
 numbers.
@@ -59,7 +59,7 @@ def execute(config, job: Callable, refs: list, run_dir: Path, callback: Callable
     ----------
     config : RunConfig
     job : callable
-        ``job(ref, grasp_dir, config) -> dict`` (see :func:`~hpr.pipeline.runner.run_grasp`).
+        ``job(ref, grasp_dir, config) -> dict`` (see :func:`~hpr.pipeline.grasps.run_grasp`).
     refs : list of GraspRef
     run_dir : Path
     callback : callable
@@ -77,7 +77,7 @@ def execute(config, job: Callable, refs: list, run_dir: Path, callback: Callable
 
 # --------------------------------------------------------------------- serial
 def _run_serial(config, job, refs, run_dir, callback) -> None:
-    from hpr.pipeline.runner import run_grasp
+    from hpr.pipeline.grasps import run_grasp
 
     previous = None
     if config.torch_threads > 0:
@@ -124,7 +124,7 @@ def _run_pool(config, job, refs, run_dir, callback) -> None:
     from concurrent.futures import as_completed
     from concurrent.futures.process import BrokenProcessPool
 
-    from hpr.pipeline.runner import record_failure, run_grasp
+    from hpr.pipeline.grasps import record_failure, run_grasp
 
     threads = worker_threads(config)
     crashed = []
@@ -172,13 +172,13 @@ def import_ray():
 
 def _ray_task(threads: int, job, ref, run_dir: str, config) -> dict:
     set_torch_threads(threads)
-    from hpr.pipeline.runner import run_grasp
+    from hpr.pipeline.grasps import run_grasp
 
     return run_grasp(job, ref, Path(run_dir), config)
 
 
 def _run_ray(config, job, refs, run_dir, callback) -> None:
-    from hpr.pipeline.runner import record_failure
+    from hpr.pipeline.grasps import record_failure
 
     ray = import_ray()
     started = False

@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from hpr.pipeline.plots import new_figure, save_figure
-from hpr.record import contact_colours, posed_hand
+from hpr.record import contact_colours, hand_vertices_and_joints
 
 
 def _up_axis(gravity: np.ndarray) -> int:
@@ -116,7 +116,7 @@ def before_after_figure(
     up = _up_axis(initial.gravity)
     faces_o = np.asarray(initial.object.faces)
     faces_h = np.asarray(hand_model.f)
-    hand_init = posed_hand(initial, hand_model, np.array([f]))[0][0] if initial_state is None else np.asarray(initial_state.hand_vertices[f])
+    hand_init = hand_vertices_and_joints(initial, hand_model, np.array([f]))[0][0] if initial_state is None else np.asarray(initial_state.hand_vertices[f])
     panels = [
         ("Initial", _object_world(initial, f), hand_init, None if initial_state is None else initial_state.contact_prob[f], None),
         ("Refined", _object_world(refinement.sequence, f), np.asarray(refinement.hand_vertices[f]), refinement.contact_prob[f], refinement),

@@ -47,11 +47,11 @@ def _column(rows: list[dict[str, Any]], key: str) -> np.ndarray:
     return np.asarray(out, dtype=np.float64)
 
 
-def _hist(ax, values: np.ndarray, *, title: str, xlabel: str, better: str) -> None:
+def _hist(ax, values: np.ndarray, *, title: str, xlabel: str, better: str, counted: str) -> None:
     values = values[np.isfinite(values)]
     ax.set_title(title)
     ax.set_xlabel(xlabel)
-    ax.set_ylabel("grasps")
+    ax.set_ylabel(counted)
     if values.size == 0:
         ax.text(0.5, 0.5, "no values", ha="center", va="center", transform=ax.transAxes)
         return
@@ -62,19 +62,38 @@ def _hist(ax, values: np.ndarray, *, title: str, xlabel: str, better: str) -> No
     ax.legend(loc="upper right", title=better, fontsize=8, title_fontsize=8)
 
 
-def plot_histograms(rows: list[dict[str, Any]], path: str | Path) -> Path:
-    """Fig. 3: histograms of the change in MPJPE and in PR-AUC over grasps."""
-    ok = [r for r in rows if r.get("status") == "ok"]
+def change_histograms(d_mpjpe: np.ndarray, d_pr_auc: np.ndarray, path: str | Path, *, counted: str = "grasps") -> Path:
+    """The paper's Fig. 3: histograms of the change in MPJPE and in PR-AUC.
+
+    Parameters
+    ----------
+    d_mpjpe : (n,) float
+        Refined minus initial MPJPE per grasp, mm (NaN: left out).
+    d_pr_auc : (n,) float
+        Refined minus initial PR-AUC per grasp, percentage points.
+    path : str or Path
+        The PNG, written atomically.
+    counted : str
+        What the bars count (the y label).
+    """
     fig = new_figure(10, 4)
     a, b = fig.subplots(1, 2)
-    _hist(a, _column(ok, "mpjpe_mm_refined") - _column(ok, "mpjpe_mm_initial"), title="Change in MPJPE", xlabel="refined - initial (mm)", better="< 0 is better")
-    _hist(b, _column(ok, "pr_auc_pct_refined") - _column(ok, "pr_auc_pct_initial"), title="Change in PR-AUC", xlabel="refined - initial (points)", better="> 0 is better")
+    _hist(a, d_mpjpe, title="Change in MPJPE", xlabel="refined - initial (mm)", better="< 0 is better", counted=counted)
+    _hist(b, d_pr_auc, title="Change in PR-AUC", xlabel="refined - initial (points)", better="> 0 is better", counted=counted)
     return save_figure(fig, path)
+
+
+def plot_histograms(rows: list[dict[str, Any]], path: str | Path) -> Path:
+    """Fig. 3 of the report rows (:func:`change_histograms` over the grasps with status "ok")."""
+    ok = [r for r in rows if r.get("status") == "ok"]
+    return change_histograms(
+        _column(ok, "mpjpe_mm_refined") - _column(ok, "mpjpe_mm_initial"), _column(ok, "pr_auc_pct_refined") - _column(ok, "pr_auc_pct_initial"), path
+    )
 
 
 def plot_held_rate(rows: list[dict[str, Any]], path: str | Path) -> Path:
     """Bars: share of grasps held in simulation, initial and refined."""
-    from hpr.pipeline.report import summary_table
+    from hpr.pipeline.summary import summary_table
 
     table = summary_table(rows)
     held = [float(v) for v in table["Held (%)"]]

@@ -34,10 +34,7 @@ from __future__ import annotations
 
 import json
 import math
-import os
-import shutil
 import time
-import traceback
 import zlib
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -49,14 +46,13 @@ from hpr.config import check_ranges, to_dict
 from hpr.data.noise import NoiseParams
 from hpr.errors import HprError
 from hpr.io import LOCK_FILE, check_output_dir, locked_dir, write_json_atomic
+from hpr.pipeline.grasps import ERROR_JSON, grasp_dir_name, read_marker
 from hpr.record import RECORDING_NAME, RecordConfig
 from hpr.refine.config import RefineConfig, default_config
 from validation.validate import ValidateConfig
 
 RUN_FORMAT = "hpr-run/1"
 RUN_JSON = "run.json"
-DONE_JSON = "done.json"
-ERROR_JSON = "error.json"
 REFINEMENT_DIR = "refinement"
 INITIAL_DIR = "initial"
 PICTURE_NAME = "before_after.png"
@@ -192,11 +188,6 @@ def grasp_seed(run_seed: int, name: str) -> int:
     return int(state) & 0x7FFFFFFF
 
 
-def grasp_dir_name(name: str) -> str:
-    """A grasp's folder name inside the run folder (file-system safe)."""
-    return "".join(c if c.isalnum() or c in "-_." else "_" for c in str(name)).strip(".") or "grasp"
-
-
 def config_fingerprint(config: RunConfig) -> dict[str, Any]:
     """The part of the configuration that decides a grasp's numbers (JSON-able)."""
     data = to_dict(config)
@@ -239,53 +230,28 @@ def select_grasps(dataset_dir: str | Path, config: RunConfig) -> list:
 
 
 # ----------------------------------------------------------------- the grasp job
-_HANDS: dict[tuple[str, str], Any] = {}
-
-
-def _hand_model(spec: str, side: str):
-    """Load (once per process) a hand model."""
-    from hpr.hand.model import load_hand_model
-
-    key = (str(spec), side)
-    if key not in _HANDS:
-        _HANDS[key] = load_hand_model(spec, side=side)
-    return _HANDS[key]
-
-
 def _device(spec: str) -> str:
-    from hpr.refine.refiner import resolve_device
+    from hpr.refine.setup import resolve_device
 
     return str(resolve_device(spec))
 
 
 def load_run_sequence(ref, config: RunConfig):
-    """Read a grasp and apply the run's noise. Returns ``(sequence, hand_model)``."""
-    from hpr.data.contactpose import read_contactpose_grasp
-    from hpr.data.noise import apply_noise
+    """Read a grasp and apply the run's noise (:func:`hpr.data.loading.load_grasp`).
 
-    hand = _hand_model(config.hand_model, "right") if config.hand_model else None
-    seq = read_contactpose_grasp(ref.path, hand_model=hand, models_dir=config.models_dir or None)
-    if hand is None or hand.side != seq.side:
-        hand = _hand_model(config.hand_model or seq.hand_model, seq.side)
-    return apply_noise(seq, config.noise, config.seed, config.noise_params), hand
-
-
-def refine_with_initial(sequence, config: RunConfig, *, seed: int, hand_model, device: str = "cpu", progress: bool = False):
-    """Refine a sequence; also return the refiner's outputs at the initial poses.
-
-    The initial state (``Refiner.finalise`` before any epoch: joints, p_c at the
-    final z, meshes) scores the input the same way as the refined output, as the
-    paper's Initial row does; it shares the refiner's set-up.
-
-    Returns
-    -------
-    initial, refined : RefinementResult
+    Returns ``(sequence, hand_model)``: the run's hand model, or the data set's for
+    the grasp's side.
     """
-    from hpr.refine import Refiner
+    from hpr.data.loading import load_grasp
+    from hpr.hand.loading import load_hand_model
 
-    refiner = Refiner(sequence, config.refine, seed=seed, device=device, hand_model=hand_model)
-    initial = refiner.initial_state()
-    return initial, refiner.run(progress=progress)
+    hand = load_hand_model(config.hand_model, "right") if config.hand_model else None
+    seq = load_grasp(
+        ref, hand_model=hand, models_dir=config.models_dir or None, noise=config.noise, seed=config.seed, noise_params=config.noise_params
+    )
+    if hand is None or hand.side != seq.side:
+        hand = load_hand_model(config.hand_model or seq.hand_model, seq.side)
+    return seq, hand
 
 
 def _validate(sequence, hand, config: RunConfig, learned, out_dir: Path):
@@ -310,8 +276,9 @@ def process_grasp(ref, out_dir: str | Path, config: RunConfig) -> dict[str, Any]
         The grasp's report row (without the identity and status columns the runner
         adds): metrics initial and refined, validation of both, timings.
     """
-    from hpr.evaluate import POSE_CONTACT_STEMS, learned_force_metrics, metric_columns
-    from validation.validate import write_csv
+    from hpr.io import write_csv_atomic
+    from hpr.refine import refine_and_score
+    from hpr.scoring import POSE_CONTACT_STEMS, learned_force_metrics
 
     out_dir = Path(out_dir)
     t0 = time.perf_counter()
@@ -319,11 +286,10 @@ def process_grasp(ref, out_dir: str | Path, config: RunConfig) -> dict[str, Any]
     device = _device(config.device)
     seq, hand = load_run_sequence(ref, config)
     in_process = config.engine == "local" and config.workers <= 1
-    init, result = refine_with_initial(seq, config, seed=seed, hand_model=hand, device=device, progress=config.progress and in_process)
+    init, result = refine_and_score(seq, config.refine, seed=seed, device=device, hand_model=hand, progress=config.progress and in_process)
     if result.interrupted:
         # Ctrl-C inside the refiner: stop the run, and do not mark a half-refined grasp done.
         raise KeyboardInterrupt
-    result.metrics = metric_columns(result, init)
     result.save(out_dir / REFINEMENT_DIR)
     t_refine = time.perf_counter()
 
@@ -332,7 +298,7 @@ def process_grasp(ref, out_dir: str | Path, config: RunConfig) -> dict[str, Any]
     import pandas as pd
 
     val_rows = [("initial", val_initial), ("refined", val_refined)]
-    write_csv(out_dir / GRASP_VALIDATION_CSV, pd.DataFrame([{"poses": k, **v.to_row()} for k, v in val_rows if v is not None]))
+    write_csv_atomic(out_dir / GRASP_VALIDATION_CSV, pd.DataFrame([{"poses": k, **v.to_row()} for k, v in val_rows if v is not None]))
     t_validate = time.perf_counter()
 
     if config.record:
@@ -371,84 +337,6 @@ def process_grasp(ref, out_dir: str | Path, config: RunConfig) -> dict[str, Any]
         record_s=t_record - t_validate,
         picture_s=t_end - t_record,
     )
-    return row
-
-
-# ---------------------------------------------------------------- one grasp, safely
-def _identity(ref) -> dict[str, Any]:
-    return {"grasp": ref.name, "participant": ref.participant, "intent": ref.intent, "object": ref.object_name}
-
-
-#: Metric columns as runs made before hpr adopted ``hpr evaluate``'s names stored them
-#: (``mpjpe_initial_mm``), so that resuming such a run still summarises every grasp.
-_LEGACY_COLUMNS = {
-    f"{metric}_{which}_{unit}": f"{metric}_{unit}_{which}"
-    for metric, unit in (("mpjpe", "mm"), ("pr_auc", "pct"), ("roc_auc", "pct"))
-    for which in ("initial", "refined")
-}
-
-
-def read_marker(grasp_dir: Path) -> dict[str, Any] | None:
-    """The report row stored in a grasp's ``done.json``, or None if not done."""
-    path = grasp_dir / DONE_JSON
-    if not path.is_file():
-        return None
-    try:
-        row = json.loads(path.read_text())
-    except (OSError, json.JSONDecodeError):
-        return None  # cannot happen with atomic writes; redo rather than trust it
-    if not isinstance(row, dict) or row.get("status") != "ok":
-        return None
-    return {_LEGACY_COLUMNS.get(key, key): value for key, value in row.items()}
-
-
-def run_grasp(job: Callable, ref, run_dir: str | Path, config: RunConfig) -> dict[str, Any]:
-    """Run ``job(ref, grasp_dir, config)`` for one grasp and record the outcome.
-
-    Clears the grasp's folder (leftovers of an interrupted attempt), runs the job,
-    and writes ``done.json`` (the row, last) or ``error.json`` (the error). This is
-    what every engine executes, in the worker, so a grasp finished by a worker stays
-    done even if the driver dies before hearing of it.
-
-    Returns
-    -------
-    dict
-        The report row: identity, ``status`` ("ok" or "failed"), ``error``, the job's
-        columns, ``total_s`` and ``worker`` (process id).
-    """
-    grasp_dir = Path(run_dir) / grasp_dir_name(ref.name)
-    if grasp_dir.exists():
-        shutil.rmtree(grasp_dir)
-    grasp_dir.mkdir(parents=True)
-    t0 = time.perf_counter()
-    try:
-        row = job(ref, grasp_dir, config)
-    except KeyboardInterrupt:
-        raise
-    except Exception as exc:  # one grasp's failure must not stop the run
-        text = str(exc).strip().splitlines()
-        message = (text[0] if text else "") if isinstance(exc, HprError) else f"{type(exc).__name__}: {text[0] if text else ''}"
-        return record_failure(ref, run_dir, message, traceback.format_exc(), total_s=time.perf_counter() - t0)
-    row = {**_identity(ref), "status": "ok", "error": "", **row, "total_s": time.perf_counter() - t0, "worker": os.getpid()}
-    write_json_atomic(grasp_dir / DONE_JSON, row)
-    return row
-
-
-def record_failure(ref, run_dir: str | Path, message: str, tb: str = "", *, total_s: float = math.nan) -> dict[str, Any]:
-    """Write a grasp's ``error.json`` and return its failed report row.
-
-    Parameters
-    ----------
-    ref : GraspRef
-    run_dir : str or Path
-    message : str
-        One line: what went wrong.
-    tb : str
-        The traceback, kept in ``error.json`` only.
-    total_s : float
-    """
-    row = {**_identity(ref), "status": "failed", "error": message, "total_s": total_s, "worker": os.getpid()}
-    write_json_atomic(Path(run_dir) / grasp_dir_name(ref.name) / ERROR_JSON, {**row, "traceback": tb})
     return row
 
 

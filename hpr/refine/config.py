@@ -138,16 +138,13 @@ class AttractionConfig:
         that the paper's 10 % finger-pose noise gives a fingertip, so a fingertip lifted
         that much is pulled back while one that rests 5 to 8 mm away in truth (a thumb
         over a scissors handle, a finger above a bowl's rim) is pulled only weakly
-        against the deviation term. The constant hinge (reach 10 mm) made those two
-        grasps of the benchmark worse (MPJPE 2.05 -> 2.57 and 2.01 -> 2.35 mm); 3 mm
-        (reach 15 mm) gave 2.00 and 2.07 and kept the gains of the others
-        (``reports/refine_quality.md``).
+        against the deviation term; a constant hinge pulled those too
+        (measurements: ``reports/refine_quality.md``).
     segments : {"distal", "fingers"}
         Which segments (by each vertex's strongest skinning joint): the five distal
         ones (fingertips: the kinematic tree's leaves), or all fifteen finger segments.
-        On the benchmark's ``full2_use_011_banana`` (paper noise) ``fingers`` pulled
-        the middle phalanges onto the object and made MPJPE worse (2.14 -> 3.35 mm),
-        ``distal`` better (2.14 -> 1.38 mm).
+        ``fingers`` can pull the middle phalanges onto the object where they do not
+        touch it in truth (``reports/refine_quality.md``).
     """
 
     #: Ranges of the numbers that are not [0, inf) (hpr.config.check_ranges).
@@ -241,10 +238,8 @@ class OptimConfig:
     a frame's pose is updated once per epoch (300 times), the shared finger pose at
     every step (3000 times), so the defaults allow about 3 cm and 0.3 rad of pose
     travel and 6 PCA units, far more than the errors to correct, while keeping the
-    overshoot after a penetration is resolved (Adam's momentum) near 1 mm. Twice
-    these rates refined the measured grasps slightly worse and 3x slower (the
-    fast path's caches are rebuilt more often; measured during development on
-    synthesised grasps, not kept in ``reports/``).
+    overshoot after a penetration is resolved (Adam's momentum) near 1 mm. Twice these
+    rates refined worse and slower in development runs (the caches are rebuilt more often).
 
     Attributes
     ----------
@@ -284,9 +279,8 @@ class FastConfig:
         skipped (no distance, no MLP). With p0 = 0.5 the cut-off distance is
         z * ln(1 / p_tol - 1) / 6 (0.77 z at the default 1e-2, 1.15 z at 1e-3); one
         skipped vertex changes the net force by at most
-        F_max * p_tol * sqrt(1 + mu_s^2) / N_sampled. 1e-2 runs about 30 % faster
-        than 1e-3 and gave the same refined poses and contact maps to three decimals
-        in our development measurements (not kept in ``reports/``).
+        F_max * p_tol * sqrt(1 + mu_s^2) / N_sampled. 1e-2 runs faster than 1e-3 and
+        gave the same refined poses and contact maps to three decimals.
     margin : float
         Metres of relative hand-object motion (and hand deformation) tolerated before
         the cached distances of a batch's near vertices are refreshed; the candidate
@@ -296,11 +290,8 @@ class FastConfig:
         ones by exact distance; the closest triangle is provably among them then).
     step_candidates : int
         How many of those candidates (nearest first, re-sorted at every refresh) the
-        optimisation steps test. All of them by default: testing only the 4 nearest
-        was 7 % faster but moved a 10-frame refinement 0.04 mm and 0.7 PR-AUC points
-        away from the reference (with 8: 1e-5 mm and 0.00 points on that grasp, but
-        -0.05 mm and +0.68 points on the benchmark's ``full1_use_025_mug``; that gap
-        came from the grid-valued hand penetration, see ``exact_hand_penetration``).
+        optimisation steps test. All of them by default: testing only the nearest few
+        is a little faster but moves a refinement away from the reference.
     linear_tolerance : float
         Metres. Frames of a batch whose object-in-hand poses agree to this share one
         exact distance evaluation, transferred to the other frames to first order (a
@@ -310,9 +301,8 @@ class FastConfig:
     exact_band : float
         Metres. Vertices this close to the hand (at a representative frame) get an
         exact evaluation at every frame instead of the transfer. Off (0) by default:
-        the transfer error we measured over whole runs for vertices within 3 mm of the
-        hand was at most 0.03 mm (median 0.004 to 0.007 mm), and the band cost 25 %
-        of the run time.
+        the transfer error measured over whole runs near the hand was far below the
+        penetration allowance, and the band costs a sizeable share of the run time.
     inside_radius : float
         Object vertices within this distance of a hand vertex always get an exact
         signed distance at a rebuild, so one deep inside the hand is never taken for
@@ -324,10 +314,9 @@ class FastConfig:
         The hand's penetration hinge takes exact distances to the object's triangles at
         the few hand vertices the grid selects (those that can be deeper than
         ``physics.d_pen``), instead of the grid's interpolated values. On by default:
-        with the grid's values, the 10-frame agreement run of ``reports/refine_speed.md``
-        ended 0.047 mm and 0.68 PR-AUC points from the reference; with exact values
-        both agree to the reported digits (0.9915 mm, 91.88 %). A grid of 0.5 mm cells
-        also closes the gap (0.994 mm, 91.82 %) but takes 25 times longer.
+        with the grid's values the fast path ends measurably away from the reference,
+        with exact values it agrees with it (``reports/refine_speed.md``); a much finer
+        grid also closes the gap but costs far more.
     """
 
     #: Ranges of the numbers that are not [0, inf) (hpr.config.check_ranges).
@@ -391,11 +380,7 @@ class RefineConfig:
 #: vertices still inside the hand keep any p_c; without the small start a toy lift
 #: pushed the hand away from the box (tests/test_refine_refiner.py). Once the forces
 #: carry the object nothing in the paper's energy asks a lifted fingertip to come
-#: back; the prior does. On the benchmark (16 grasps, paper noise, seed 0)
-#: ``physical`` refined MPJPE 1.80 -> 1.70 mm (paper settings: 1.72) and learned a hand
-#: force of median 0.95 times the needed m (a - g) at a median cosine of 0.99 (paper
-#: settings: 0.0016 N, cosine undefined); ``contact`` refined MPJPE to 1.48 mm and
-#: PR-AUC 83.7 -> 91.6 % (physical: 86.6 %) with the same forces.
+#: back; the prior does. The measurements of each preset: ``reports/refine_quality.md``.
 _PHYSICAL = ("physics.aggregate=area_sum", "schedule.z_end=0.005", "force.normal_bias=-4")
 PRESETS: dict[str, tuple[str, ...]] = {
     "paper": (),

@@ -11,13 +11,17 @@ with the hand's analogues, and takes an Adam step. Batch parameters are separate
 tensors, so Adam moves only the frames of the current batch; the frames just before
 and after a batch enter its finite differences as constants. An epoch visits every
 batch once; z is annealed once per epoch.
+
+Here: :class:`Refiner`'s set-up (one ``_set_up_*`` method per part), its run and
+outputs, and the entry points :func:`refine` and :func:`refine_and_score`. A step's
+kinematics and energy are :mod:`hpr.refine.objective`'s; batches, device and seed
+range :mod:`hpr.refine.setup`'s.
 """
 
 from __future__ import annotations
 
 import copy
 import time
-from dataclasses import dataclass
 from typing import Callable
 
 import numpy as np
@@ -26,23 +30,26 @@ import torch
 from hpr.config import to_dict
 from hpr.data.sequence import Sequence
 from hpr.errors import HprError
-from hpr.geometry.distances import MeshTopology, signed_distance, signed_distance_bruteforce
+from hpr.geometry.distances import MeshDistanceField, MeshTopology
+from hpr.geometry.sdf import ObjectSDF
 from hpr.geometry.rotations import axis_angle_to_matrix, matrix_to_axis_angle_np
 from hpr.geometry.surface import vertex_areas
 from hpr.hand.layer import HandLayer
-from hpr.hand.model import HandModel, load_hand_model
+from hpr.hand.loading import load_hand_model
+from hpr.hand.model import HandModel
 from hpr.refine import energy as E
 from hpr.refine.config import RefineConfig, default_config
 from hpr.refine.contact import (
-    HandPenetrationCache,
     HandSurface,
     NearVertexCache,
     all_distances,
     object_in_hand_frame,
-    reference_distances,
 )
-from hpr.refine.force_field import ForceField, contact_probability, cutoff_distance, decompose_forces, z_schedule
+from hpr.refine.hand_penetration import HandPenetrationCache
+from hpr.refine.force_field import ForceField, contact_probability, z_schedule
+from hpr.refine.objective import BatchObjective
 from hpr.refine.result import RefinementResult
+from hpr.refine.setup import MAX_SEED, make_batches, resolve_device, segment_vertex_index
 
 #: Short names for the progress bar.
 _SHORT = {"physics": "phy", "force_reg": "fr", "penetration": "pen", "hand_penetration": "hpen", "deviation": "dev",
@@ -50,106 +57,38 @@ _SHORT = {"physics": "phy", "force_reg": "fr", "penetration": "pen", "hand_penet
           "attraction": "att"}  # fmt: skip
 
 
-@dataclass
-class _Batch:
-    index: int
-    frames: np.ndarray  # (b,) global frame numbers
-    before: int | None  # frame entering the finite differences as a constant
-    after: int | None
-
-
-def make_batches(num_frames: int, batch_frames: int) -> list[_Batch]:
-    """Consecutive batches of ``batch_frames`` frames (the last may be shorter)."""
-    if batch_frames < 1:
-        raise HprError(f"schedule.batch_frames must be at least 1, not {batch_frames}")
-    out = []
-    for i, start in enumerate(range(0, num_frames, batch_frames)):
-        stop = min(start + batch_frames, num_frames)
-        out.append(_Batch(i, np.arange(start, stop), start - 1 if start > 0 else None, stop if stop < num_frames else None))
-    return out
-
-
-def segment_vertex_index(model: HandModel, segments: str) -> np.ndarray:
-    """(S, K) int: the vertices of each attracted segment, rows padded with their first vertex.
-
-    ``segments`` is ``"distal"`` (the kinematic tree's leaves) or ``"fingers"`` (every
-    joint but the wrist). Padding repeats a real vertex, so a row's minimum is unchanged.
-    """
-    joints = model.distal_joints if segments == "distal" else np.arange(1, len(model.parents))
-    owner = model.segment_of_vertex
-    rows = [np.flatnonzero(owner == j) for j in joints]
-    rows = [r for r in rows if r.size]
-    if not rows:
-        raise HprError(f"attraction: the hand model has no vertices on its {segments} segments")
-    k = max(r.size for r in rows)
-    return np.stack([np.concatenate([r, np.full(k - r.size, r[0])]) for r in rows])
-
-
 class _HandToObject:
-    """Signed distances of hand points (object frame) to the object: grid or exact."""
+    """Signed distances of hand points (object frame) to the object: grid or exact.
+
+    Exact values come from the object's :class:`~hpr.geometry.distances.MeshDistanceField`:
+    its bounding-volume search (``reference_search="exact"``, and without a grid) or its
+    brute force (``"bruteforce"``).
+    """
 
     def __init__(self, obj, cfg: RefineConfig, dtype, device) -> None:
         self.reference = cfg.reference
         self.search = cfg.reference_search
         self.vertices = torch.as_tensor(obj.vertices, dtype=dtype, device=device)
         self.topology = MeshTopology(obj.faces, num_vertices=obj.num_vertices)
+        self.field = MeshDistanceField(self.vertices, topology=self.topology)
         self.sdf = None
         if not cfg.reference:
-            try:
-                from hpr.geometry.sdf import ObjectSDF
-            except ImportError:  # pragma: no cover - until the grid module exists
-                ObjectSDF = None
-            if ObjectSDF is not None:
-                self.sdf = ObjectSDF.from_mesh(obj.vertices, obj.faces, cell=cfg.fast.sdf_cell, band=cfg.fast.sdf_band)
+            self.sdf = ObjectSDF.from_mesh(obj.vertices, obj.faces, cell=cfg.fast.sdf_cell, band=cfg.fast.sdf_band)
 
     def __call__(self, points: torch.Tensor) -> torch.Tensor:
         """(..., 3) object-frame points -> (...) signed distances, positive outside."""
         if self.reference:
             flat = points.reshape(-1, 3)
             if self.search == "exact":
-                return signed_distance(flat, self.vertices, self.topology).distance.reshape(points.shape[:-1])
-            return signed_distance_bruteforce(flat, self.vertices, self.topology).distance.reshape(points.shape[:-1])
+                return self.field.exact(flat).distance.reshape(points.shape[:-1])
+            return self.field.bruteforce(flat).distance.reshape(points.shape[:-1])
         if self.sdf is not None:
             return self.sdf(points)
         flat = points.reshape(-1, 3)
-        return signed_distance(flat, self.vertices, self.topology, k=8).distance.reshape(points.shape[:-1])
+        return self.field.exact(flat).distance.reshape(points.shape[:-1])
 
 
-#: The largest seed a refinement takes (32 bits: what numpy's and torch's generators
-#: are seeded from without surprises, and what ``hpr run``'s per-grasp seeds stay under).
-MAX_SEED = 2**32 - 1
-
-def resolve_device(spec: str | torch.device) -> torch.device:
-    """The torch device ``spec`` names, checked to exist here.
-
-    ``"auto"`` is CUDA where torch sees a GPU, else the CPU; ``"cpu"``, ``"cuda"``,
-    ``"cuda:N"`` and ``"mps"`` are checked against this machine.
-
-    Raises
-    ------
-    HprError
-        An unknown device name, or one this machine does not have.
-    """
-    if isinstance(spec, str) and spec.strip().lower() == "auto":
-        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
-    try:
-        device = torch.device(spec)
-    except (RuntimeError, TypeError, ValueError):
-        raise HprError(f"--device must be auto, cpu, cuda, cuda:N or mps, not {spec!r}") from None
-    if device.type == "cuda":
-        if not torch.cuda.is_available():
-            raise HprError(f"--device {spec} was asked for, but torch sees no CUDA device here")
-        if device.index is not None and device.index >= torch.cuda.device_count():
-            raise HprError(f"--device {spec}: this machine has {torch.cuda.device_count()} CUDA device(s)")
-    elif device.type == "mps":
-        if not (getattr(torch.backends, "mps", None) and torch.backends.mps.is_available()):
-            raise HprError(f"--device {spec} was asked for, but torch sees no MPS device here")
-    elif device.type != "cpu":
-        raise HprError(f"--device must be auto, cpu, cuda, cuda:N or mps, not {spec!r}")
-    return device
-
-
-class Refiner:
+class Refiner(BatchObjective):
     """One refinement run; :func:`refine` is the usual entry point.
 
     Parameters
@@ -185,26 +124,44 @@ class Refiner:
             raise HprError(f"seed must be in 0..{MAX_SEED}, not {seed}")
         self.device = resolve_device(device)
         self.dtype = torch.float64 if cfg.dtype == "float64" else torch.float32
-        dt_, dev = self.dtype, self.device
-
-        def tens(x, dtype=None):
-            return torch.as_tensor(np.array(x), dtype=dtype or dt_, device=dev)
-
         model = hand_model if hand_model is not None else load_hand_model(sequence.hand_model, sequence.side)
+        self._set_up_hand(model)
+        self._set_up_object()
+        self._set_up_initial_poses()
+        self._set_up_schedule()
+        pose = sequence.finger_pose_per_frame()
+        self._set_up_variables(pose)
+        self._set_up_optimizer()
+        self._set_up_deviation_constants(pose)
+        self._set_up_distances()
+        self.scale_mean = cfg.physics.aggregate == "mean"
+        self.setup_s = time.perf_counter() - t0
+
+    # ---------------------------------------------------------------- set-up
+    def _tensor(self, x) -> torch.Tensor:
+        """``x`` as a tensor of the run's dtype on its device."""
+        return torch.as_tensor(np.array(x), dtype=self.dtype, device=self.device)
+
+    def _set_up_hand(self, model: HandModel) -> None:
+        """The hand layer, its closed surface, shape, rest wrist and attracted segments."""
+        seq, cfg = self.sequence, self.cfg
         self.layer = HandLayer(
-            model, ncomps=sequence.ncomps, flat_hand_mean=sequence.flat_hand_mean, pose_space=sequence.pose_space, dtype=dt_, device=dev
+            model, ncomps=seq.ncomps, flat_hand_mean=seq.flat_hand_mean, pose_space=seq.pose_space, dtype=self.dtype, device=self.device
         )
         self.surface = HandSurface(model.f, model.num_vertices)
-        self.betas = tens(sequence.betas)
+        self.betas = self._tensor(seq.betas)
         with torch.no_grad():
-            probe = self.layer(hand_pose=tens(sequence.finger_pose_per_frame()[:1]), betas=self.betas)
+            probe = self.layer(hand_pose=self._tensor(seq.finger_pose_per_frame()[:1]), betas=self.betas)
         self.wrist = probe.joints16[0, 0].clone()  # rest wrist joint: the global rotation's centre
         self.attract_index = None
         if cfg.weights.attraction > 0:
-            self.attract_index = torch.as_tensor(segment_vertex_index(model, cfg.attraction.segments), device=dev)
+            self.attract_index = torch.as_tensor(segment_vertex_index(model, cfg.attraction.segments), device=self.device)
 
-        obj = sequence.object
-        self.num_frames = T = sequence.num_frames
+    def _set_up_object(self) -> None:
+        """The object's mesh constants (object frame), mass, gravity and bounding sphere."""
+        seq, cfg, tens = self.sequence, self.cfg, self._tensor
+        obj = seq.object
+        self.num_frames = seq.num_frames
         self.obj_vertices = tens(obj.vertices)
         self.obj_normals = tens(obj.vertex_normals)
         self.obj_area = tens(vertex_areas(obj.vertices, obj.faces))
@@ -212,44 +169,59 @@ class Refiner:
         self.inertia = tens(obj.inertia)
         self.mass = float(cfg.physics.mass if cfg.physics.mass is not None else obj.mass)
         if not (np.isfinite(self.mass) and self.mass > 0):
-            raise HprError(f"sequence '{sequence.name}': object mass must be positive, not {self.mass}")
-        self.gravity = tens(sequence.gravity)
+            raise HprError(f"sequence '{seq.name}': object mass must be positive, not {self.mass}")
+        self.gravity = tens(seq.gravity)
         lo, hi = obj.vertices.min(axis=0), obj.vertices.max(axis=0)
         self.obj_center = tens(0.5 * (lo + hi))
         self.obj_radius = float(np.linalg.norm(obj.vertices - 0.5 * (lo + hi), axis=1).max())
 
-        self.r0_obj = axis_angle_to_matrix(tens(sequence.object_rotvec))
-        self.x0_obj = tens(sequence.object_transl)
-        self.r0_hand = axis_angle_to_matrix(tens(sequence.hand_global_orient))
-        self.t0_hand = tens(sequence.hand_transl)
+    def _set_up_initial_poses(self) -> None:
+        """The input's poses, which the variables correct."""
+        seq, tens = self.sequence, self._tensor
+        self.r0_obj = axis_angle_to_matrix(tens(seq.object_rotvec))
+        self.x0_obj = tens(seq.object_transl)
+        self.r0_hand = axis_angle_to_matrix(tens(seq.hand_global_orient))
+        self.t0_hand = tens(seq.hand_transl)
 
-        self.batches = make_batches(T, cfg.schedule.batch_frames)
+    def _set_up_schedule(self) -> None:
+        """The batches, each frame's batch and position in it, and z per epoch."""
+        s = self.cfg.schedule
+        self.batches = make_batches(self.num_frames, s.batch_frames)
         self.frame_batch = np.concatenate([np.full(len(b.frames), b.index) for b in self.batches])
         self.frame_pos = np.concatenate([np.arange(len(b.frames)) for b in self.batches])
-        self.z = z_schedule(cfg.schedule.epochs, cfg.schedule.z_start, cfg.schedule.z_end) if cfg.schedule.epochs > 0 else np.zeros(0)
+        self.z = z_schedule(s.epochs, s.z_start, s.z_end) if s.epochs > 0 else np.zeros(0)
 
-        # Variables: corrections per batch, the finger pose, the network.
+    def _set_up_variables(self, pose: np.ndarray) -> None:
+        """The variables: pose corrections per batch, the finger pose, the force network.
+
+        ``pose`` is the (T, P) per-frame finger pose of the input.
+        """
+        cfg, seq, T = self.cfg, self.sequence, self.num_frames
+        lo, hi = seq.object.vertices.min(axis=0), seq.object.vertices.max(axis=0)
+
         def zeros(n):
-            return torch.zeros(n, 3, dtype=dt_, device=dev, requires_grad=True)
+            return torch.zeros(n, 3, dtype=self.dtype, device=self.device, requires_grad=True)
 
         self.obj_dr = [zeros(len(b.frames)) for b in self.batches]
         self.obj_dx = [zeros(len(b.frames)) for b in self.batches]
         self.hand_dr = [zeros(len(b.frames)) for b in self.batches]
         self.hand_dx = [zeros(len(b.frames)) for b in self.batches]
-        pose = sequence.finger_pose_per_frame()
         if cfg.per_frame_finger_pose:
-            self.finger = [tens(pose[b.frames]).requires_grad_(True) for b in self.batches]
+            self.finger = [self._tensor(pose[b.frames]).requires_grad_(True) for b in self.batches]
         else:
-            shared = sequence.hand_pose if not sequence.per_frame_pose else pose.mean(axis=0)
-            self.finger = [tens(shared).requires_grad_(True)]
+            shared = seq.hand_pose if not seq.per_frame_pose else pose.mean(axis=0)
+            self.finger = [self._tensor(shared).requires_grad_(True)]
         with torch.random.fork_rng(devices=[]):
             torch.manual_seed(self.seed)
             self.net = ForceField(
                 layers=cfg.force.layers, width=cfg.force.width, center=0.5 * (lo + hi),
                 radius=self.obj_radius, num_frames=T, normal_bias=cfg.force.normal_bias,
-            ).to(device=dev, dtype=dt_)  # fmt: skip
-        self.times = self.net.encode_time(torch.arange(T, device=dev))
-        o = cfg.optim
+            ).to(device=self.device, dtype=self.dtype)  # fmt: skip
+        self.times = self.net.encode_time(torch.arange(T, device=self.device))
+
+    def _set_up_optimizer(self) -> None:
+        """Adam over the variables (one learning rate per group), and the run's generators."""
+        o = self.cfg.optim
         groups = [
             {"params": self.obj_dx, "lr": o.lr_object_transl},
             {"params": self.obj_dr, "lr": o.lr_object_rot},
@@ -262,17 +234,23 @@ class Refiner:
         self.generator = torch.Generator(device="cpu").manual_seed(self.seed)
         self.rng = np.random.default_rng(self.seed)
 
-        # Constants of the deviation terms: the input's own hand vertices.
-        with torch.no_grad():
-            self.hand0_local = self._hand_local(self.batches[0], detach=True).vertices[0].clone()
-            world = []
-            for b in self.batches:
-                fr = torch.as_tensor(b.frames, device=dev)
-                given = self.layer(hand_pose=tens(pose[b.frames]), betas=self.betas).vertices
-                world.append(self._to_world(given, self.r0_hand[fr], self.t0_hand[fr]))
-            self.hand0_world = torch.cat(world)  # (T, V, 3)
-        self.closed_form_hand = (not cfg.reference) and (not cfg.per_frame_finger_pose) and (not sequence.per_frame_pose)
-        self.hand_to_object = _HandToObject(obj, cfg, dt_, dev)
+    @torch.no_grad()
+    def _set_up_deviation_constants(self, pose: np.ndarray) -> None:
+        """Constants of the deviation terms: the input's own hand vertices, local and world."""
+        self.hand0_local = self._hand_local(self.batches[0], detach=True).vertices[0].clone()
+        world = []
+        for b in self.batches:
+            fr = torch.as_tensor(b.frames, device=self.device)
+            given = self.layer(hand_pose=self._tensor(pose[b.frames]), betas=self.betas).vertices
+            world.append(self._to_world(given, self.r0_hand[fr], self.t0_hand[fr]))
+        self.hand0_world = torch.cat(world)  # (T, V, 3)
+
+    def _set_up_distances(self) -> None:
+        """How distances are found: the reference path's exact searches, or the fast
+        path's caches of near vertices (object to hand, hand to object)."""
+        cfg, obj = self.cfg, self.sequence.object
+        self.closed_form_hand = (not cfg.reference) and (not cfg.per_frame_finger_pose) and (not self.sequence.per_frame_pose)
+        self.hand_to_object = _HandToObject(obj, cfg, self.dtype, self.device)
         self.cache = None
         self.hand_pen = None
         if not cfg.reference:
@@ -286,8 +264,6 @@ class Refiner:
             mesh = (h2o.vertices, h2o.topology) if cfg.fast.exact_hand_penetration else None
             grid = h2o.sdf if h2o.sdf is not None else h2o
             self.hand_pen = HandPenetrationCache(grid, margin=cfg.fast.margin, mesh=mesh, candidates=cfg.fast.candidates)
-        self.scale_mean = cfg.physics.aggregate == "mean"
-        self.setup_s = time.perf_counter() - t0
 
     # ----------------------------------------------------------------- checks
     def _check_config(self) -> None:
@@ -298,217 +274,6 @@ class Refiner:
         check_ranges(cfg)
         if not cfg.fast.p_tol < cfg.physics.p0:
             raise HprError(f"refine config: fast.p_tol must be in (0, physics.p0), not {cfg.fast.p_tol}")
-
-    # ------------------------------------------------------------ kinematics
-    def _rows(self, params: list[torch.Tensor], frames, detach: bool) -> torch.Tensor:
-        """Rows of the per-batch tensors ``params`` for global ``frames`` (list of int)."""
-        rows = []
-        for f in frames:
-            t = params[self.frame_batch[f]][self.frame_pos[f]]
-            rows.append(t.detach() if detach else t)
-        return torch.stack(rows)
-
-    def _pose_ext(self, batch: _Batch, detach: bool = False):
-        """Object and hand poses of the batch with its context frames (constants).
-
-        Returns
-        -------
-        ext : (e,) long array of frames; r_obj, x_obj, r_hand, t_hand over them; off (int)
-        position of the batch's first frame in ``ext``.
-        """
-        i = batch.index
-        parts_dr, parts_dx, parts_hr, parts_hx, frames = [], [], [], [], []
-        if batch.before is not None:
-            f = [batch.before]
-            parts_dr.append(self._rows(self.obj_dr, f, True))
-            parts_dx.append(self._rows(self.obj_dx, f, True))
-            parts_hr.append(self._rows(self.hand_dr, f, True))
-            parts_hx.append(self._rows(self.hand_dx, f, True))
-            frames += f
-        g = (lambda t: t.detach()) if detach else (lambda t: t)
-        parts_dr.append(g(self.obj_dr[i]))
-        parts_dx.append(g(self.obj_dx[i]))
-        parts_hr.append(g(self.hand_dr[i]))
-        parts_hx.append(g(self.hand_dx[i]))
-        frames += list(batch.frames)
-        if batch.after is not None:
-            f = [batch.after]
-            parts_dr.append(self._rows(self.obj_dr, f, True))
-            parts_dx.append(self._rows(self.obj_dx, f, True))
-            parts_hr.append(self._rows(self.hand_dr, f, True))
-            parts_hx.append(self._rows(self.hand_dx, f, True))
-            frames += f
-        ext = np.asarray(frames)
-        r_obj = axis_angle_to_matrix(torch.cat(parts_dr)) @ self.r0_obj[ext]
-        x_obj = self.x0_obj[ext] + torch.cat(parts_dx)
-        r_hand = axis_angle_to_matrix(torch.cat(parts_hr)) @ self.r0_hand[ext]
-        t_hand = self.t0_hand[ext] + torch.cat(parts_hx)
-        return ext, r_obj, x_obj, r_hand, t_hand, (1 if batch.before is not None else 0)
-
-    def _finger(self, batch: _Batch, detach: bool = False) -> torch.Tensor:
-        """(1, P) shared or (b, P) per-frame finger pose of the batch."""
-        if self.cfg.per_frame_finger_pose:
-            f = self.finger[batch.index]
-        else:
-            f = self.finger[0][None]
-        return f.detach() if detach else f
-
-    def _hand_local(self, batch: _Batch, detach: bool = False):
-        """Local hand (global pose zero): layer output for (1 or b) finger poses."""
-        return self.layer(hand_pose=self._finger(batch, detach), betas=self.betas)
-
-    def _hand_world(self, batch: _Batch, detach: bool = False):
-        """(b, V, 3) world hand vertices of the batch, and the local layer output."""
-        out = self._hand_local(batch, detach)
-        _, _, _, r_hand, t_hand, off = self._pose_ext(batch, detach)
-        b = len(batch.frames)
-        r, t = r_hand[off : off + b], t_hand[off : off + b]
-        return self._to_world(out.vertices, r, t), out
-
-    def _to_world(self, local: torch.Tensor, r: torch.Tensor, t: torch.Tensor) -> torch.Tensor:
-        """Local hand points (1 or b, V, 3) -> world (b, V, 3)."""
-        return torch.einsum("bij,bvj->bvi", r, local - self.wrist) + (self.wrist + t)[:, None]
-
-    def _accel_point(self, r_obj: torch.Tensor, x_obj: torch.Tensor) -> torch.Tensor:
-        if self.cfg.physics.accel_point == "com":
-            return torch.einsum("bij,j->bi", r_obj, self.com) + x_obj
-        return x_obj
-
-    # ------------------------------------------------------------------ step
-    def _sample(self) -> torch.Tensor:
-        n = self.obj_vertices.shape[0]
-        k = min(self.cfg.schedule.object_samples, n)
-        ids = torch.randperm(n, generator=self.generator)[:k] if k < n else torch.arange(n)
-        return ids.sort().values.to(self.device)
-
-    def _hand_sample(self) -> torch.Tensor | None:
-        v = self.layer.num_vertices
-        k = self.cfg.schedule.hand_samples
-        if k <= 0 or k >= v:
-            return None
-        return torch.randperm(v, generator=self.generator)[:k].sort().values.to(self.device)
-
-    def energy(self, batch: _Batch, z: float) -> dict[str, torch.Tensor]:
-        """Weighted energy terms of one batch at contact width ``z`` (differentiable)."""
-        cfg, p, w = self.cfg, self.cfg.physics, self.cfg.weights
-        b = len(batch.frames)
-        frames_t = torch.as_tensor(batch.frames, device=self.device)
-        ext, r_obj_e, x_obj_e, r_hand_e, t_hand_e, off = self._pose_ext(batch)
-        sl = slice(off, off + b)
-        r_obj, x_obj, r_hand, t_hand = r_obj_e[sl], x_obj_e[sl], r_hand_e[sl], t_hand_e[sl]
-        local = self._hand_local(batch)
-        terms: dict[str, torch.Tensor] = {}
-
-        # Hand-to-object: the hand's analogues of the penetration and deviation terms.
-        hsel = self._hand_sample()
-        # Local hand -> object frame: p = a u + shift, a = R_o^T R_h, shift = R_o^T (w + t_h - x_o - R_h w).
-        a = r_obj.transpose(-1, -2) @ r_hand
-        shift = torch.einsum("bji,bj->bi", r_obj, self.wrist + t_hand - x_obj) - a @ self.wrist
-        if self.attract_index is not None:
-            terms["attraction"] = w.attraction * self._attraction(a, shift, local.vertices)
-        else:
-            terms["attraction"] = a.new_zeros(())
-        if self.hand_pen is not None and hsel is None:
-            hand_pen = self.hand_pen.hinge_sum(batch.index, a, shift, local.vertices, p.d_pen)
-            hw = None
-        else:
-            hand_world = self._to_world(local.vertices, r_hand, t_hand)
-            hw = hand_world if hsel is None else hand_world[:, hsel]
-            h_obj = torch.einsum("bji,bvj->bvi", r_obj, hw - x_obj[:, None])  # R^T (h - x)
-            hand_pen = E.penetration_term(self.hand_to_object(h_obj), p.d_pen)
-        terms["hand_penetration"] = w.hand_penetration * hand_pen
-        if self.closed_form_hand:
-            lv, l0 = local.vertices[0], self.hand0_local
-            if hsel is not None:
-                lv, l0 = lv[hsel], l0[hsel]
-            dev = E.hand_deviation_closed_form(r_hand, t_hand, self.r0_hand[frames_t], self.t0_hand[frames_t], lv, l0, self.wrist)
-        else:
-            if hw is None:
-                hw = self._to_world(local.vertices, r_hand, t_hand)
-            h0 = self.hand0_world[frames_t] if hsel is None else self.hand0_world[frames_t][:, hsel]
-            dev = E.deviation_term(hw, h0)
-        terms["hand_deviation"] = w.hand_deviation * dev
-
-        # Object-to-hand distances, contact probability, forces.
-        ids = self._sample()
-        n_s = ids.numel()
-        c, e = object_in_hand_frame(r_obj, x_obj, r_hand, t_hand, self.wrist)
-        hand_closed = self.surface.closed(local.vertices)
-        hand_closed = hand_closed[0] if hand_closed.shape[0] == 1 else hand_closed
-        if cfg.reference:
-            d = reference_distances(self.surface, hand_closed, c, e, self.obj_vertices[ids], search=cfg.reference_search)
-            chunks = [(torch.arange(b, device=self.device), ids, d)]
-        else:
-            cut = cutoff_distance(z, p.p0, cfg.fast.p_tol)
-            chunks = [(ch.frames, ch.vertex_ids, ch.distance) for ch in self.cache.distances(batch.index, c, e, hand_closed, ids, cut)]
-        contact_force = torch.zeros(b, 3, dtype=self.dtype, device=self.device)
-        torque = torch.zeros(b, 3, dtype=self.dtype, device=self.device)
-        force_reg = contact_force.new_zeros(())
-        pen = contact_force.new_zeros(())
-        scale = 1.0 / n_s if self.scale_mean else self.obj_vertices.shape[0] / n_s
-        for fr, vid, d in chunks:
-            f_n, f_s = self._forces(d, fr, vid, frames_t, r_obj, z)
-            f = f_n + f_s
-            contact_force = contact_force.index_add(0, fr, scale * f.sum(1))
-            if p.torque:
-                arm = torch.einsum("bij,mj->bmi", r_obj[fr], self.obj_vertices[vid] - self.com)
-                torque = torque.index_add(0, fr, scale * torch.cross(arm, f, dim=-1).sum(1))
-            force_reg = force_reg + E.force_reg_term(f_n, f_s)
-            pen = pen + E.penetration_term(d, p.d_pen)
-        terms["force_reg"] = w.force_reg * force_reg
-        terms["penetration"] = w.penetration * pen
-
-        # Deviation of the object's sampled vertices from their initial positions.
-        v_s = self.obj_vertices[ids]
-        if cfg.reference:
-            now = torch.einsum("bij,mj->bmi", r_obj, v_s) + x_obj[:, None]
-            init = torch.einsum("bij,mj->bmi", self.r0_obj[frames_t], v_s) + self.x0_obj[frames_t][:, None]
-            terms["deviation"] = w.deviation * E.deviation_term(now, init)
-        else:
-            terms["deviation"] = w.deviation * E.rigid_deviation_term(
-                r_obj, x_obj, self.r0_obj[frames_t], self.x0_obj[frames_t], float(n_s), v_s.sum(0), v_s.T @ v_s
-            )
-
-        # Newton: m a = m g + contact force, at frames with both neighbours.
-        point = self._accel_point(r_obj_e, x_obj_e)
-        acc = E.second_difference(point)  # at ext[1:-1]
-        pos = torch.arange(1 - off, len(ext) - 1 - off, device=self.device)
-        unit = (self.sequence.fps**2) if p.units == "si" else 1.0
-        f_net = self.mass * self.gravity + contact_force
-        terms["physics"] = w.physics * E.physics_term(self.mass, acc * unit, f_net[pos]) if pos.numel() else f_net.new_zeros(())
-        if p.torque and pos.numel():
-            omega, alpha = E.angular_kinematics(r_obj_e)
-            rate = self.sequence.fps if p.units == "si" else 1.0
-            inertia_w = r_obj_e[1:-1] @ self.inertia @ r_obj_e[1:-1].transpose(-1, -2)
-            terms["torque"] = w.torque * E.torque_term(inertia_w, omega * rate, alpha * rate**2, torque[pos])
-        else:
-            terms["torque"] = f_net.new_zeros(())
-        terms["smoothness"] = w.smoothness * E.smoothness_term(point)
-        terms["hand_smoothness"] = w.hand_smoothness * E.smoothness_term(t_hand_e)
-        if w.rotation_smoothness > 0:
-            _, a_o = E.angular_kinematics(r_obj_e)
-            _, a_h = E.angular_kinematics(r_hand_e)
-            terms["rotation_smoothness"] = w.rotation_smoothness * ((a_o**2).sum() + (a_h**2).sum())
-        else:
-            terms["rotation_smoothness"] = f_net.new_zeros(())
-        return {k: terms[k] for k in E.TERM_NAMES}
-
-    def _attraction(self, a: torch.Tensor, shift: torch.Tensor, local: torch.Tensor) -> torch.Tensor:
-        """:func:`~hpr.refine.energy.attraction_term` of the attracted segments (unweighted)."""
-        u = local[:, self.attract_index].expand(a.shape[0], -1, -1, -1)  # (b, S, K, 3)
-        pts = torch.einsum("bij,bskj->bski", a, u) + shift[:, None, None]
-        closest = self.hand_to_object(pts).amin(dim=-1)  # (b, S)
-        a_cfg = self.cfg.attraction
-        return E.attraction_term(closest, a_cfg.reach, a_cfg.target, a_cfg.falloff)
-
-    def _forces(self, d, fr, vid, frames_t, r_obj, z):
-        """Normal and friction forces (world) for chunk distances d (b_g, M)."""
-        p = self.cfg.physics
-        p_c = contact_probability(d, z, p.p0)
-        normals = torch.einsum("bij,mj->bmi", r_obj[fr], self.obj_normals[vid])
-        f_na, f_sa = self.net(self.obj_vertices[vid][None], self.times[frames_t[fr]][:, None])
-        bound = p.f_max if self.scale_mean else p.max_pressure * self.obj_area[vid]
-        return decompose_forces(p_c, normals, f_na, f_sa, bound, p.mu_s)
 
     # ------------------------------------------------------------------- run
     def _snapshot(self):
@@ -739,3 +504,49 @@ def refine(
     """
     refiner = Refiner(sequence, config, seed=seed, device=device, hand_model=hand_model)
     return refiner.run(progress=progress, on_epoch=on_epoch)
+
+
+def refine_and_score(
+    sequence: Sequence,
+    config: RefineConfig | None = None,
+    *,
+    seed: int = 0,
+    device: str | torch.device = "cpu",
+    hand_model: HandModel | None = None,
+    progress: bool = False,
+    on_epoch: Callable[[int, dict[str, float]], None] | None = None,
+    score_initial: bool = True,
+    mesh_metrics: bool = False,
+) -> tuple[RefinementResult | None, RefinementResult]:
+    """Refine a sequence and score the input and the output the same way.
+
+    What ``hpr refine``, ``hpr evaluate`` and ``hpr run`` do for each sequence: build
+    the :class:`Refiner`, take its state before any step (the paper's "Initial" row:
+    the input's joints, and its p_c at the final z), run it, and store the metric
+    columns of both (:func:`hpr.scoring.metric_columns`) in ``result.metrics``.
+
+    Parameters
+    ----------
+    sequence, config, seed, device, hand_model, progress, on_epoch
+        As in :func:`refine`.
+    score_initial : bool
+        Also score the input (False: ``initial`` is None and only the refined
+        columns are stored).
+    mesh_metrics : bool
+        Add the mesh metrics (max penetration, intersection volume, ...), which need
+        the hand's faces and cost more.
+
+    Returns
+    -------
+    initial : RefinementResult or None
+        The input scored as a result (no epochs), if ``score_initial``.
+    result : RefinementResult
+        The refined one, ``metrics`` filled in; ``interrupted`` after Ctrl-C.
+    """
+    from hpr.scoring import metric_columns
+
+    refiner = Refiner(sequence, config, seed=seed, device=device, hand_model=hand_model)
+    initial = refiner.initial_state() if score_initial else None
+    result = refiner.run(progress=progress, on_epoch=on_epoch)
+    result.metrics = metric_columns(result, initial, hand_faces=refiner.layer.model.f if mesh_metrics else None)
+    return initial, result

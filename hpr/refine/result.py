@@ -7,8 +7,8 @@ On disk a result is a folder with two files, each written atomically:
 - ``summary.json``: what a person or a CSV writer wants without numpy: config,
   seed, timings, per-epoch energy terms, final energies, shapes, metrics.
 
-The validator reads ``result.sequence``, ``result.hand_force`` and
-``result.contact_prob``: those names are part of the interface.
+A result is the :class:`hpr.learned.LearnedPhysics` the validator compares against
+(``result.sequence``, ``result.hand_force``, ``result.contact_prob``).
 """
 
 from __future__ import annotations

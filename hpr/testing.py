@@ -1,24 +1,48 @@
-"""Small synthetic grasps with known outcomes, for tests, benchmarks and smoke checks.
+"""Test fixtures: small synthetic hands, objects and sequences with known outcomes.
 
-They need neither MANO's files nor the built-in hand: a "pad hand" is a valid
-MANO-format :class:`~hpr.hand.HandModel` whose 16 parts are boxes (one per joint,
-skinning weight 1 on its joint), posed at rest (``flat_hand_mean=True``, zero
-coefficients), so each part sits exactly where it is defined. Placing a few pads
-around a box object with a set penetration gives a grasp whose physics is easy to
-reason about:
+Like :mod:`numpy.testing`, this module serves the tests, the benchmarks and smoke
+checks; nothing in the product (``hpr``, ``validation``) imports it.
+
+Pad-hand grasps, which need neither MANO's files nor the built-in hand: a "pad hand"
+(:func:`pad_hand_model`) is a valid MANO-format :class:`~hpr.hand.model.HandModel`
+whose 16 parts are boxes (one per joint, skinning weight 1 on its joint), posed at rest
+(``flat_hand_mean=True``, zero coefficients), so each part sits exactly where it is
+defined. Placing a few pads around a box object (:func:`box_object`) with a set
+penetration gives a grasp whose physics is easy to reason about:
 
 - :func:`pinch_grasp`: two pads squeeze a box with 1 mm penetration each while the
-  hand lifts it along a minimum-jerk path: held. Offset the hand 3 cm and it drops.
+  hand lifts it along a minimum-jerk path (:func:`minimum_jerk`): held. Offset the
+  hand 3 cm and it drops.
 - :func:`resting_box`: a box resting on a palm plate: the hand's net force equals
   ``m |g|`` (9.8 N for 1 kg).
+
+A refiner sequence with exact ground truth, for any hand model:
+
+- :func:`toy_sequence` rests a box (:func:`box_at`) on the hand's fingers (for the
+  test hand of ``tests/conftest.py``: on the flat fingers, whose -z side faces up),
+  with a little squeeze, and moves hand and box together along a minimum-jerk lift
+  with a slow rotation. The ground truth is exact by construction: joints from the
+  hand layer, a contact map from the signed distance of each box vertex to the hand
+  (``exp(-max(d, 0) / 3 mm)``, 1 for touching or penetrating vertices), and the hand
+  force ``m (a - g)`` of the trajectory.
+
+The two boxes differ on purpose: :func:`box_object` is centred on its frame's origin
+and has a given mass (the pad grasps' object); :func:`box_at` is centred anywhere, made
+by ``trimesh.creation.box``, and has its mass from a density (the toy sequence's).
 """
 
 from __future__ import annotations
 
 import numpy as np
+import torch
 
+from hpr.bench.trajectory import min_jerk_profile
+from hpr.data.sequence import DEFAULT_GRAVITY, Sequence
+from hpr.geometry.rotations import axis_angle_to_matrix_np, matrix_to_axis_angle_np
+from hpr.hand.layer import HandLayer
 from hpr.hand.model import MANO_PARENTS, HandModel
 from hpr.objects.mesh import ObjectMesh
+
 
 #: Box corners, unit half-extent, and outward triangles (trimesh's box winding).
 _CORNERS = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)], dtype=np.float64)
@@ -69,7 +93,7 @@ def box_object(size=(0.04, 0.04, 0.04), mass: float = 0.1, name: str = "box", su
     a, b, c = np.asarray(size, dtype=np.float64)
     inertia = mass / 12.0 * np.diag([b * b + c * c, a * a + c * c, a * a + b * b])
     return ObjectMesh(name=name, vertices=verts, faces=faces, mass=float(mass),
-                      center_of_mass=np.zeros(3), inertia=inertia, source="validation.fixtures")  # fmt: skip
+                      center_of_mass=np.zeros(3), inertia=inertia, source="hpr.testing")  # fmt: skip
 
 
 def pad_hand_model(pads: dict[int, tuple], *, spare_half: float = 0.004) -> HandModel:
@@ -117,14 +141,14 @@ def pad_hand_model(pads: dict[int, tuple], *, spare_half: float = 0.004) -> Hand
         hands_components=np.eye(45),
         hands_mean=np.zeros(45),
         tip_vertex_ids=np.array([8 * 15, 8 * 3, 8 * 6, 8 * 12, 8 * 9]),
-        source="validation.fixtures.pad_hand_model",
+        source="hpr.testing.pad_hand_model",
     )
 
 
 def minimum_jerk(num_frames: int, start, end, *, hold_frames: int = 0) -> np.ndarray:
     """(T, 3) positions: ``hold_frames`` at ``start``, then a minimum-jerk move to ``end``.
 
-    The profile 10 s^3 - 15 s^4 + 6 s^5 has zero velocity and acceleration at both ends.
+    The profile (:func:`hpr.bench.trajectory.min_jerk_profile`) has zero velocity and acceleration at both ends.
     """
     start = np.asarray(start, dtype=np.float64)
     end = np.asarray(end, dtype=np.float64)
@@ -132,13 +156,11 @@ def minimum_jerk(num_frames: int, start, end, *, hold_frames: int = 0) -> np.nda
     s = np.zeros(num_frames)
     if moving > 1:
         u = np.linspace(0.0, 1.0, moving)
-        s[hold_frames:] = 10 * u**3 - 15 * u**4 + 6 * u**5
+        s[hold_frames:] = min_jerk_profile(u)[0]
     return start + s[:, None] * (end - start)
 
 
 def _sequence(name, obj, obj_transl, hand_transl, fps, gravity, meta):
-    from hpr.data.sequence import Sequence
-
     t = obj_transl.shape[0]
     return Sequence(
         name=name,
@@ -148,7 +170,7 @@ def _sequence(name, obj, obj_transl, hand_transl, fps, gravity, meta):
         hand_global_orient=np.zeros((t, 3)),
         hand_transl=hand_transl,
         hand_pose=np.zeros(15),
-        hand_model="validation.fixtures",
+        hand_model="hpr.testing",
         ncomps=15,
         flat_hand_mean=True,
         pose_space="pca",
@@ -226,3 +248,133 @@ def resting_box(
     obj = box_object((box_size,) * 3, mass)
     zeros = np.zeros((num_frames, 3))
     return hand, _sequence(name, obj, zeros, zeros.copy(), fps, gravity, {"fixture": "resting_box"})
+
+
+def box_at(extents, center, *, density: float = 400.0, subdivisions: int = 3, name: str = "box") -> ObjectMesh:
+    """A subdivided box mesh centred at ``center``, with its mass properties from ``density``.
+
+    Parameters
+    ----------
+    extents : (3,) float
+        Side lengths, metres.
+    center : (3,) float
+        Centre of the box in the object frame, metres.
+    density : float
+        kg/m^3.
+    subdivisions : int
+        Each subdivision splits every triangle in four (a box of 1538 vertices at 3...
+        5: 6146 vertices).
+    """
+    import trimesh
+
+    mesh = trimesh.creation.box(extents=np.asarray(extents, dtype=float))
+    for _ in range(subdivisions):
+        mesh = mesh.subdivide()
+    mesh.apply_translation(np.asarray(center, dtype=float))
+    mesh.density = density
+    return ObjectMesh(
+        name=name,
+        vertices=np.asarray(mesh.vertices, dtype=np.float64),
+        faces=np.asarray(mesh.faces, dtype=np.int64),
+        mass=float(mesh.mass),
+        center_of_mass=np.asarray(mesh.center_mass, dtype=np.float64),
+        inertia=np.asarray(mesh.moment_inertia, dtype=np.float64),
+        source="hpr.testing.box_at",
+    )
+
+
+def toy_sequence(
+    model: HandModel,
+    *,
+    num_frames: int = 40,
+    fps: float = 30.0,
+    finger_pose: np.ndarray | None = None,
+    ncomps: int = 15,
+    squeeze: float = 0.001,
+    lift: float = 0.15,
+    turn: float = 0.4,
+    subdivisions: int = 3,
+    name: str = "toy",
+) -> Sequence:
+    """A box resting on the hand's fingers, palm up, and lifted (ground truth included).
+
+    Parameters
+    ----------
+    model : HandModel
+    num_frames : int
+    fps : float
+    finger_pose : (ncomps,) float, optional
+        PCA coefficients (default: N(0, 0.3) draws with seed 0, so that the paper's
+        multiplicative noise has something to scale).
+    ncomps : int
+    squeeze : float
+        How far (metres) the box's top face reaches into the lowest finger vertices.
+    lift : float
+        Height gained over the sequence, metres (minimum jerk).
+    turn : float
+        Rotation about the vertical over the sequence, radians (minimum jerk).
+    subdivisions : int
+        Box mesh resolution (see :func:`box_at`).
+    name : str
+    """
+    layer = HandLayer(model, ncomps=ncomps, pose_space="pca", dtype=torch.float64)
+    if finger_pose is None:
+        finger_pose = np.random.default_rng(0).normal(scale=0.3, size=ncomps)
+    pose = np.asarray(finger_pose, dtype=float)
+    with torch.no_grad():
+        out = layer(hand_pose=torch.as_tensor(pose[None]))
+    local = out.vertices[0].numpy()
+    wrist = out.joints16[0, 0].numpy()
+    # The box lies under the fingers (the hand's -z side), spanning them in x and y.
+    fingers = local[local[:, 0] > np.percentile(local[:, 0], 40)]
+    lo, hi = fingers.min(axis=0), fingers.max(axis=0)
+    height = 0.04
+    top = lo[2] + squeeze
+    extents = [hi[0] - lo[0] + 0.01, hi[1] - lo[1] + 0.01, height]
+    center = [(lo[0] + hi[0]) / 2, (lo[1] + hi[1]) / 2, top - height / 2]
+    obj = box_at(extents, center, subdivisions=subdivisions)
+
+    # World motion M_t (rotation about the vertical y, lift along y) applied to both.
+    tau = np.linspace(0.0, 1.0, num_frames)
+    s = min_jerk_profile(tau)[0]
+    duration = (num_frames - 1) / fps
+    base = axis_angle_to_matrix_np(np.array([np.pi / 2, 0.0, 0.0]))  # hand-local -z -> world +y: palm up
+    rot = np.stack([axis_angle_to_matrix_np(np.array([0.0, turn * si, 0.0])) @ base for si in s])
+    pos = np.stack([np.array([0.0, 1.0, 0.0]) * lift * si for si in s])
+    rotvec = matrix_to_axis_angle_np(rot)
+    hand_transl = np.einsum("tij,j->ti", rot, wrist) + pos - wrist
+    seq = Sequence(
+        name=name,
+        object=obj,
+        object_rotvec=rotvec,
+        object_transl=pos,
+        hand_global_orient=rotvec.copy(),
+        hand_transl=hand_transl,
+        hand_pose=pose,
+        side=model.side,
+        hand_model=model.source or "custom",
+        ncomps=ncomps,
+        fps=fps,
+    )
+    # Ground truth: joints, contact map, hand force m (a_com - g).
+    with torch.no_grad():
+        gt = layer(
+            hand_pose=torch.as_tensor(np.broadcast_to(pose, (num_frames, ncomps)).copy()),
+            global_orient=torch.as_tensor(rotvec),
+            transl=torch.as_tensor(hand_transl),
+        )
+    from hpr.geometry.distances import MeshTopology, fill_holes, signed_distance
+
+    fill = fill_holes(model.f, model.num_vertices)
+    closed = fill.vertices(torch.as_tensor(local))
+    d = signed_distance(torch.as_tensor(obj.vertices), closed, MeshTopology(fill.faces, closed.shape[0])).distance.numpy()
+    contact = np.exp(-np.maximum(d, 0.0) / 0.003)
+    com = np.einsum("tij,j->ti", rot, obj.center_of_mass) + pos
+    accel = np.gradient(np.gradient(com, 1.0 / fps, axis=0), 1.0 / fps, axis=0)
+    gravity = np.asarray(DEFAULT_GRAVITY)
+    return seq.replace(
+        gt_joints=gt.joints21.numpy(),
+        gt_contact=contact,
+        gt_hand_force=obj.mass * (accel - gravity),
+        meta={"toy": {"squeeze": squeeze, "lift": lift, "turn": turn, "duration_s": duration}},
+    )

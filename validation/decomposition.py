@@ -7,12 +7,12 @@ Each decomposition is therefore stored under a key made of a hash of the mesh ar
 and every parameter that changes the result, so a mesh is decomposed once per machine.
 
 Cache root: ``cache_dir`` if given, else ``$HPR_CACHE_DIR/coacd``, else
-``~/.cache/hpr/coacd``. One ``.npz`` per decomposition, written atomically.
+``~/.cache/hpr/coacd``. One ``.npz`` per decomposition, written atomically; it also
+holds the fidelity of each capped variant (:mod:`validation.fidelity`), measured once.
 
-Collision fidelity (:func:`collision_fidelity`) measures how far the hulls reach
-outside the true surface (hulls bridge concavities): the number to compare with the
-2 mm penetration tolerance of the refiner, reported per object as
-``collision_fidelity_mm``.
+Here: :func:`decompose` / :func:`convex_decomposition`, the mesh checks
+(:func:`check_mesh`), the cache key (:func:`mesh_key`) and hull simplification
+(:func:`cap_hull`).
 """
 
 from __future__ import annotations
@@ -26,6 +26,7 @@ from pathlib import Path
 import numpy as np
 
 from hpr.errors import HprError
+from validation.fidelity import collision_fidelity, hull_undercut
 
 #: Bump when the cached content or its meaning changes.
 CACHE_FORMAT = 3
@@ -232,7 +233,7 @@ def decompose(
     for hv, hf in entry["hulls"]:
         if (cap and hv.shape[0] > cap) or hull_tolerance > 0:
             try:
-                hv, hf = _cap_hull(hv, cap, hull_tolerance)
+                hv, hf = cap_hull(hv, cap, hull_tolerance)
             except HprError:
                 continue
         hulls.append((hv, hf))
@@ -273,7 +274,7 @@ def _compute(v: np.ndarray, f: np.ndarray, params: dict) -> dict:
     hull = mesh.convex_hull
     # Convex input (boxes, most test meshes): CoACD would return the hull anyway.
     if mesh.is_watertight and hull.volume > 0 and abs(mesh.volume) >= 0.999 * hull.volume:
-        pieces = [_cap_hull(np.asarray(hull.vertices), 0)]
+        pieces = [cap_hull(np.asarray(hull.vertices), 0)]
         return {"hulls": pieces, "seconds": 0.0, "method": "convex", "fidelity": {}}
 
     import coacd
@@ -296,7 +297,7 @@ def _compute(v: np.ndarray, f: np.ndarray, params: dict) -> dict:
         hv = np.asarray(hv, dtype=np.float64)
         if hv.shape[0] >= 4:
             try:
-                pieces.append(_cap_hull(hv, 0))
+                pieces.append(cap_hull(hv, 0))
             except HprError:
                 continue  # a sliver hull with no volume adds nothing to collision
     if not pieces:
@@ -305,10 +306,10 @@ def _compute(v: np.ndarray, f: np.ndarray, params: dict) -> dict:
 
 
 #: Vertex counts tried, smallest first, when simplifying a hull to a tolerance.
-_HULL_SIZES = (8, 12, 16, 24, 32, 48, 64, 96, 128, 192, 256, 384, 512)
+HULL_SIZES = (8, 12, 16, 24, 32, 48, 64, 96, 128, 192, 256, 384, 512)
 
 
-def _cap_hull(points: np.ndarray, max_vertices: int, tolerance: float = 0.0) -> Hull:
+def cap_hull(points: np.ndarray, max_vertices: int, tolerance: float = 0.0) -> Hull:
     """Convex hull of ``points``, simplified, faces outward.
 
     Parameters
@@ -317,7 +318,7 @@ def _cap_hull(points: np.ndarray, max_vertices: int, tolerance: float = 0.0) -> 
     max_vertices : int
         Hard cap on the hull's vertices (0: none).
     tolerance : float
-        If positive, the fewest vertices (of :data:`_HULL_SIZES`, within the cap) whose
+        If positive, the fewest vertices (of :data:`HULL_SIZES`, within the cap) whose
         hull leaves no input point more than this outside it (metres); qhull's
         ``TA`` keeps the most extreme points first. Checking the full hull's vertices
         suffices: distance to a convex set is convex, so no point inside the full hull
@@ -333,7 +334,7 @@ def _cap_hull(points: np.ndarray, max_vertices: int, tolerance: float = 0.0) -> 
     limit = ext.shape[0] if max_vertices <= 0 else min(max_vertices, ext.shape[0])
     h = full if limit >= ext.shape[0] else None
     if tolerance > 0:
-        for n in _HULL_SIZES:
+        for n in HULL_SIZES:
             if n >= limit:
                 break
             trial = ConvexHull(ext, qhull_options=f"Qt TA{n - 4}")
@@ -354,154 +355,6 @@ def _cap_hull(points: np.ndarray, max_vertices: int, tolerance: float = 0.0) -> 
     flip = np.einsum("ij,ij->i", np.cross(b - a, c - a), a - centre) < 0
     tris[flip] = tris[flip][:, ::-1]
     return verts, tris.astype(np.int64)
-
-
-def collision_fidelity(
-    vertices: np.ndarray,
-    faces: np.ndarray,
-    hulls: list[Hull],
-    *,
-    samples_per_m2: float = 2.5e5,
-    max_samples: int = 5000,
-    seed: int = 0,
-    distance: "MeshDistance | None" = None,
-) -> tuple[float, float]:
-    """How far the hulls reach outside the mesh.
-
-    Samples each hull's surface (one point per 4 mm^2, at most ``max_samples`` in
-    all, plus every hull vertex) and takes each sample's signed distance to the mesh,
-    positive outside (:func:`signed_distance_to_mesh`). Samples inside the mesh count as
-    0: hull faces inside the object (where hulls meet) never touch the hand.
-
-    Parameters
-    ----------
-    vertices : (n, 3) float
-    faces : (m, 3) int
-    hulls : list of ((k, 3) float, (j, 3) int)
-    distance : MeshDistance, optional
-        Of the same mesh, prebuilt for repeated queries.
-
-    Returns
-    -------
-    max_m, p95_m : float
-        Largest and 95th-percentile outside distance (metres) over all samples.
-    """
-    import trimesh
-
-    rng = np.random.default_rng(seed)
-    meshes = [trimesh.Trimesh(hv, hf, process=False) for hv, hf in hulls]
-    areas = [float(m.area) for m in meshes]
-    total = max(sum(areas), 1e-12)
-    budget = min(max_samples, int(total * samples_per_m2) + 100)
-    points = []
-    for tm, area in zip(meshes, areas):
-        n = max(10, int(budget * area / total))
-        pts, _ = trimesh.sample.sample_surface(tm, n, seed=int(rng.integers(1 << 31)))
-        points.append(np.asarray(pts))
-        points.append(np.asarray(tm.vertices))
-    distance = distance or MeshDistance(vertices, faces)
-    d = np.clip(distance.signed(np.concatenate(points)), 0.0, None)
-    return float(d.max()), float(np.percentile(d, 95))
-
-
-def signed_distance_to_mesh(points: np.ndarray, vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
-    """Signed distance of points to a triangle mesh, positive outside (numpy, no gradients).
-
-    See :class:`MeshDistance` (build one to query the same mesh repeatedly).
-
-    Parameters
-    ----------
-    points : (p, 3) float
-    vertices : (n, 3) float
-    faces : (m, 3) int
-
-    Returns
-    -------
-    (p,) float, metres
-    """
-    return MeshDistance(vertices, faces).signed(points)
-
-
-class MeshDistance:
-    """Signed distances to one triangle mesh, positive outside.
-
-    The closest point comes from trimesh (an R-tree, fast for thousands of points on
-    a 16k-face scan); the sign is that of ``(p - q) . n`` with ``n`` the angle-weighted
-    pseudonormal of the closest feature (face, edge or vertex), exact for a closed,
-    consistently oriented mesh (Baerentzen and Aanaes 2005). trimesh's closest point
-    can be off by some 0.01 mm for points inside; outside it matched analytic
-    distances to 1e-9 m in the tests. Pseudonormals and hole filling (MANO is open at
-    the wrist) come from :mod:`hpr.geometry.distances`.
-
-    Parameters
-    ----------
-    vertices : (n, 3) float
-    faces : (m, 3) int
-    """
-
-    def __init__(self, vertices: np.ndarray, faces: np.ndarray) -> None:
-        import torch
-        import trimesh
-
-        from hpr.geometry.distances import fill_holes
-
-        fill = fill_holes(np.asarray(faces), num_vertices=len(vertices))
-        topo = fill.topology()
-        v_t = fill.vertices(torch.as_tensor(np.asarray(vertices), dtype=torch.float64))
-        normals = topo.pseudonormals(v_t)
-        self.face_normals = normals.face.numpy()
-        self.edge_normals = normals.edge.numpy()
-        self.vertex_normals = normals.vertex.numpy()
-        self.face_edges = topo.face_edges.numpy()
-        self.faces = topo.faces.numpy()
-        self.mesh = trimesh.Trimesh(v_t.numpy(), self.faces, process=False)
-
-    def signed(self, points: np.ndarray) -> np.ndarray:
-        """(p, 3) points -> (p,) signed distances, metres."""
-        import trimesh
-
-        pts = np.asarray(points, dtype=np.float64)
-        closest, dist, tri = trimesh.proximity.closest_point(self.mesh, pts)
-        bary = trimesh.triangles.points_to_barycentric(self.mesh.triangles[tri], closest)
-        on_zero = bary < 1e-7
-        n = self.face_normals[tri].copy()
-        zeros = on_zero.sum(axis=1)
-        # One zero weight: on the edge opposite that corner; edge k of a face is (v_k, v_k+1).
-        edge = zeros == 1
-        if edge.any():
-            corner = np.argmax(on_zero[edge], axis=1)
-            n[edge] = self.edge_normals[self.face_edges[tri[edge], (corner + 1) % 3]]
-        vert = zeros >= 2
-        if vert.any():
-            corner = np.argmax(bary[vert], axis=1)
-            n[vert] = self.vertex_normals[self.faces[tri[vert], corner]]
-        sign = np.where(np.einsum("ij,ij->i", pts - closest, n) >= 0, 1.0, -1.0)
-        return sign * dist
-
-
-def hull_undercut(points: np.ndarray, hulls: list[Hull]) -> tuple[float, float]:
-    """How far points (a mesh's vertices) lie outside every hull, metres.
-
-    For each point, the smallest over hulls of its largest signed distance to a hull
-    face plane: 0 inside some hull, else a lower bound of its distance to that hull
-    (exact where the nearest hull feature is a face).
-
-    Returns
-    -------
-    max_m, p95_m : float
-    """
-    from scipy.spatial import ConvexHull, QhullError
-
-    pts = np.asarray(points, dtype=np.float64)
-    best = np.full(len(pts), np.inf)
-    for hv, _ in hulls:
-        try:
-            eq = ConvexHull(hv).equations  # rows (n, d): n . x + d <= 0 inside
-        except QhullError:
-            continue
-        best = np.minimum(best, (pts @ eq[:, :3].T + eq[:, 3]).max(axis=1))
-    out = np.clip(best, 0.0, None)
-    return float(out.max()), float(np.percentile(out, 95))
 
 
 def _write(path: Path, entry: dict) -> None:

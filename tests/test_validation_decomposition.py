@@ -1,4 +1,4 @@
-"""Convex decomposition cache: keys, reuse, fidelity, degenerate meshes."""
+"""Convex decomposition cache: keys, reuse, fidelity of capped hulls, degenerate meshes."""
 
 from __future__ import annotations
 
@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 
 from hpr.errors import HprError
-from validation import coacd_cache
-from validation.coacd_cache import collision_fidelity, convex_decomposition, decompose
-from validation.fixtures import box_object
+from hpr.testing import box_object
+from validation import decomposition
+from validation.decomposition import convex_decomposition, decompose
 
 
 def l_prism(size=0.06, arm=0.02, depth=0.02):
@@ -65,22 +65,22 @@ def test_l_shape_splits_and_is_cached(tmp_path, monkeypatch):
 
 def test_key_depends_on_mesh_and_parameters():
     v, f = l_prism()
-    base = coacd_cache.mesh_key(v, f, {"threshold": 0.05})
-    assert coacd_cache.mesh_key(v, f, {"threshold": 0.1}) != base
+    base = decomposition.mesh_key(v, f, {"threshold": 0.05})
+    assert decomposition.mesh_key(v, f, {"threshold": 0.1}) != base
     moved = v.copy()
     moved[0, 0] += 1e-9
-    assert coacd_cache.mesh_key(moved, f, {"threshold": 0.05}) != base
-    assert coacd_cache.mesh_key(v.copy(), f.copy(), {"threshold": 0.05}) == base
+    assert decomposition.mesh_key(moved, f, {"threshold": 0.05}) != base
+    assert decomposition.mesh_key(v.copy(), f.copy(), {"threshold": 0.05}) == base
 
 
 def test_cache_dir_from_environment(tmp_path, monkeypatch):
     monkeypatch.setenv("HPR_CACHE_DIR", str(tmp_path / "root"))
-    assert coacd_cache.default_cache_dir() == tmp_path / "root" / "coacd"
+    assert decomposition.default_cache_dir() == tmp_path / "root" / "coacd"
     box = box_object()
     decompose(box.vertices, box.faces)
     assert len(list((tmp_path / "root" / "coacd").glob("*.npz"))) == 1
     monkeypatch.delenv("HPR_CACHE_DIR")
-    assert coacd_cache.default_cache_dir().parts[-3:] == (".cache", "hpr", "coacd")
+    assert decomposition.default_cache_dir().parts[-3:] == (".cache", "hpr", "coacd")
 
 
 def test_corrupt_cache_entry_is_recomputed(tmp_path):
@@ -105,18 +105,6 @@ def test_hull_vertex_cap(tmp_path):
     assert tm.is_watertight and tm.volume > 0  # outward, closed
 
 
-def test_fidelity_measures_bridged_concavity():
-    v, f = l_prism()
-    import trimesh
-
-    hull = trimesh.Trimesh(v, f, process=False).convex_hull
-    worst, p95 = collision_fidelity(v, f, [(np.asarray(hull.vertices), np.asarray(hull.faces))])
-    # The hull's diagonal face bridges the L's notch: its midpoint (40, 40) mm is
-    # 20 mm from the nearest wall of the L.
-    assert worst == pytest.approx(0.020, abs=0.001)
-    assert 0 < p95 < worst
-
-
 @pytest.mark.parametrize(
     "vertices, faces, message",
     [
@@ -129,25 +117,6 @@ def test_fidelity_measures_bridged_concavity():
 def test_degenerate_meshes_raise(tmp_path, vertices, faces, message):
     with pytest.raises(HprError, match=message):
         decompose(vertices, faces, cache_dir=tmp_path)
-
-
-def test_signed_distance_matches_analytic_box():
-    from validation.coacd_cache import signed_distance_to_mesh
-
-    half = np.array([0.02, 0.015, 0.01])
-    box = box_object(tuple(2 * half))
-    rng = np.random.default_rng(1)
-    # Points all around, many near edges and corners where the sign is delicate.
-    pts = rng.uniform(-1.6, 1.6, size=(3000, 3)) * half
-    pts[:500] = np.sign(pts[:500]) * half * rng.uniform(0.97, 1.03, size=(500, 3))
-    q = np.abs(pts) - half
-    exact = np.linalg.norm(np.maximum(q, 0), axis=1) + np.minimum(q.max(axis=1), 0)
-    got = signed_distance_to_mesh(pts, box.vertices, box.faces)
-    assert np.array_equal(np.sign(got), np.sign(exact))
-    outside = exact > 0
-    assert np.allclose(got[outside], exact[outside], atol=1e-9)
-    # trimesh's closest point is a little off for a few points inside (<= ~15 um).
-    assert np.allclose(got, exact, atol=2e-5)
 
 
 def test_cap_changes_reuse_the_cached_decomposition(tmp_path, monkeypatch):
