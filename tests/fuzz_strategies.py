@@ -544,10 +544,10 @@ def _read_config(fixture, case, folder: Path):
     return lambda: load_config(_config_classes()[which], path)
 
 
-# DexYCB and HO-3D sequence folders ---------------------------------------------
+# DexYCB, HO-3D, ARCTIC and OakInk sequences --------------------------------------
 def _build_folder(folder: Path, write) -> dict:
     """A data-set folder written by ``write(root) -> sequence folder``, with every
-    file's bytes kept, for the two sequence-folder readers below."""
+    file's bytes kept, for the sequence readers below."""
     from conftest import make_tiny_hand_model
 
     root = folder / "base"
@@ -566,6 +566,18 @@ def _build_ho3d(folder: Path):
     from test_ho3d import random_ho3d_params, write_ho3d_sequence
 
     return _build_folder(folder, lambda root: write_ho3d_sequence(root, random_ho3d_params(5)))
+
+
+def _build_arctic(folder: Path):
+    from test_arctic import random_arctic_params, write_arctic_sequence
+
+    return _build_folder(folder, lambda root: write_arctic_sequence(root, random_arctic_params(5)))
+
+
+def _build_oakink(folder: Path):
+    from test_oakink import random_oakink_params, write_oakink_sequence
+
+    return _build_folder(folder, lambda root: write_oakink_sequence(root, random_oakink_params(5)))
 
 
 def _folder_cases(fixture):
@@ -608,6 +620,18 @@ def _read_ho3d(fixture, case, folder: Path):
     return _read_folder(fixture, case, folder, read_ho3d_sequence, check_ho3d_sequence)
 
 
+def _read_arctic(fixture, case, folder: Path):
+    from hpr.data.arctic import check_arctic_sequence, read_arctic_sequence
+
+    return _read_folder(fixture, case, folder, read_arctic_sequence, check_arctic_sequence)
+
+
+def _read_oakink(fixture, case, folder: Path):
+    from hpr.data.oakink import check_oakink_sequence, read_oakink_sequence
+
+    return _read_folder(fixture, case, folder, read_oakink_sequence, check_oakink_sequence)
+
+
 READERS: dict[str, Reader] = {
     r.name: r
     for r in (
@@ -618,5 +642,7 @@ READERS: dict[str, Reader] = {
         Reader("toml_config", _build_config, _config_cases, _read_config),
         Reader("dexycb_folder", _build_dexycb, _folder_cases, _read_dexycb),
         Reader("ho3d_folder", _build_ho3d, _folder_cases, _read_ho3d),
+        Reader("arctic_folder", _build_arctic, _folder_cases, _read_arctic),
+        Reader("oakink_folder", _build_oakink, _folder_cases, _read_oakink),
     )
 }

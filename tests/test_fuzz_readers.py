@@ -72,6 +72,8 @@ def _identity_case(name):
         "toml_config": ("text", "RunConfig", ()),
         "dexycb_folder": ("raw", "20200709-subject-01/20200709_141754/meta.yml", ()),
         "ho3d_folder": ("raw", "train/MC1/meta/0000.pkl", ()),
+        "arctic_folder": ("raw", "raw_seqs/s01/box_grab_01.mano.npy", ()),
+        "oakink_folder": ("raw", "image/anno/general_info/A01001_0001_0000__2021-09-26-19-59-58__0__0__0.pkl", ()),
     }[name]
 
 
@@ -101,6 +103,14 @@ def test_fuzz_dexycb_folder(workspace):
 
 def test_fuzz_ho3d_folder(workspace):
     _fuzz("ho3d_folder", workspace)
+
+
+def test_fuzz_arctic_folder(workspace):
+    _fuzz("arctic_folder", workspace)
+
+
+def test_fuzz_oakink_folder(workspace):
+    _fuzz("oakink_folder", workspace)
 
 
 def test_property_catches_a_bad_reader():

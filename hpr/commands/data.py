@@ -13,12 +13,15 @@ from hpr.data.noise import NOISE_PROTOCOLS
 
 #: hpr.data.loading.DATA_FORMATS (not imported here, so that building the parser
 #: loads no reader; a test checks that they agree).
-FORMATS = ("auto", "sequence", "contactpose", "dexycb", "ho3d")
-FORMAT_HELP = "layout of the input (default auto: detected from its files): a ContactPose folder, a DexYCB or HO-3D sequence folder"
+FORMATS = ("auto", "sequence", "contactpose", "dexycb", "ho3d", "arctic", "oakink")
+FORMAT_HELP = (
+    "layout of the input (default auto: detected from its files): a ContactPose folder, a DexYCB, HO-3D or "
+    "OakInk-Image sequence folder, or an ARCTIC <seq>.mano.npy"
+)
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
-    p = subparsers.add_parser("data", help="check data sets, convert ContactPose, DexYCB and HO-3D sequences to sequence files")
+    p = subparsers.add_parser("data", help="check data sets, convert ContactPose, DexYCB, HO-3D, ARCTIC and OakInk sequences to sequence files")
     sub = p.add_subparsers(dest="data_command", metavar="ACTION")
     p.set_defaults(func=lambda args: (p.print_help(), 2)[1])
 
@@ -26,7 +29,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "check",
         help="list the grasps of a data set and every problem in them",
         description="List the grasps found under DIR (a ContactPose data/ folder, its contactpose_data/ "
-        "folder, or one grasp folder; or a DexYCB or HO-3D sequence folder) and every problem in them. "
+        "folder, or one grasp folder; or a DexYCB, HO-3D or OakInk-Image sequence folder or an ARCTIC "
+        "<seq>.mano.npy) and every problem in them. "
         "Exit status 1 if there is any, 2 if DIR holds no grasp.",
     )
     c.add_argument("dir", type=Path, metavar="DIR")
@@ -38,15 +42,19 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
     v = sub.add_parser(
         "convert",
-        help="write a sequence file (.npz) from a ContactPose grasp folder or a DexYCB or HO-3D sequence",
-        description="Read GRASP_DIR (a ContactPose grasp folder, or a DexYCB or HO-3D sequence folder) and write "
-        "it as an hpr sequence file.",
+        help="write a sequence file (.npz) from a ContactPose grasp folder or a DexYCB, HO-3D, ARCTIC or OakInk sequence",
+        description="Read GRASP_DIR (a ContactPose grasp folder, a DexYCB, HO-3D or OakInk-Image sequence folder, "
+        "or an ARCTIC <seq>.mano.npy: its right hand, the object rigid) and write it as an hpr sequence file.",
     )
     v.add_argument("grasp_dir", type=Path, metavar="GRASP_DIR")
     v.add_argument("--format", choices=FORMATS, default="auto", help=FORMAT_HELP)
     v.add_argument("--gravity", type=float, nargs=3, default=None, metavar=("GX", "GY", "GZ"),
                    help="gravity in m/s^2, in the data's own frame (HO-3D: its OpenGL camera frame; DexYCB: the "
-                   "world frame read); default: each reader's documented estimate")  # fmt: skip
+                   "world frame read; ARCTIC: its world frame; OakInk: the camera's OpenCV frame); default: each reader's documented estimate")  # fmt: skip
+    v.add_argument("--side", choices=("right", "left"), default=None, help="ARCTIC: the hand to read (default right)")
+    v.add_argument("--object-part", choices=("whole", "top", "bottom"), default=None,
+                   help="ARCTIC: the rigid object: both parts at the median articulation (default), or one part")  # fmt: skip
+    v.add_argument("--view", type=int, choices=(0, 1, 2, 3), default=None, help="OakInk: the camera (default 0)")
     v.add_argument("--out", type=Path, required=True, metavar="FILE.npz")
     v.add_argument("--mano-dir", type=Path, default=None, metavar="D", help="MANO files (MANO_RIGHT.pkl) the fits were made with")
     v.add_argument("--models", type=Path, default=None, metavar="DIR", help="folder of the object models {object}.ply (millimetres)")
@@ -85,12 +93,19 @@ def _convert(args: argparse.Namespace) -> int:
     check_output_file(args.out)
     from hpr.data.loading import detect_format
 
-    if not args.grasp_dir.is_dir():
-        raise HprError(f"{args.grasp_dir} is not a grasp or sequence folder")
+    from hpr.data.arctic import is_arctic_sequence
+
+    if not (args.grasp_dir.is_dir() or is_arctic_sequence(args.grasp_dir)):
+        raise HprError(f"{args.grasp_dir} is not a grasp or sequence folder (nor an ARCTIC <seq>.mano.npy)")
     fmt = detect_format(args.grasp_dir) if args.format == "auto" else args.format
     options = {"gt_joints_from": args.gt_joints} if fmt == "contactpose" else {}
     if args.gravity is not None:
         options["gravity"] = args.gravity
+    for flag, key, only in (("--side", "side", "arctic"), ("--object-part", "object_part", "arctic"), ("--view", "view", "oakink")):
+        if getattr(args, key) is not None:
+            if fmt != only:
+                raise HprError(f"{flag} applies to {only} sequences only, not to {fmt}")
+            options[key] = getattr(args, key)
     seq = load_sequence(
         args.grasp_dir, format=fmt, mano_dir=args.mano_dir, models_dir=args.models, noise=args.noise, seed=args.seed, **options
     )

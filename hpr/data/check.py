@@ -41,7 +41,7 @@ from hpr.data.contactpose import (
     read_gt_force,
     resolve_hand_model,
 )
-from hpr.data.loading import grasps_root
+from hpr.data.loading import SEQUENCE_FORMATS, grasps_root
 from hpr.errors import HprError
 
 #: Frame numbers listed per problem before "and N more".
@@ -403,7 +403,8 @@ def check_dataset(
     ----------
     root : str or Path
         Data-set root (holding ``contactpose_data/``), the folder of sessions, or one
-        grasp folder; or a DexYCB or HO-3D sequence folder (checked as one item).
+        grasp folder; or a DexYCB, HO-3D or OakInk-Image sequence folder or an ARCTIC
+        ``<seq>.mano.npy`` (checked as one item).
     models_dir : str or Path, optional
         Folder of the object models.
     mano_dir : str or Path, optional
@@ -414,24 +415,28 @@ def check_dataset(
         Read structurally sound grasps into sequences when a hand model is at hand
         (given, or ``"builtin"`` named by the data set's metadata). DexYCB and HO-3D
         folders are always read once their files pass.
-    format : {"auto", "contactpose", "dexycb", "ho3d"}
-        The layout; ``auto`` detects a DexYCB or HO-3D folder, else ContactPose.
+    format : {"auto", "contactpose", "dexycb", "ho3d", "arctic", "oakink"}
+        The layout; ``auto`` detects a DexYCB, HO-3D or OakInk-Image folder or an
+        ARCTIC ``<seq>.mano.npy``, else ContactPose.
 
     Returns
     -------
     DatasetCheck
     """
+    from hpr.data.arctic import is_arctic_sequence
     from hpr.data.dexycb import is_dexycb_sequence
     from hpr.data.ho3d import is_ho3d_sequence
+    from hpr.data.oakink import is_oakink_sequence
 
     root = Path(root)
     fmt = format
     if fmt == "auto":
-        fmt = "dexycb" if is_dexycb_sequence(root) else "ho3d" if is_ho3d_sequence(root) else "contactpose"
-    if fmt in ("dexycb", "ho3d"):
+        detected = (("dexycb", is_dexycb_sequence), ("ho3d", is_ho3d_sequence), ("arctic", is_arctic_sequence), ("oakink", is_oakink_sequence))
+        fmt = next((name for name, test in detected if test(root)), "contactpose")
+    if fmt in SEQUENCE_FORMATS:
         return _check_sequence_folder(root, fmt, models_dir=models_dir, mano_dir=mano_dir, hand_model=hand_model)
     if fmt not in ("contactpose", "sequence"):
-        raise HprError(f"format must be auto, contactpose, dexycb or ho3d, not {format!r}")
+        raise HprError(f"format must be auto, contactpose, dexycb, ho3d, arctic or oakink, not {format!r}")
     if (root / ANNOTATIONS_FILE).is_file():
         grasp_dirs = [root]
         report = DatasetCheck(root=root)
@@ -470,11 +475,15 @@ def check_dataset(
 
 
 def _check_sequence_folder(path: Path, fmt: str, **reader_options) -> DatasetCheck:
-    """A DexYCB or HO-3D sequence folder, checked by its reader's own check, as a one-item report."""
+    """A DexYCB, HO-3D or OakInk-Image sequence folder or an ARCTIC sequence file,
+    checked by its reader's own check, as a one-item report."""
+    from hpr.data.arctic import check_arctic_sequence
     from hpr.data.dexycb import check_dexycb_sequence
     from hpr.data.ho3d import check_ho3d_sequence
+    from hpr.data.oakink import check_oakink_sequence
 
-    check = check_dexycb_sequence if fmt == "dexycb" else check_ho3d_sequence
+    checks = {"dexycb": check_dexycb_sequence, "ho3d": check_ho3d_sequence, "arctic": check_arctic_sequence, "oakink": check_oakink_sequence}
+    check = checks[fmt]
     problems = check(path, **{k: v for k, v in reader_options.items() if v is not None})
     report = DatasetCheck(root=path)
     report.grasps.append(GraspCheck(name=path.name, path=path, one_handed=True, problems=problems, loaded=not problems))

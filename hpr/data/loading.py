@@ -1,10 +1,12 @@
-"""Where sequences come from: a sequence file, a ContactPose grasp folder, a DexYCB or
-HO-3D sequence folder, and data sets.
+"""Where sequences come from: a sequence file, a ContactPose grasp folder, a DexYCB,
+HO-3D or OakInk-Image sequence folder, an ARCTIC sequence file, and data sets.
 
 Every command that takes a SEQUENCE calls :func:`load_sequence`, so a ``.npz``
 sequence file (:meth:`hpr.data.sequence.Sequence.save`, or a user's own estimator
-output in that format), a ContactPose grasp folder and a DexYCB or HO-3D sequence
-folder (:mod:`hpr.data.dexycb`, :mod:`hpr.data.ho3d`) are interchangeable. A data set
+output in that format), a ContactPose grasp folder, a DexYCB, HO-3D or OakInk-Image
+sequence folder and an ARCTIC ``<seq>.mano.npy`` (:mod:`hpr.data.dexycb`,
+:mod:`hpr.data.ho3d`, :mod:`hpr.data.oakink`, :mod:`hpr.data.arctic`) are
+interchangeable. A data set
 is a ContactPose-layout folder (real ContactPose's ``data/``, or one made by
 ``hpr bench make``); :func:`iter_dataset` lists its grasps.
 """
@@ -136,7 +138,9 @@ def load_grasp(
 
 
 #: What :func:`load_sequence` reads; ``auto`` detects it from the file names.
-DATA_FORMATS = ("auto", "sequence", "contactpose", "dexycb", "ho3d")
+DATA_FORMATS = ("auto", "sequence", "contactpose", "dexycb", "ho3d", "arctic", "oakink")
+#: The data-set layouts read one sequence at a time, each by its own reader module.
+SEQUENCE_FORMATS = ("dexycb", "ho3d", "arctic", "oakink")
 
 
 def detect_format(path: str | Path) -> str:
@@ -147,10 +151,14 @@ def detect_format(path: str | Path) -> str:
     HprError
         A folder none of the readers recognises.
     """
+    from hpr.data.arctic import is_arctic_sequence
     from hpr.data.dexycb import is_dexycb_sequence
     from hpr.data.ho3d import is_ho3d_sequence
+    from hpr.data.oakink import is_oakink_sequence
 
     path = Path(path)
+    if is_arctic_sequence(path):
+        return "arctic"
     if not path.is_dir():
         return "sequence"
     if (path / ANNOTATIONS_FILE).is_file():
@@ -159,16 +167,19 @@ def detect_format(path: str | Path) -> str:
         return "dexycb"
     if is_ho3d_sequence(path):
         return "ho3d"
+    if is_oakink_sequence(path):
+        return "oakink"
     raise HprError(
         f"{path} is not a ContactPose grasp folder (no {ANNOTATIONS_FILE}), nor a DexYCB sequence "
-        "(meta.yml and pose.npz) or an HO-3D sequence (meta/*.pkl)"
+        "(meta.yml and pose.npz), an HO-3D sequence (meta/*.pkl) or an OakInk-Image sequence "
+        "(image/stream_release_v2/<seq_id>/<ts> beside image/anno)"
     )
 
 
 def sequence_side(path: str | Path, format: str = "auto") -> str:
     """The hand ("right" or "left") a SEQUENCE argument holds, where it can be told
-    before reading it (DexYCB's ``meta.yml``); "right" otherwise, the readers then
-    check it against the hand model."""
+    before reading it (DexYCB's ``meta.yml``); "right" otherwise (ARCTIC's readers
+    default, OakInk's only hand), the readers then check it against the hand model."""
     from hpr.data.dexycb import dexycb_hand_side
 
     fmt = detect_format(path) if format == "auto" else format
@@ -187,12 +198,12 @@ def load_sequence(
     **reader_options,
 ) -> Sequence:
     """Load a SEQUENCE argument: a ``.npz`` sequence file, a ContactPose grasp folder,
-    or a DexYCB or HO-3D sequence folder.
+    a DexYCB, HO-3D or OakInk-Image sequence folder, or an ARCTIC ``<seq>.mano.npy``.
 
     Parameters
     ----------
     path : str or Path
-    format : {"auto", "sequence", "contactpose", "dexycb", "ho3d"}
+    format : {"auto", "sequence", "contactpose", "dexycb", "ho3d", "arctic", "oakink"}
         The layout; ``auto`` (default) detects it (:func:`detect_format`).
     mano_dir : str or Path, optional
         MANO files for a ContactPose grasp (ignored for a sequence file).
@@ -207,8 +218,10 @@ def load_sequence(
         For a folder, passed to its reader:
         :func:`~hpr.data.contactpose.read_contactpose_grasp` (``contact``,
         ``gt_joints_from``, ``gravity``, ...),
-        :func:`~hpr.data.dexycb.read_dexycb_sequence` (``world``, ``gravity``, ...) or
-        :func:`~hpr.data.ho3d.read_ho3d_sequence` (``gravity``, ``fps``, ...).
+        :func:`~hpr.data.dexycb.read_dexycb_sequence` (``world``, ``gravity``, ...),
+        :func:`~hpr.data.ho3d.read_ho3d_sequence` (``gravity``, ``fps``, ...),
+        :func:`~hpr.data.arctic.read_arctic_sequence` (``side``, ``object_part``, ...) or
+        :func:`~hpr.data.oakink.read_oakink_sequence` (``view``, ``subject``, ...).
 
     Returns
     -------
@@ -218,12 +231,14 @@ def load_sequence(
     if format not in DATA_FORMATS:
         raise HprError(f"format must be one of {', '.join(DATA_FORMATS)}, not {format!r}")
     fmt = detect_format(path) if format == "auto" else format
-    if fmt in ("dexycb", "ho3d"):
+    if fmt in SEQUENCE_FORMATS:
+        from hpr.data.arctic import read_arctic_sequence
         from hpr.data.dexycb import read_dexycb_sequence
         from hpr.data.ho3d import read_ho3d_sequence
+        from hpr.data.oakink import read_oakink_sequence
 
-        reader = read_dexycb_sequence if fmt == "dexycb" else read_ho3d_sequence
-        seq = reader(path, hand_model=hand_model, mano_dir=mano_dir, models_dir=models_dir, **reader_options)
+        readers = {"dexycb": read_dexycb_sequence, "ho3d": read_ho3d_sequence, "arctic": read_arctic_sequence, "oakink": read_oakink_sequence}
+        seq = readers[fmt](path, hand_model=hand_model, mano_dir=mano_dir, models_dir=models_dir, **reader_options)
         return apply_noise(seq, noise, seed)
     if path.is_dir():
         if fmt != "contactpose" or not (path / ANNOTATIONS_FILE).is_file():
