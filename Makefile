@@ -14,7 +14,7 @@ LOCK_VENV := .venv-lock
 TORCH_PIN ?= torch==2.13.0
 PIP := -m pip install -q --disable-pip-version-check
 
-.PHONY: setup test test-fast test-latest demo lock clean
+.PHONY: setup lint test test-fast test-latest demo lock clean
 
 # The lock pins pip, setuptools and wheel too; hpr is then built with the locked
 # setuptools (--no-build-isolation), not whatever release is newest that day.
@@ -27,8 +27,14 @@ $(BIN)/.installed: pyproject.toml $(LOCK)
 
 setup: $(BIN)/.installed
 
-test: setup
+# The linter first (seconds): the locked ruff, with the rules in pyproject.toml.
+# test-latest leaves it out, so a new ruff release's style changes cannot fail a run.
+test: setup lint
 	$(BIN)/python -m pytest -q
+
+lint: setup
+	$(BIN)/ruff check .
+	$(BIN)/ruff format --check .
 
 test-fast: setup
 	$(BIN)/python -m pytest -q -m "not slow"

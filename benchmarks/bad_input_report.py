@@ -27,9 +27,9 @@ import subprocess
 import sys
 import tempfile
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Callable
 
 import numpy as np
 
@@ -122,7 +122,9 @@ def run(argv: list[str], check: bool = False, env: dict | None = None, timeout: 
 def mounted(path: Path, options: str):
     """A tmpfs at ``path`` (root only); yields False where mounting is refused."""
     path.mkdir(parents=True, exist_ok=True)
-    ok = subprocess.run(["mount", "-t", "tmpfs", "-o", options, "tmpfs", str(path)], capture_output=True).returncode == 0
+    ok = (
+        subprocess.run(["mount", "-t", "tmpfs", "-o", options, "tmpfs", str(path)], capture_output=True).returncode == 0
+    )
     try:
         yield ok
     finally:
@@ -157,41 +159,79 @@ def cases(inp: Inputs) -> list[Case]:
         ("evaluate", lambda o: ["evaluate", ds(), "--out", o, "--epochs", "2", "--quiet"]),
         ("run", lambda o: ["run", ds(), "--out", o, "--epochs", "2", "--no-progress"]),
         ("validate", lambda o: ["validate", seq(), "--out", o]),
-        ("bench make", lambda o: ["bench", "make", "--objects", "builtin", "--only", "013_apple", "--frames", "25", "--out", o, "--quiet"]),
+        (
+            "bench make",
+            lambda o: [
+                "bench",
+                "make",
+                "--objects",
+                "builtin",
+                "--only",
+                "013_apple",
+                "--frames",
+                "25",
+                "--out",
+                o,
+                "--quiet",
+            ],
+        ),
         ("demo", lambda o: ["demo", "--out", o, "--epochs", "2", "--no-progress"]),
     ):
         out.append(Case(f"out-is-file-{command.replace(' ', '-')}", f"`hpr {command}` --out is a file", 2,
-                        lambda w, a=argv: ([*HPR, *a(str(file_at(w)))], w / "taken"), allowed_files=("taken",)))  # fmt: skip
+                        lambda w, a=argv: ([*HPR, *a(str(file_at(w)))], w / "taken"),
+                        allowed_files=("taken",)))  # fmt: skip
         out.append(Case(f"out-read-only-{command.replace(' ', '-')}", f"`hpr {command}` --out in a read-only folder", 2,
-                        lambda w, a=argv: ([*HPR, *a(str(w / "ro" / "out"))], w / "ro"), needs_mount=True))  # fmt: skip
-        out.append(Case(f"out-full-disk-{command.replace(' ', '-')}", f"`hpr {command}` --out on a full disk (checked before work)", 2,
-                        lambda w, a=argv: ([*HPR, *a(str(w / "full" / "out"))], w / "full"), needs_mount=True))  # fmt: skip
+                        lambda w, a=argv: ([*HPR, *a(str(w / "ro" / "out"))], w / "ro"),
+                        needs_mount=True))  # fmt: skip
+        out.append(Case(f"out-full-disk-{command.replace(' ', '-')}",
+                        f"`hpr {command}` --out on a full disk (checked before work)", 2,
+                        lambda w, a=argv: ([*HPR, *a(str(w / "full" / "out"))], w / "full"),
+                        needs_mount=True))  # fmt: skip
     for command, argv in (
         ("hand export", lambda o: ["hand", "export", "--out", o]),
         ("data convert", lambda o: ["data", "convert", str(inp.grasps[0]), "--out", o]),
     ):
+
         def folder_as_file(w: Path, a=argv) -> tuple[list[str], Path]:
             (w / "dir.npz").mkdir()
             return [*HPR, *a(str(w / "dir.npz"))], w / "dir.npz"
 
-        out.append(Case(f"out-is-folder-{command.replace(' ', '-')}", f"`hpr {command}` --out is a folder", 2, folder_as_file))
+        out.append(
+            Case(f"out-is-folder-{command.replace(' ', '-')}", f"`hpr {command}` --out is a folder", 2, folder_as_file)
+        )
         out.append(Case(f"out-read-only-{command.replace(' ', '-')}", f"`hpr {command}` --out in a read-only folder", 2,
-                        lambda w, a=argv: ([*HPR, *a(str(w / "ro" / "x.npz"))], w / "ro"), needs_mount=True))  # fmt: skip
+                        lambda w, a=argv: ([*HPR, *a(str(w / "ro" / "x.npz"))], w / "ro"),
+                        needs_mount=True))  # fmt: skip
     out.append(Case("write-fails-full-disk-refine", "`hpr refine`: the disk fills while the result is written "
-                    "(free-space check off)", 2, lambda w: ([*HPR, "refine", seq(), "--out", str(w / "full" / "out"), *quick], w / "full"),
+                    "(free-space check off)", 2,
+                    lambda w: ([*HPR, "refine", seq(), "--out", str(w / "full" / "out"), *quick], w / "full"),
                     needs_mount=True, env={"HPR_MIN_FREE_MB": "0"}))  # fmt: skip
 
     # Units.
     def mm_sequence(w: Path):
         with np.load(inp.sequence) as d:
             verts = d["object_vertices"] * 1000.0
-        return [*HPR, "refine", str(inp.sequence_with(w / "mm.npz", arrays={"object_vertices": verts})), "--out", str(w / "o"), *quick], w / "o"
+        return [
+            *HPR,
+            "refine",
+            str(inp.sequence_with(w / "mm.npz", arrays={"object_vertices": verts})),
+            "--out",
+            str(w / "o"),
+            *quick,
+        ], w / "o"
 
     def tiny_sequence(w: Path):
         with np.load(inp.sequence) as d:
             v = d["object_vertices"]
             verts = (v - v.mean(0)) * (0.00075 / np.ptp(v, axis=0).max())
-        return [*HPR, "refine", str(inp.sequence_with(w / "tiny.npz", arrays={"object_vertices": verts})), "--out", str(w / "o"), *quick], w / "o"
+        return [
+            *HPR,
+            "refine",
+            str(inp.sequence_with(w / "tiny.npz", arrays={"object_vertices": verts})),
+            "--out",
+            str(w / "o"),
+            *quick,
+        ], w / "o"
 
     def mm_models(w: Path):
         import trimesh
@@ -201,7 +241,18 @@ def cases(inp: Inputs) -> list[Case]:
         mesh.apply_scale(1000.0)
         (w / "objs").mkdir()
         mesh.export(w / "objs" / "013_apple.ply")
-        return [*HPR, "bench", "make", "--objects", str(w / "objs"), "--frames", "25", "--out", str(w / "o"), "--quiet"], w / "o"
+        return [
+            *HPR,
+            "bench",
+            "make",
+            "--objects",
+            str(w / "objs"),
+            "--frames",
+            "25",
+            "--out",
+            str(w / "o"),
+            "--quiet",
+        ], w / "o"
 
     out += [
         Case("units-mm-sequence", "sequence file whose object mesh is in millimetres", 2, mm_sequence),
@@ -211,13 +262,27 @@ def cases(inp: Inputs) -> list[Case]:
 
     # Types and shapes.
     def bad_seq(name: str, header=None, arrays=None):
-        return lambda w: ([*HPR, "refine", str(inp.sequence_with(w / f"{name}.npz", header, arrays)), "--out", str(w / "o"), *quick], w / "o")
+        return lambda w: (
+            [*HPR, "refine", str(inp.sequence_with(w / f"{name}.npz", header, arrays)), "--out", str(w / "o"), *quick],
+            w / "o",
+        )
 
     out += [
-        Case("type-mass-string", "sequence file: object mass is a string", 2, bad_seq("mass", {"object_mass": "heavy"})),
-        Case("type-string-array", "sequence file: hand_transl is an array of strings", 2,
-             bad_seq("strarr", arrays={"hand_transl": np.array([["a", "b", "c"]] * 25)})),  # fmt: skip
-        Case("shape-gravity-2", "sequence file: gravity of shape (2,)", 2, bad_seq("g2", arrays={"gravity": np.array([0.0, -9.8])})),
+        Case(
+            "type-mass-string", "sequence file: object mass is a string", 2, bad_seq("mass", {"object_mass": "heavy"})
+        ),
+        Case(
+            "type-string-array",
+            "sequence file: hand_transl is an array of strings",
+            2,
+            bad_seq("strarr", arrays={"hand_transl": np.array([["a", "b", "c"]] * 25)}),
+        ),  # fmt: skip
+        Case(
+            "shape-gravity-2",
+            "sequence file: gravity of shape (2,)",
+            2,
+            bad_seq("g2", arrays={"gravity": np.array([0.0, -9.8])}),
+        ),
         Case("type-fps-string", "sequence file: fps is a string", 2, bad_seq("fps", {"fps": "thirty"})),
     ]
 
@@ -230,14 +295,22 @@ def cases(inp: Inputs) -> list[Case]:
             meta_path.write_text(json.dumps(meta))
             if command == "check":
                 return [*HPR, "data", "check", str(root)], None
-            return [*HPR, "data", "convert", str(sorted(root.glob("contactpose_data/*/*"))[0]), "--out", str(w / "o" / "s.npz")], w / "o"
+            return [
+                *HPR,
+                "data",
+                "convert",
+                str(sorted(root.glob("contactpose_data/*/*"))[0]),
+                "--out",
+                str(w / "o" / "s.npz"),
+            ], w / "o"
 
         return setup
 
     for key, value in (("fps", "30"), ("gravity", "down"), ("gravity", [0.0, -9.8])):
         for command in ("check", "convert"):
             expect = 1 if command == "check" else 2
-            out.append(Case(f"meta-{key}-{type(value).__name__}-{command}", f"`hpr data {command}`: hpr_dataset.json {key} = {json.dumps(value)}",
+            out.append(Case(f"meta-{key}-{type(value).__name__}-{command}",
+                            f"`hpr data {command}`: hpr_dataset.json {key} = {json.dumps(value)}",
                             expect, meta_case(key, {key: value}, command)))  # fmt: skip
 
     def masses_string(w: Path):
@@ -265,9 +338,14 @@ def cases(inp: Inputs) -> list[Case]:
 
     out += [
         Case("meta-mass-string-check", "`hpr data check`: object masses are strings", 1, masses_string),
-        Case("annotations-valid-string", "`hpr data check`: \"valid\": \"false\" (a string)", 1, valid_string),
-        Case("validate-one-bad-file", "`hpr validate DIR`: one bad file among good ones (a failed row, the rest done)", 1,
-             validate_batch, allowed_files=("validation.csv", "*/per_frame.csv", "*/scene.xml")),  # fmt: skip
+        Case("annotations-valid-string", '`hpr data check`: "valid": "false" (a string)', 1, valid_string),
+        Case(
+            "validate-one-bad-file",
+            "`hpr validate DIR`: one bad file among good ones (a failed row, the rest done)",
+            1,
+            validate_batch,
+            allowed_files=("validation.csv", "*/per_frame.csv", "*/scene.xml"),
+        ),  # fmt: skip
     ]
 
     # Ranges of config values and options.
@@ -282,20 +360,50 @@ def cases(inp: Inputs) -> list[Case]:
         ("epochs-negative", ["--epochs", "-1"]),
     ):
         out.append(Case(f"range-{label}", f"`hpr refine {' '.join(extra)}`", 2,
-                        lambda w, e=extra: ([*HPR, "refine", seq(), "--out", str(w / "o"), "--quiet", *e], w / "o")))  # fmt: skip
+                        lambda w, e=extra: ([*HPR, "refine", seq(), "--out", str(w / "o"), "--quiet", *e],
+                                            w / "o")))  # fmt: skip
 
     def toml_negative(w: Path):
         (w / "cfg.toml").write_text("[optim]\nlr_hand_rot = -1e-3\n")
         return [*HPR, "refine", seq(), "--out", str(w / "o"), "--config", str(w / "cfg.toml"), "--quiet"], w / "o"
 
     out += [
-        Case("range-toml-names-file", "`hpr refine --config` with a negative learning rate in the TOML", 2, toml_negative),
-        Case("range-betas-1e6", "`hpr hand export --betas 1e6 ...`", 2,
-             lambda w: ([*HPR, "hand", "export", "--betas", "1e6", *["0"] * 9, "--out", str(w / "o" / "h.ply")], w / "o")),  # fmt: skip
-        Case("range-evaluate-limit-0", "`hpr evaluate --limit 0`", 2, lambda w: ([*HPR, "evaluate", ds(), "--out", str(w / "o"), "--limit", "0"], w / "o")),
-        Case("range-run-limit-0", "`hpr run --limit 0`", 2, lambda w: ([*HPR, "run", ds(), "--out", str(w / "o"), "--limit", "0"], w / "o")),
-        Case("range-run-device-tpu", "`hpr run --device tpu`", 2, lambda w: ([*HPR, "run", ds(), "--out", str(w / "o"), "--device", "tpu"], w / "o")),
-        Case("range-demo-epochs-negative", "`hpr demo --epochs -1`", 2, lambda w: ([*HPR, "demo", "--out", str(w / "o"), "--epochs", "-1"], w / "o")),
+        Case(
+            "range-toml-names-file", "`hpr refine --config` with a negative learning rate in the TOML", 2, toml_negative
+        ),
+        Case(
+            "range-betas-1e6",
+            "`hpr hand export --betas 1e6 ...`",
+            2,
+            lambda w: (
+                [*HPR, "hand", "export", "--betas", "1e6", *["0"] * 9, "--out", str(w / "o" / "h.ply")],
+                w / "o",
+            ),
+        ),  # fmt: skip
+        Case(
+            "range-evaluate-limit-0",
+            "`hpr evaluate --limit 0`",
+            2,
+            lambda w: ([*HPR, "evaluate", ds(), "--out", str(w / "o"), "--limit", "0"], w / "o"),
+        ),
+        Case(
+            "range-run-limit-0",
+            "`hpr run --limit 0`",
+            2,
+            lambda w: ([*HPR, "run", ds(), "--out", str(w / "o"), "--limit", "0"], w / "o"),
+        ),
+        Case(
+            "range-run-device-tpu",
+            "`hpr run --device tpu`",
+            2,
+            lambda w: ([*HPR, "run", ds(), "--out", str(w / "o"), "--device", "tpu"], w / "o"),
+        ),
+        Case(
+            "range-demo-epochs-negative",
+            "`hpr demo --epochs -1`",
+            2,
+            lambda w: ([*HPR, "demo", "--out", str(w / "o"), "--epochs", "-1"], w / "o"),
+        ),
     ]
 
     # Crafted MANO files (the tests' writer of MANO-structured pickles).
@@ -323,8 +431,18 @@ def cases(inp: Inputs) -> list[Case]:
         return setup
 
     out += [
-        Case("mano-regressor-zero-rows", "MANO pickle whose J_regressor has an all-zero row", 2, crafted_mano("zero-rows")),
-        Case("mano-sparse-200000", "MANO pickle with a sparse J_regressor declared 200000 x 200000", 2, crafted_mano("sparse")),
+        Case(
+            "mano-regressor-zero-rows",
+            "MANO pickle whose J_regressor has an all-zero row",
+            2,
+            crafted_mano("zero-rows"),
+        ),
+        Case(
+            "mano-sparse-200000",
+            "MANO pickle with a sparse J_regressor declared 200000 x 200000",
+            2,
+            crafted_mano("sparse"),
+        ),
     ]
 
     # Sizes, and cheap checks first.
@@ -335,12 +453,42 @@ def cases(inp: Inputs) -> list[Case]:
         big = trimesh.util.concatenate([grid, grid.copy().apply_translation([0.0, 0.0, 0.001])])
         (w / "objs").mkdir()
         big.export(w / "objs" / "big.ply")
-        return [*HPR, "bench", "make", "--objects", str(w / "objs"), "--frames", "25", "--out", str(w / "o"), "--quiet"], w / "o"
+        return [
+            *HPR,
+            "bench",
+            "make",
+            "--objects",
+            str(w / "objs"),
+            "--frames",
+            "25",
+            "--out",
+            str(w / "o"),
+            "--quiet",
+        ], w / "o"
 
     out += [
         Case("size-2m-faces", "`hpr bench make` on a 2.6-million-face mesh", 2, big_mesh),
-        Case("cheap-bench-frames-20", "`hpr bench make --frames 20`", 2,
-             lambda w: ([*HPR, "bench", "make", "--objects", "builtin", "--only", "013_apple", "--frames", "20", "--out", str(w / "o")], w / "o")),  # fmt: skip
+        Case(
+            "cheap-bench-frames-20",
+            "`hpr bench make --frames 20`",
+            2,
+            lambda w: (
+                [
+                    *HPR,
+                    "bench",
+                    "make",
+                    "--objects",
+                    "builtin",
+                    "--only",
+                    "013_apple",
+                    "--frames",
+                    "20",
+                    "--out",
+                    str(w / "o"),
+                ],
+                w / "o",
+            ),
+        ),  # fmt: skip
     ]
 
     # Exit codes of batches with some failed items.
@@ -365,16 +513,45 @@ def cases(inp: Inputs) -> list[Case]:
         return [*HPR, "run", ds(), "--out", str(w / "o"), "--epochs", "300", "--no-progress"], None
 
     out += [
-        Case("exit-evaluate-some-failed", "`hpr evaluate`: one grasp of two is broken", 1,
-             lambda w: ([*HPR, "evaluate", str(dataset_one_broken(w)), "--out", str(w / "o"), "--epochs", "2", "--quiet"], w / "o"),
-             allowed_files=("per_sequence.csv", "summary.csv", "histogram.png", ".hpr.lock")),  # fmt: skip
-        Case("exit-run-some-failed", "`hpr run`: one grasp of two is broken", 1,
-             lambda w: ([*HPR, "run", str(dataset_one_broken(w)), "--out", str(w / "o"), "--epochs", "2", "--no-progress"], w / "o"),
-             allowed_files=("*",)),  # fmt: skip
-        Case("lock-two-runs-one-folder", "a second `hpr run` on the folder of one still running", 2, second_run,
-             allowed_files=("*",)),  # fmt: skip
-        Case("exit-data-check-problems", "`hpr data check`: one grasp of two is broken", 1, lambda w: ([*HPR, "data", "check", str(dataset_one_broken(w))], None)),
-        Case("exit-data-check-not-a-dataset", "`hpr data check` on an empty folder", 2, lambda w: ([*HPR, "data", "check", str(w)], None)),
+        Case(
+            "exit-evaluate-some-failed",
+            "`hpr evaluate`: one grasp of two is broken",
+            1,
+            lambda w: (
+                [*HPR, "evaluate", str(dataset_one_broken(w)), "--out", str(w / "o"), "--epochs", "2", "--quiet"],
+                w / "o",
+            ),
+            allowed_files=("per_sequence.csv", "summary.csv", "histogram.png", ".hpr.lock"),
+        ),  # fmt: skip
+        Case(
+            "exit-run-some-failed",
+            "`hpr run`: one grasp of two is broken",
+            1,
+            lambda w: (
+                [*HPR, "run", str(dataset_one_broken(w)), "--out", str(w / "o"), "--epochs", "2", "--no-progress"],
+                w / "o",
+            ),
+            allowed_files=("*",),
+        ),  # fmt: skip
+        Case(
+            "lock-two-runs-one-folder",
+            "a second `hpr run` on the folder of one still running",
+            2,
+            second_run,
+            allowed_files=("*",),
+        ),  # fmt: skip
+        Case(
+            "exit-data-check-problems",
+            "`hpr data check`: one grasp of two is broken",
+            1,
+            lambda w: ([*HPR, "data", "check", str(dataset_one_broken(w))], None),
+        ),
+        Case(
+            "exit-data-check-not-a-dataset",
+            "`hpr data check` on an empty folder",
+            2,
+            lambda w: ([*HPR, "data", "check", str(w)], None),
+        ),
     ]
     return out
 
@@ -400,7 +577,13 @@ def run_case(case: Case, work: Path) -> Outcome:
             proc = run(argv, env=case.env)
             code, text, hang = proc.returncode, (proc.stderr.strip() or proc.stdout.strip()), False
         except subprocess.TimeoutExpired as exc:
-            code, text, hang = None, (exc.stderr or b"").decode(errors="replace") if isinstance(exc.stderr, bytes) else str(exc.stderr or ""), True
+            code, text, hang = (
+                None,
+                (exc.stderr or b"").decode(errors="replace")
+                if isinstance(exc.stderr, bytes)
+                else str(exc.stderr or ""),
+                True,
+            )
         seconds = time.perf_counter() - t0
         for proc_bg in BACKGROUND:
             proc_bg.kill()
@@ -413,7 +596,16 @@ def run_case(case: Case, work: Path) -> Outcome:
         first = errors[0].strip() if errors else proc_first[-1]
     else:
         first = ""
-    return Outcome(case, command, code, first.replace(str(work), "$W").replace(str(work.parent), "$IN"), "Traceback (most recent call last)" in text, hang, left, seconds)
+    return Outcome(
+        case,
+        command,
+        code,
+        first.replace(str(work), "$W").replace(str(work.parent), "$IN"),
+        "Traceback (most recent call last)" in text,
+        hang,
+        left,
+        seconds,
+    )
 
 
 def write_report(outcomes: list[Outcome], path: Path, seconds: float) -> None:
@@ -439,15 +631,25 @@ def write_report(outcomes: list[Outcome], path: Path, seconds: float) -> None:
             line = line[:217] + "..."
         files = ", ".join(o.files_left) or "none"
         state = "yes" if o.ok else ("NO (traceback)" if o.traceback else "NO (hang)" if o.hang else "NO")
-        lines.append(f"| {o.case.name} | {o.case.why} | `{o.command}` | {o.exit_code} ({o.case.expect}) | {line} | {files} | {state} |")
+        lines.append(
+            f"| {o.case.name} | {o.case.why} | `{o.command}` | {o.exit_code} ({o.case.expect}) "
+            f"| {line} | {files} | {state} |"
+        )
     bad = [o for o in outcomes if not o.ok]
-    lines += ["", f"{len(outcomes) - len(bad)} of {len(outcomes)} cases OK" + (f"; not OK: {', '.join(o.case.name for o in bad)}" if bad else "") + "."]
+    lines += [
+        "",
+        f"{len(outcomes) - len(bad)} of {len(outcomes)} cases OK"
+        + (f"; not OK: {', '.join(o.case.name for o in bad)}" if bad else "")
+        + ".",
+    ]
     path.write_text("\n".join(lines) + "\n")
 
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--dataset", type=Path, default=None, help="a small valid data set to start from (default: make one)")
+    parser.add_argument(
+        "--dataset", type=Path, default=None, help="a small valid data set to start from (default: make one)"
+    )
     parser.add_argument("--out", type=Path, default=REPO / "reports" / "bad_input.md")
     parser.add_argument("--only", nargs="*", default=None, help="run only cases whose name contains one of these")
     args = parser.parse_args(argv)
@@ -460,7 +662,10 @@ def main(argv: list[str] | None = None) -> int:
                 continue
             o = run_case(case, Path(tmp) / f"case{i:02d}")
             outcomes.append(o)
-            print(f"{'ok ' if o.ok else 'BAD'} {case.name}: exit {o.exit_code} ({o.seconds:.1f} s) {o.first_line[:150]}", flush=True)
+            print(
+                f"{'ok ' if o.ok else 'BAD'} {case.name}: exit {o.exit_code} ({o.seconds:.1f} s) {o.first_line[:150]}",
+                flush=True,
+            )
     write_report(outcomes, args.out, time.perf_counter() - t0)
     print(f"wrote {args.out}")
     return 0 if all(o.ok for o in outcomes) else 1

@@ -54,7 +54,13 @@ def retime(seq, frames: int, seed: int):
     w_T_o0 = rigid_transform_np(axis_angle_to_matrix_np(seq.object_rotvec[0]), seq.object_transl[0])
     w_T_h0 = hand_params_to_matrix(seq.hand_global_orient[0], seq.hand_transl[0], wrist)
     o_T_h = np.linalg.inv(w_T_o0) @ w_T_h0
-    traj = make_trajectory(frames, seed, pivot=seq.object.center_of_mass, start_rotvec=seq.object_rotvec[0], start_position=seq.object_transl[0])
+    traj = make_trajectory(
+        frames,
+        seed,
+        pivot=seq.object.center_of_mass,
+        start_rotvec=seq.object_rotvec[0],
+        start_position=seq.object_transl[0],
+    )
     w_T_o = rigid_transform_np(axis_angle_to_matrix_np(traj.rotvec), traj.transl)
     orient, transl = matrix_to_hand_params(w_T_o @ o_T_h, wrist)
     pose = seq.hand_pose if not seq.per_frame_pose else seq.hand_pose[0]
@@ -120,7 +126,10 @@ def run(seq, cfg, seed: int, label: str):
     result = refiner.run(progress=sys.stderr.isatty())
     wall = time.perf_counter() - t0
     result.timings["process_cpu_s"] = time.process_time() - c0
-    print(f"{label}: {result.epochs_completed} epochs, {wall:.1f} s wall, {result.timings['process_cpu_s']:.1f} s CPU", file=sys.stderr)
+    print(
+        f"{label}: {result.epochs_completed} epochs, {wall:.1f} s wall, {result.timings['process_cpu_s']:.1f} s CPU",
+        file=sys.stderr,
+    )
     return result, wall
 
 
@@ -138,7 +147,11 @@ def main(argv=None) -> int:
     ap.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
     ap.add_argument("--out", default=None, help="markdown report to write (e.g. reports/refine_speed.md)")
     ap.add_argument("--json", default=None, help="also write the numbers as JSON")
-    ap.add_argument("--merge", default=None, help="JSON of an earlier run whose numbers this run's complete (run speed and agreement separately)")
+    ap.add_argument(
+        "--merge",
+        default=None,
+        help="JSON of an earlier run whose numbers this run's complete (run speed and agreement separately)",
+    )
     ap.add_argument("--skip-speed", action="store_true", help="only the agreement run")
     args = ap.parse_args(argv)
 
@@ -158,7 +171,9 @@ def main(argv=None) -> int:
     load = os.getloadavg()[0]
 
     numbers = json.loads(Path(args.merge).read_text()) if args.merge else {}
-    numbers.setdefault("commands", []).append("python benchmarks/bench_refine.py " + " ".join(argv if argv is not None else sys.argv[1:]))
+    numbers.setdefault("commands", []).append(
+        "python benchmarks/bench_refine.py " + " ".join(argv if argv is not None else sys.argv[1:])
+    )
     if not args.skip_speed:
         numbers.update(speed_numbers(args, seq, noisy, cfg, load, torch))
     if args.compare_frames > 0:
@@ -179,7 +194,11 @@ def main(argv=None) -> int:
 def speed_numbers(args, seq, noisy, cfg, load, torch) -> dict:
     fast, fast_wall = run(noisy, cfg, args.seed, "fast")
     k = args.reference_epochs
-    z_k = float(np.geomspace(cfg.schedule.z_start, cfg.schedule.z_end, cfg.schedule.epochs)[k - 1]) if k > 1 else cfg.schedule.z_start
+    z_k = (
+        float(np.geomspace(cfg.schedule.z_start, cfg.schedule.z_end, cfg.schedule.epochs)[k - 1])
+        if k > 1
+        else cfg.schedule.z_start
+    )
     # Same z as the fast run's first k epochs: a k-epoch schedule ending at the k-th z.
     ref_cfg = dataclasses.replace(
         cfg, reference=True, reference_search="exact",
@@ -253,15 +272,21 @@ def agreement_numbers(args, seq, noisy, cfg) -> dict:
     short = seq.slice(0, args.compare_frames)
     short_noisy = noisy.slice(0, args.compare_frames)
     f_short, f_wall = run(short_noisy, cfg, args.seed, "fast (short)")
-    r_short, r_wall = run(short_noisy, dataclasses.replace(cfg, reference=True, reference_search="exact"), args.seed, "reference (short)")
+    r_short, r_wall = run(
+        short_noisy, dataclasses.replace(cfg, reference=True, reference_search="exact"), args.seed, "reference (short)"
+    )
     for name, res, wall in (("fast", f_short, f_wall), ("reference", r_short, r_wall)):
         numbers[f"short_{name}_wall_s"] = wall
         numbers[f"short_{name}_mpjpe_mm"] = mpjpe_mm(res, short)
         numbers[f"short_{name}_pr_auc"], numbers[f"short_{name}_roc_auc"] = contact_scores(res, short)
-    init = Refiner(short_noisy, dataclasses.replace(cfg, schedule=dataclasses.replace(cfg.schedule, epochs=0)), seed=args.seed).run()
+    init = Refiner(
+        short_noisy, dataclasses.replace(cfg, schedule=dataclasses.replace(cfg.schedule, epochs=0)), seed=args.seed
+    ).run()
     numbers["short_initial_mpjpe_mm"] = mpjpe_mm(init, short)
     numbers["short_initial_pr_auc"], numbers["short_initial_roc_auc"] = contact_scores(init, short)
-    numbers["short_joint_difference_mm"] = float(np.linalg.norm(f_short.hand_joints - r_short.hand_joints, axis=-1).mean() * 1e3)
+    numbers["short_joint_difference_mm"] = float(
+        np.linalg.norm(f_short.hand_joints - r_short.hand_joints, axis=-1).mean() * 1e3
+    )
     numbers["short_frames"] = args.compare_frames
     numbers["short_epochs"] = f_short.epochs_completed
     return numbers
@@ -273,7 +298,8 @@ def report(n: dict) -> str:
     if "fast_total_s" in n:
         lines += [
             f"Machine: {n['machine']}, torch {n['torch']}, {n['threads']} threads; load average "
-            f"{n['load_average_at_start']:.1f} at the start and {n['load_average_at_end']:.1f} at the end of the fast run "
+            f"{n['load_average_at_start']:.1f} at the start and {n['load_average_at_end']:.1f} "
+            "at the end of the fast run "
             "(the machine is shared with other jobs, which slow both modes).",
             "",
             f"Input: `{n['sequence']}` ({n['object']}, {n['object_vertices']} object vertices, "
@@ -287,13 +313,17 @@ def report(n: dict) -> str:
             "| | seconds |",
             "|---|---|",
             f"| fast: total (setup + {n['epochs']} epochs + outputs) | {n['fast_total_s']:.1f} |",
-            f"| fast: optimisation only (of which candidate searches) | {n['fast_optimise_s']:.1f} ({n['fast_search_s']:.1f}) |",
+            f"| fast: optimisation only (of which candidate searches) "
+            f"| {n['fast_optimise_s']:.1f} ({n['fast_search_s']:.1f}) |",
             f"| fast: process CPU time (all threads) | {n['fast_process_cpu_s']:.1f} |",
             f"| fast: per epoch, mean over all epochs | {n['fast_epoch_mean_s']:.3f} |",
-            f"| fast: per epoch, first {n['reference_epochs']} epoch(s) (z = 30 mm, the slowest) | {n['fast_epoch_first_k_mean_s']:.3f} |",
+            f"| fast: per epoch, first {n['reference_epochs']} epoch(s) (z = 30 mm, the slowest) "
+            f"| {n['fast_epoch_first_k_mean_s']:.3f} |",
             f"| fast: per epoch, last 10 epochs (z near 2 mm) | {n['fast_epoch_last_mean_s']:.3f} |",
-            f"| reference, exact search: per epoch, first {n['reference_epochs']} epoch(s) | {n['reference_epoch_mean_s']:.1f} |",
-            f"| reference, brute force: per step / per epoch (steps x batches) | {n['bruteforce_step_s']:.1f} / {n['bruteforce_epoch_s']:.0f} |",
+            f"| reference, exact search: per epoch, first {n['reference_epochs']} epoch(s) "
+            f"| {n['reference_epoch_mean_s']:.1f} |",
+            f"| reference, brute force: per step / per epoch (steps x batches) "
+            f"| {n['bruteforce_step_s']:.1f} / {n['bruteforce_epoch_s']:.0f} |",
             "",
             f"Per-epoch ratio reference / fast over the same epochs: **{n['ratio_same_epochs']:.0f}x** with the exact "
             f"search, **{n['bruteforce_ratio_same_epochs']:.0f}x** with brute force "
@@ -303,18 +333,26 @@ def report(n: dict) -> str:
     if "short_frames" in n:
         lines += [
             "",
-            f"## Agreement ({n['short_frames']} frames, {n.get('short_epochs', 'all')} epochs in both modes, reference with the exact search)",
+            f"## Agreement ({n['short_frames']} frames, {n.get('short_epochs', 'all')} epochs in both modes, "
+            "reference with the exact search)",
             "",
             "| | MPJPE (mm) | PR-AUC (%) | ROC-AUC (%) | wall (s) |",
             "|---|---|---|---|---|",
-            f"| initial | {n['short_initial_mpjpe_mm']:.3f} | {n['short_initial_pr_auc']:.2f} | {n['short_initial_roc_auc']:.2f} | |",
-            f"| fast | {n['short_fast_mpjpe_mm']:.3f} | {n['short_fast_pr_auc']:.2f} | {n['short_fast_roc_auc']:.2f} | {n['short_fast_wall_s']:.1f} |",
-            f"| reference | {n['short_reference_mpjpe_mm']:.3f} | {n['short_reference_pr_auc']:.2f} | {n['short_reference_roc_auc']:.2f} | {n['short_reference_wall_s']:.1f} |",
+            f"| initial | {n['short_initial_mpjpe_mm']:.3f} | {n['short_initial_pr_auc']:.2f} "
+            f"| {n['short_initial_roc_auc']:.2f} | |",
+            f"| fast | {n['short_fast_mpjpe_mm']:.3f} | {n['short_fast_pr_auc']:.2f} | {n['short_fast_roc_auc']:.2f} "
+            f"| {n['short_fast_wall_s']:.1f} |",
+            f"| reference | {n['short_reference_mpjpe_mm']:.3f} | {n['short_reference_pr_auc']:.2f} "
+            f"| {n['short_reference_roc_auc']:.2f} | {n['short_reference_wall_s']:.1f} |",
             "",
             f"Differences fast - reference: MPJPE {n['short_fast_mpjpe_mm'] - n['short_reference_mpjpe_mm']:+.3f} mm, "
             f"PR-AUC {n['short_fast_pr_auc'] - n['short_reference_pr_auc']:+.2f} points, "
             f"ROC-AUC {n['short_fast_roc_auc'] - n['short_reference_roc_auc']:+.2f} points"
-            + (f"; mean distance between the two refined joint sets {n['short_joint_difference_mm']:.3f} mm." if "short_joint_difference_mm" in n else "."),
+            + (
+                f"; mean distance between the two refined joint sets {n['short_joint_difference_mm']:.3f} mm."
+                if "short_joint_difference_mm" in n
+                else "."
+            ),
         ]
     lines += ["", "Raw numbers:", "", "```json", json.dumps(n, indent=1, sort_keys=True), "```", ""]
     return "\n".join(lines)

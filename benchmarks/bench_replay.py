@@ -80,7 +80,13 @@ def hand_trajectory(num_frames: int, fps: float):
 
 
 #: Native joints of each finger, proximal to distal, and each joint's share of the curl.
-FINGER_CHAINS = {"index": (1, 2, 3), "middle": (4, 5, 6), "pinky": (7, 8, 9), "ring": (10, 11, 12), "thumb": (13, 14, 15)}
+FINGER_CHAINS = {
+    "index": (1, 2, 3),
+    "middle": (4, 5, 6),
+    "pinky": (7, 8, 9),
+    "ring": (10, 11, 12),
+    "thumb": (13, 14, 15),
+}
 CURL_SHARE = (1.0, 1.0, 0.67)
 
 
@@ -209,13 +215,20 @@ def main(argv=None) -> int:
     obj = load_object(args.object)
     seq = palm_carry_sequence(hand, obj, num_frames=args.frames, fps=args.fps, penetration=args.penetration)
     print(f"# replay benchmark: {args.hand} hand, {obj.name} ({obj.num_vertices} vertices, {obj.mass * 1e3:.0f} g), "
-          f"{seq.num_frames} frames at {seq.fps:g} fps ({(seq.num_frames - 1) / seq.fps:.2f} s), dt {args.timestep * 1e3:g} ms, "
+          f"{seq.num_frames} frames at {seq.fps:g} fps ({(seq.num_frames - 1) / seq.fps:.2f} s), "
+          f"dt {args.timestep * 1e3:g} ms, "
           f"mujoco {mujoco.__version__}")  # fmt: skip
     print()
-    print("| mode | bodies | hulls (obj/hand) | build s | replay wall s (best / median) | real-time factor wall (best / median) | real-time factor CPU (best) | steps/s (best) | held | max drift mm | max rot deg | tracking max / mean mm | contacts/frame | static cm |")
+    print(
+        "| mode | bodies | hulls (obj/hand) | build s | replay wall s (best / median) "
+        "| real-time factor wall (best / median) | real-time factor CPU (best) | steps/s (best) | held "
+        "| max drift mm | max rot deg | tracking max / mean mm | contacts/frame | static cm |"
+    )
     print("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     for mode in args.modes:
-        cfg = SceneConfig(hand_mode=mode, timestep=args.timestep, coacd_threshold=args.threshold, coacd_preview=args.preview)
+        cfg = SceneConfig(
+            hand_mode=mode, timestep=args.timestep, coacd_threshold=args.threshold, coacd_preview=args.preview
+        )
         t0 = time.perf_counter()
         scene = build_scene(seq, hand, cfg)
         build = time.perf_counter() - t0
@@ -235,14 +248,16 @@ def main(argv=None) -> int:
         print(
             f"| {mode} | {len(scene.hand_body_ids)} | {len(scene.object_hulls)}/{hand_hulls} | {build:.1f} | "
             f"{walls.min():.3f} / {np.median(walls):.3f} | {sim / walls.min():.1f} / {sim / np.median(walls):.1f} | "
-            f"{sim / cpus.min():.1f} | {res.steps / walls.min():.0f} | {res.held} | {res.translation_drift.max() * 1e3:.2f} | "
-            f"{np.degrees(res.rotation_drift.max()):.2f} | {res.tracking_error.max() * 1e3:.2f} / {res.tracking_error.mean() * 1e3:.2f} | "
+            f"{sim / cpus.min():.1f} | {res.steps / walls.min():.0f} | {res.held} | "
+            f"{res.translation_drift.max() * 1e3:.2f} | {np.degrees(res.rotation_drift.max()):.2f} | "
+            f"{res.tracking_error.max() * 1e3:.2f} / {res.tracking_error.mean() * 1e3:.2f} | "
             f"{ncon:.1f} | {st.displacement * 100:.3f} |"
         )
         sys.stdout.flush()
     print()
-    print(f"object collision fidelity: {scene.object_fidelity_m * 1e3:.2f} mm max, {scene.object_fidelity_p95_m * 1e3:.2f} mm p95 "
-          f"({scene.decomposition_method}, threshold {args.threshold}); hand hull bulge {scene.hand_fidelity_m * 1e3:.2f} mm max")  # fmt: skip
+    print(f"object collision fidelity: {scene.object_fidelity_m * 1e3:.2f} mm max, "
+          f"{scene.object_fidelity_p95_m * 1e3:.2f} mm p95 ({scene.decomposition_method}, threshold {args.threshold}); "
+          f"hand hull bulge {scene.hand_fidelity_m * 1e3:.2f} mm max")  # fmt: skip
     return 0
 
 

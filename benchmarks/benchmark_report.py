@@ -85,7 +85,8 @@ def _split_sections(out: Path, title: str, cold: Path | None = None) -> list[str
         "| caches | wall time | exit status | load before | load after |",
         "|---|---|---|---|---|",
         f"| warm (CoACD decompositions and distance grids on disk) | {float(warm['wall_s']) / 60:.1f} min "
-        f"({float(warm['wall_s']):.0f} s) | {warm['exit']} | {warm.get('load_before', '?')} | {warm.get('load_after', '?')} |",
+        f"({float(warm['wall_s']):.0f} s) | {warm['exit']} | {warm.get('load_before', '?')} "
+        f"| {warm.get('load_after', '?')} |",
     ]
     if cold is not None:
         cold = _times(cold)
@@ -93,8 +94,9 @@ def _split_sections(out: Path, title: str, cold: Path | None = None) -> list[str
         cold_files = sorted(p.relative_to(cold) for p in cold.rglob("*") if p.is_file())
         same = files == cold_files and all((out / f).read_bytes() == (cold / f).read_bytes() for f in files)
         lines.append(
-            f"| cold (fresh `HPR_CACHE_DIR`: CoACD, object and hand grids computed) | {float(cold['wall_s']) / 60:.1f} min "
-            f"({float(cold['wall_s']):.0f} s) | {cold['exit']} | {cold.get('load_before', '?')} | {cold.get('load_after', '?')} |"
+            f"| cold (fresh `HPR_CACHE_DIR`: CoACD, object and hand grids computed) "
+            f"| {float(cold['wall_s']) / 60:.1f} min ({float(cold['wall_s']):.0f} s) | {cold['exit']} "
+            f"| {cold.get('load_before', '?')} | {cold.get('load_after', '?')} |"
         )
         lines += [
             "",
@@ -142,41 +144,41 @@ def _split_sections(out: Path, title: str, cold: Path | None = None) -> list[str
 
 
 HOW_AND_NOTES = [
-        "## How the grasps are made (hpr/bench/synthesis.py, hpr/bench/make.py)",
-        "",
-        "- Four grasp types (cylindrical and spherical power, tripod, four-finger prismatic",
-        "  pinch), each an open and a closed hand in joint angles; one closing progress per",
-        "  finger keeps the pose within about 1 degree of the 15-D PCA span.",
-        "- Power types put the palm on a surface point whose inward thickness fits, fingers",
-        "  along the narrowest direction; pinch types align the thumb-fingers axis with an",
-        "  antipodal pair and point the wrist to the nearest edge (rims are pinched from above).",
-        "- Close until contact (conservative advancement, no tunnelling through thin walls),",
-        "  then squeeze 1 mm along the contact normal; rank by a force-closure proxy and the",
-        "  contacts' distance to the centre of mass; polish wrist + 15 PCA coefficients with",
-        "  Adam, bringing every hand segment the closed hand holds within 20 mm of the surface",
-        "  into contact too (the wrap term: several phalanges and the palm touch, as in a real",
-        "  grasp); accept with exact distances both ways (<= 2 mm), thumb + 2 other fingers.",
-        "- Per object, power (palm) and precision (pinch) grasps in turn, power first, where a",
-        "  round found both (Feix et al.'s GRASP taxonomy's top-level classes).",
-        "- MuJoCo (validation/): static hold <= 5 mm and <= 5 deg, then trajectories until one",
-        "  holds within 10 mm and 10 deg for all 120 frames (up to 3 tries).",
-        "",
-        "## Notes",
-        "",
-        "- The bowl (0.9 mm wall) is the hard object: its grasps are rim pinches, and most",
-        "  geometric candidates fall out of the hand in the static hold (3 to 5 m in 1 s:",
-        "  free fall). Their initial penetration in MuJoCo's geometry (1 to 3 mm; the bowl's",
-        "  hulls reach at most 3.9 mm outside the scan) is like that of the rim pinches that",
-        "  hold (1.1 to 1.2 mm), so hull bulge does not explain it; why a rim pinch slips is",
-        "  not investigated further. The mug's wall is 1.2 to 1.6 mm; both walls are thinner",
-        "  than the 1.5 mm distance grid resolves, hence exact distances within 3 mm of the",
-        "  surface.",
-        "- Determinism: same seed, same caches and same torch thread count (1 by default)",
-        "  give byte-identical files (tests/test_bench_make.py). Grids cached by an older",
-        "  hpr/geometry/sdf.py differ from fresh ones (the cache key has no builder",
-        "  version), and grasps made on them differ too; the grids used here were built by",
-        "  the current code (the cold run of 13 Dec 2026 and later runs).",
-        "",
+    "## How the grasps are made (hpr/bench/synthesis.py, hpr/bench/make.py)",
+    "",
+    "- Four grasp types (cylindrical and spherical power, tripod, four-finger prismatic",
+    "  pinch), each an open and a closed hand in joint angles; one closing progress per",
+    "  finger keeps the pose within about 1 degree of the 15-D PCA span.",
+    "- Power types put the palm on a surface point whose inward thickness fits, fingers",
+    "  along the narrowest direction; pinch types align the thumb-fingers axis with an",
+    "  antipodal pair and point the wrist to the nearest edge (rims are pinched from above).",
+    "- Close until contact (conservative advancement, no tunnelling through thin walls),",
+    "  then squeeze 1 mm along the contact normal; rank by a force-closure proxy and the",
+    "  contacts' distance to the centre of mass; polish wrist + 15 PCA coefficients with",
+    "  Adam, bringing every hand segment the closed hand holds within 20 mm of the surface",
+    "  into contact too (the wrap term: several phalanges and the palm touch, as in a real",
+    "  grasp); accept with exact distances both ways (<= 2 mm), thumb + 2 other fingers.",
+    "- Per object, power (palm) and precision (pinch) grasps in turn, power first, where a",
+    "  round found both (Feix et al.'s GRASP taxonomy's top-level classes).",
+    "- MuJoCo (validation/): static hold <= 5 mm and <= 5 deg, then trajectories until one",
+    "  holds within 10 mm and 10 deg for all 120 frames (up to 3 tries).",
+    "",
+    "## Notes",
+    "",
+    "- The bowl (0.9 mm wall) is the hard object: its grasps are rim pinches, and most",
+    "  geometric candidates fall out of the hand in the static hold (3 to 5 m in 1 s:",
+    "  free fall). Their initial penetration in MuJoCo's geometry (1 to 3 mm; the bowl's",
+    "  hulls reach at most 3.9 mm outside the scan) is like that of the rim pinches that",
+    "  hold (1.1 to 1.2 mm), so hull bulge does not explain it; why a rim pinch slips is",
+    "  not investigated further. The mug's wall is 1.2 to 1.6 mm; both walls are thinner",
+    "  than the 1.5 mm distance grid resolves, hence exact distances within 3 mm of the",
+    "  surface.",
+    "- Determinism: same seed, same caches and same torch thread count (1 by default)",
+    "  give byte-identical files (tests/test_bench_make.py). Grids cached by an older",
+    "  hpr/geometry/sdf.py differ from fresh ones (the cache key has no builder",
+    "  version), and grasps made on them differ too; the grids used here were built by",
+    "  the current code (the cold run of 13 Dec 2026 and later runs).",
+    "",
 ]
 
 
@@ -185,7 +187,9 @@ def main() -> None:
     ap.add_argument("--warm", type=Path, required=True)
     ap.add_argument("--cold", type=Path, default=None)
     ap.add_argument("--split1", type=Path, default=None, help="the seed-1 split (reporting only)")
-    ap.add_argument("--out", type=Path, default=Path(__file__).resolve().parents[1] / "reports" / "benchmark_generation.md")
+    ap.add_argument(
+        "--out", type=Path, default=Path(__file__).resolve().parents[1] / "reports" / "benchmark_generation.md"
+    )
     args = ap.parse_args()
 
     lines = [

@@ -53,8 +53,12 @@ def input_errors(clean, noisy, hand, parts=("hand", "object")) -> dict[str, floa
         row["mpjpe"] = 1e3 * metrics.mpjpe(joints, clean.gt_joints)
         row["pa_mpjpe"] = 1e3 * metrics.pa_mpjpe(joints, clean.gt_joints)
     if "object" in parts:
-        obj = metrics.object_pose_error(clean.object.vertices, noisy.object_rotvec, noisy.object_transl, clean.object_rotvec, clean.object_transl)
-        row.update(object_center=1e3 * obj.center, object_corners=1e3 * obj.corners, object_rotation_deg=obj.rotation_deg)
+        obj = metrics.object_pose_error(
+            clean.object.vertices, noisy.object_rotvec, noisy.object_transl, clean.object_rotvec, clean.object_transl
+        )
+        row.update(
+            object_center=1e3 * obj.center, object_corners=1e3 * obj.corners, object_rotation_deg=obj.rotation_deg
+        )
     return row
 
 
@@ -101,7 +105,12 @@ def main(argv=None) -> int:
     def with_(**changes):
         return dataclasses.replace(base, **changes)
 
-    sigma = bisect(lambda s: figures(clean, "paper", args.seed, with_(pose_sigma=s), hand, ("hand",))["mpjpe"], PAPER_INITIAL_MPJPE_MM, 0.01, 3.0)
+    sigma = bisect(
+        lambda s: figures(clean, "paper", args.seed, with_(pose_sigma=s), hand, ("hand",))["mpjpe"],
+        PAPER_INITIAL_MPJPE_MM,
+        0.01,
+        3.0,
+    )
     print(f"calibrated: pose_sigma = {sigma:.4f}")
 
     t = ESTIMATOR_TARGETS_MM
@@ -113,14 +122,33 @@ def main(argv=None) -> int:
     def object_fig(**changes):
         return figures(clean, "estimator", args.seed, dataclasses.replace(est, **changes), hand, ("object",))
 
-    fingers = bisect(lambda s: hand_fig(estimator_finger_sigma=s, estimator_hand_rotation_deg=0.0)["pa_mpjpe"], t["pa_mpjpe"], 0.0, 2.0)
+    fingers = bisect(
+        lambda s: hand_fig(estimator_finger_sigma=s, estimator_hand_rotation_deg=0.0)["pa_mpjpe"],
+        t["pa_mpjpe"],
+        0.0,
+        2.0,
+    )
     est = dataclasses.replace(est, estimator_finger_sigma=fingers)
     rotation = bisect(lambda r: hand_fig(estimator_hand_rotation_deg=r)["mpjpe"], t["mpjpe"], 0.0, 45.0)
     est = dataclasses.replace(est, estimator_hand_rotation_deg=rotation)
     obj_t, obj_r = est.estimator_object_translation, est.estimator_object_rotation_deg
     for _ in range(3):  # the centre moves a little with rotation when the COM is off-centre
-        obj_t = bisect(lambda x: object_fig(estimator_object_translation=x, estimator_object_rotation_deg=obj_r)["object_center"], t["object_center"], 0.0, 0.2)
-        obj_r = bisect(lambda r: object_fig(estimator_object_translation=obj_t, estimator_object_rotation_deg=r)["object_corners"], t["object_corners"], 0.0, 60.0)
+        obj_t = bisect(
+            lambda x, obj_r=obj_r: object_fig(estimator_object_translation=x, estimator_object_rotation_deg=obj_r)[
+                "object_center"
+            ],
+            t["object_center"],
+            0.0,
+            0.2,
+        )
+        obj_r = bisect(
+            lambda r, obj_t=obj_t: object_fig(estimator_object_translation=obj_t, estimator_object_rotation_deg=r)[
+                "object_corners"
+            ],
+            t["object_corners"],
+            0.0,
+            60.0,
+        )
     est = dataclasses.replace(est, estimator_object_translation=obj_t, estimator_object_rotation_deg=obj_r)
     fitted = {
         "calibrated_pose_sigma": sigma,
@@ -143,8 +171,14 @@ def main(argv=None) -> int:
     ):
         f = figures(clean, protocol, args.seed, params, hand)
         result["figures"][name] = f
-        print(f"| {name} | {f['mpjpe']:.2f} | {f['pa_mpjpe']:.2f} | {f['object_center']:.1f} | {f['object_corners']:.1f} | {f['object_rotation_deg']:.2f} |")
-    print(f"| targets: paper (ContactPose) / HOISDF (DexYCB) | {PAPER_INITIAL_MPJPE_MM} / {t['mpjpe']} | - / {t['pa_mpjpe']} | - / {t['object_center']} | - / {t['object_corners']} | - |")
+        print(
+            f"| {name} | {f['mpjpe']:.2f} | {f['pa_mpjpe']:.2f} | {f['object_center']:.1f} "
+            f"| {f['object_corners']:.1f} | {f['object_rotation_deg']:.2f} |"
+        )
+    print(
+        f"| targets: paper (ContactPose) / HOISDF (DexYCB) | {PAPER_INITIAL_MPJPE_MM} / {t['mpjpe']} "
+        f"| - / {t['pa_mpjpe']} | - / {t['object_center']} | - / {t['object_corners']} | - |"
+    )
     if args.json:
         args.json.write_text(json.dumps(result, indent=2))
     return 0

@@ -51,22 +51,28 @@ import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from hpr.data.loading import iter_dataset, load_grasp  # noqa: E402
-from hpr.geometry.distances import MeshTopology, signed_distance  # noqa: E402
-from hpr.geometry.rotations import axis_angle_to_matrix_np  # noqa: E402
-from hpr.hand.layer import HandLayer  # noqa: E402
-from hpr.hand.loading import load_hand_model  # noqa: E402
-from hpr.metrics import mpjpe  # noqa: E402
+from hpr.data.loading import iter_dataset, load_grasp
+from hpr.geometry.distances import MeshTopology, signed_distance
+from hpr.geometry.rotations import axis_angle_to_matrix_np
+from hpr.hand.layer import HandLayer
+from hpr.hand.loading import load_hand_model
+from hpr.metrics import mpjpe
 
 
-def oracle_errors(layer, truth, noisy, *, mode: str, weights, gap: float, reach: float = 0.01) -> tuple[float, np.ndarray]:
+def oracle_errors(
+    layer, truth, noisy, *, mode: str, weights, gap: float, reach: float = 0.01
+) -> tuple[float, np.ndarray]:
     """MPJPE (metres, frame 0) of the noisy input, and of the oracle's finger pose per weight."""
     f64 = torch.float64
 
     def tensor(a):
         return torch.as_tensor(np.ascontiguousarray(a), dtype=f64)
 
-    rigid = dict(global_orient=tensor(truth.hand_global_orient[:1]), betas=tensor(truth.betas)[None], transl=tensor(truth.hand_transl[:1]))
+    rigid = dict(
+        global_orient=tensor(truth.hand_global_orient[:1]),
+        betas=tensor(truth.betas)[None],
+        transl=tensor(truth.hand_transl[:1]),
+    )
     rot, transl = tensor(axis_angle_to_matrix_np(truth.object_rotvec[0])), tensor(truth.object_transl[0])
     obj = truth.object
     obj_vertices, topology = tensor(obj.vertices), MeshTopology(obj.faces, num_vertices=obj.num_vertices)
@@ -103,7 +109,9 @@ def oracle_errors(layer, truth, noisy, *, mode: str, weights, gap: float, reach:
 
     def refine(weight: float) -> torch.Tensor:
         theta = theta0.clone().requires_grad_(True)
-        opt = torch.optim.LBFGS([theta], lr=1, max_iter=200, line_search_fn="strong_wolfe", tolerance_grad=1e-12, tolerance_change=1e-15)
+        opt = torch.optim.LBFGS(
+            [theta], lr=1, max_iter=200, line_search_fn="strong_wolfe", tolerance_grad=1e-12, tolerance_change=1e-15
+        )
 
         def closure():
             opt.zero_grad()
@@ -129,10 +137,14 @@ def main(argv=None) -> int:
     ap.add_argument("--noise", default="paper", help="a protocol that leaves the global poses exact (default paper)")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--mode", choices=("contact", "distances", "segments", "predicted"), default="contact")
-    ap.add_argument("--reach", type=float, default=0.01, help="metres: --mode predicted's guess of contact (default 10 mm)")
+    ap.add_argument(
+        "--reach", type=float, default=0.01, help="metres: --mode predicted's guess of contact (default 10 mm)"
+    )
     ap.add_argument("--gap", type=float, default=0.002, help="metres: contact in the ground truth (default 2 mm)")
     ap.add_argument("--grasps", type=int, default=None, help="only the first N grasps")
-    ap.add_argument("--weights", type=float, nargs="+", default=[1e1, 1e2, 1e3, 1e4], help="the geometry weights lam to try")
+    ap.add_argument(
+        "--weights", type=float, nargs="+", default=[1e1, 1e2, 1e3, 1e4], help="the geometry weights lam to try"
+    )
     args = ap.parse_args(argv)
     if args.noise == "jitter":
         ap.error("jitter moves the global poses; the oracle keeps them at the ground truth")
@@ -142,8 +154,16 @@ def main(argv=None) -> int:
         if args.grasps is not None and n >= args.grasps:
             break
         truth, noisy = load_grasp(ref), load_grasp(ref, noise=args.noise, seed=args.seed)
-        layer = HandLayer(model, ncomps=truth.ncomps, flat_hand_mean=truth.flat_hand_mean, pose_space=truth.pose_space, dtype=torch.float64)
-        before, after = oracle_errors(layer, truth, noisy, mode=args.mode, weights=args.weights, gap=args.gap, reach=args.reach)
+        layer = HandLayer(
+            model,
+            ncomps=truth.ncomps,
+            flat_hand_mean=truth.flat_hand_mean,
+            pose_space=truth.pose_space,
+            dtype=torch.float64,
+        )
+        before, after = oracle_errors(
+            layer, truth, noisy, mode=args.mode, weights=args.weights, gap=args.gap, reach=args.reach
+        )
         initial.append(before)
         refined.append(after)
         for weight, err in zip(args.weights, after):
@@ -153,10 +173,13 @@ def main(argv=None) -> int:
     for weight, after in zip(args.weights, refined.T):
         print(
             f"lam {weight:8g}: {1e3 * initial.mean():.2f} -> {1e3 * after.mean():.2f} mm "
-            f"({100 * after.mean() / initial.mean():.1f} % of the initial), improved {int((after < initial).sum())} of {after.size}"
+            f"({100 * after.mean() / initial.mean():.1f} % of the initial), "
+            f"improved {int((after < initial).sum())} of {after.size}"
         )
     best = refined.min(axis=1)
-    print(f"best weight per grasp: {1e3 * best.mean():.2f} mm ({100 * best.mean() / initial.mean():.1f} % of the initial)")
+    print(
+        f"best weight per grasp: {1e3 * best.mean():.2f} mm ({100 * best.mean() / initial.mean():.1f} % of the initial)"
+    )
     return 0
 
 

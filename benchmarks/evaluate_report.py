@@ -21,9 +21,12 @@ import pandas as pd
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from hpr.io import write_text_atomic  # noqa: E402
+from hpr.io import write_text_atomic
 
-PAPER_TABLE_1 = "Paper (ContactPose, real MANO): MPJPE 8.95 -> 4.30 mm, PR-AUC 71.84 -> 79.76 %, ROC-AUC 87.58 -> 91.22 %; MPJPE improved in 98.38 % of videos."
+PAPER_TABLE_1 = (
+    "Paper (ContactPose, real MANO): MPJPE 8.95 -> 4.30 mm, PR-AUC 71.84 -> 79.76 %, ROC-AUC 87.58 -> 91.22 %; "
+    "MPJPE improved in 98.38 % of videos."
+)
 
 
 def markdown_table(frame: pd.DataFrame, digits: int = 2) -> str:
@@ -47,8 +50,8 @@ def with_force_columns(per: pd.DataFrame, folder: Path) -> pd.DataFrame:
     """Fill the learned-force columns from ``folder/results/`` for runs made before hpr wrote them."""
     if all(c in per.columns for c in FORCE_COLUMNS) or not (folder / "results").is_dir():
         return per
-    from hpr.scoring import learned_force_metrics
     from hpr.refine.result import RefinementResult
+    from hpr.scoring import learned_force_metrics
 
     rows = []
     for name in per["sequence"]:
@@ -83,7 +86,8 @@ def run_section(label: str, folder: Path) -> list[str]:
     initial, refined = summary.loc["Initial"], summary.loc["Refined"]
     ratio = refined["MPJPE (mm)"] / initial["MPJPE (mm)"]
     lines += [
-        f"Refined / initial MPJPE: {100 * ratio:.1f} %; PR-AUC {refined['PR-AUC (%)'] - initial['PR-AUC (%)']:+.2f} points; "
+        f"Refined / initial MPJPE: {100 * ratio:.1f} %; "
+        f"PR-AUC {refined['PR-AUC (%)'] - initial['PR-AUC (%)']:+.2f} points; "
         f"ROC-AUC {refined['ROC-AUC (%)'] - initial['ROC-AUC (%)']:+.2f} points; "
         f"mean refined max penetration {refined['Max penetration (mm)']:.2f} mm.",
         "",
@@ -91,8 +95,16 @@ def run_section(label: str, folder: Path) -> list[str]:
     if force_line(per):
         lines += [force_line(per), ""]
     keep = ["sequence", "mpjpe_mm_initial", "mpjpe_mm_refined", "pr_auc_pct_initial", "pr_auc_pct_refined",
-            "roc_auc_pct_initial", "roc_auc_pct_refined", "max_penetration_mm_initial", "max_penetration_mm_refined", *FORCE_COLUMNS, "refine_s"]  # fmt: skip
-    lines += ["<details><summary>per sequence</summary>", "", markdown_table(per[[c for c in keep if c in per.columns]]), "", "</details>", ""]
+            "roc_auc_pct_initial", "roc_auc_pct_refined", "max_penetration_mm_initial", "max_penetration_mm_refined",
+            *FORCE_COLUMNS, "refine_s"]  # fmt: skip
+    lines += [
+        "<details><summary>per sequence</summary>",
+        "",
+        markdown_table(per[[c for c in keep if c in per.columns]]),
+        "",
+        "</details>",
+        "",
+    ]
     return lines
 
 

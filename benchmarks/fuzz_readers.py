@@ -25,11 +25,10 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "tests"))
 
-from hypothesis import HealthCheck, Phase, given, settings  # noqa: E402
-from hypothesis import strategies as st  # noqa: E402
-
 import fuzz_strategies  # noqa: E402
 from fuzz_strategies import READERS, CaseTimeout, run_case  # noqa: E402
+from hypothesis import HealthCheck, Phase, given, settings  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
 
 
 def fuzz_reader(name: str, cases: int, workspace: Path, seconds: float) -> dict:
@@ -103,8 +102,12 @@ def main(argv=None) -> int:
             print(table([result]).splitlines()[-1], flush=True)
     text = table(results)
     print(text)
-    failures = [f"- {r['name']}: {kind} (first case: `{case}`)" for r in results for kind, case in r["failures"].items()]
-    command = "OMP_NUM_THREADS=1 .venv/bin/python benchmarks/fuzz_readers.py " + " ".join(shlex.quote(a) for a in (argv or sys.argv[1:]))
+    failures = [
+        f"- {r['name']}: {kind} (first case: `{case}`)" for r in results for kind, case in r["failures"].items()
+    ]
+    command = "OMP_NUM_THREADS=1 .venv/bin/python benchmarks/fuzz_readers.py " + " ".join(
+        shlex.quote(a) for a in (argv or sys.argv[1:])
+    )
     report = [
         "# Fuzzing the readers",
         "",

@@ -37,7 +37,11 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 #: MANO's 16 segments: the palm (joint 0), then three phalanges per finger in MANO's
 #: joint order (index, middle, little, ring, thumb).
-SEGMENT_NAMES = ["palm"] + [f"{finger}_{part}" for finger in ("index", "middle", "pinky", "ring", "thumb") for part in ("proximal", "middle", "distal")]
+SEGMENT_NAMES = ["palm"] + [
+    f"{finger}_{part}"
+    for finger in ("index", "middle", "pinky", "ring", "thumb")
+    for part in ("proximal", "middle", "distal")
+]
 PHALANX_KIND = ["palm"] + ["proximal", "middle", "distal"] * 5
 TOUCH_DISTANCE = 0.001
 
@@ -67,7 +71,9 @@ def grasp_row(ref, hand, fill, samples) -> tuple[dict, dict]:
     with torch.no_grad():
         to_hand = signed_distance(torch.as_tensor(obj.vertices), fill.vertices(torch.as_tensor(hand_v)), topology)
         skin = samples(torch.as_tensor(hand_v)[None])[0]
-        to_object = signed_distance(skin, torch.as_tensor(obj.vertices), MeshTopology(obj.faces, num_vertices=obj.num_vertices))
+        to_object = signed_distance(
+            skin, torch.as_tensor(obj.vertices), MeshTopology(obj.faces, num_vertices=obj.num_vertices)
+        )
     segment = hand.segment_of_vertex
     touching = sorted(set(samples.segment.numpy()[to_object.distance.numpy() <= TOUCH_DISTANCE].tolist()))
     nearest_kind = np.asarray(PHALANX_KIND)[fill.face_labels(segment)[to_hand.face.numpy()]]
@@ -89,12 +95,22 @@ def grasp_row(ref, hand, fill, samples) -> tuple[dict, dict]:
         "num_touching_segments": len(touching),
         "palm_contact": 0 in touching,
         "thumb_contact": any(s >= 13 for s in touching),
-        **{f"contact_on_{k}_pct": 100.0 * float((nearest_kind[contact] == k).mean()) if contact.any() else 0.0 for k in ("palm", "proximal", "middle", "distal")},
+        **{
+            f"contact_on_{k}_pct": 100.0 * float((nearest_kind[contact] == k).mean()) if contact.any() else 0.0
+            for k in ("palm", "proximal", "middle", "distal")
+        },
         "finger_pose_from_mean_rad": float(np.linalg.norm(offset)),
         "stored_pr_auc_pct": 100.0 * auc.pr_auc,
         "stored_roc_auc_pct": 100.0 * auc.roc_auc,
     }
-    drawing = {"name": ref.name, "object": obj.vertices, "gt": gt, "observed": ~unobserved, "hand": hand_v, "faces": hand.f}
+    drawing = {
+        "name": ref.name,
+        "object": obj.vertices,
+        "gt": gt,
+        "observed": ~unobserved,
+        "hand": hand_v,
+        "faces": hand.f,
+    }
     return row, drawing
 
 
@@ -112,7 +128,9 @@ def contact_sheet(drawings: list[dict], path: Path, columns: int = 4) -> Path:
         obj, hand = d["object"], d["hand"]
         contact = d["gt"] >= 0.4
         rest = ~contact
-        colour = np.where(d["observed"][rest, None], np.array([[0.55, 0.65, 0.85, 1.0]]), np.array([[0.35, 0.35, 0.35, 1.0]]))
+        colour = np.where(
+            d["observed"][rest, None], np.array([[0.55, 0.65, 0.85, 1.0]]), np.array([[0.35, 0.35, 0.35, 1.0]])
+        )
         ax.scatter(*obj[rest].T, c=colour, s=0.4, depthshade=False, linewidths=0)
         ax.scatter(*obj[contact].T, c=_heat(d["gt"][contact]), s=2.0, depthshade=False, linewidths=0)
         ax.add_collection3d(Poly3DCollection(hand[d["faces"]], facecolor=(0.95, 0.75, 0.6, 0.12), edgecolor="none"))
@@ -170,8 +188,8 @@ def main(argv=None) -> int:
     table = pd.DataFrame(rows)
     summary = Path(args.data) / "bench_summary.csv"
     if summary.is_file():
-        from hpr.bench.preshapes import PRESHAPES
         from hpr.bench.make import GRASP_CLASSES
+        from hpr.bench.preshapes import PRESHAPES
 
         made = pd.read_csv(summary)
         made["grasp"] = [f"{Path(p).parent.name}_{Path(p).name}" for p in made["path"]]
@@ -182,7 +200,21 @@ def main(argv=None) -> int:
     if args.sheet:
         contact_sheet(drawings, args.sheet)
     with_class = [c for c in ("strategy", "grasp_class") if c in table]
-    print(table[["grasp", *with_class, "contact_share_pct", "num_touching_segments", "palm_contact", "thumb_contact", "finger_pose_from_mean_rad", "stored_pr_auc_pct", "stored_roc_auc_pct"]].to_string(index=False, float_format="%.2f"))
+    print(
+        table[
+            [
+                "grasp",
+                *with_class,
+                "contact_share_pct",
+                "num_touching_segments",
+                "palm_contact",
+                "thumb_contact",
+                "finger_pose_from_mean_rad",
+                "stored_pr_auc_pct",
+                "stored_roc_auc_pct",
+            ]
+        ].to_string(index=False, float_format="%.2f")
+    )
     numeric = table.select_dtypes("number").mean()
     print("\nmeans:", ", ".join(f"{k} {v:.2f}" for k, v in numeric.items()))
     return 0

@@ -30,8 +30,8 @@ def grasp_row(seq, clean, hand, seed: int, *, simulate: bool) -> dict:
     from calibrate_noise import input_errors
 
     from hpr import metrics
-    from hpr.scoring import result_metrics
     from hpr.refine import Refiner
+    from hpr.scoring import result_metrics
 
     refiner = Refiner(seq, None, seed=seed, hand_model=hand)
     initial = refiner.initial_state()
@@ -42,7 +42,11 @@ def grasp_row(seq, clean, hand, seed: int, *, simulate: bool) -> dict:
     # its initial row is not the input's own error.
     own = input_errors(clean, seq, hand)
     row.update(input_mpjpe_mm=own["mpjpe"], input_pa_mpjpe_mm=own["pa_mpjpe"])
-    row.update(object_center_mm=own["object_center"], object_corners_mm=own["object_corners"], object_rotation_deg=own["object_rotation_deg"])
+    row.update(
+        object_center_mm=own["object_center"],
+        object_corners_mm=own["object_corners"],
+        object_rotation_deg=own["object_rotation_deg"],
+    )
     if simulate:
         from validation.validate import validate_sequence
 
@@ -59,7 +63,8 @@ def main(argv=None) -> int:
     p.add_argument("--protocols", nargs="+", default=["none", "paper", "jitter", "calibrated", "estimator"])
     p.add_argument("--csv", type=Path, help="per-grasp rows")
     p.add_argument("--simulate", nargs="*", default=None, metavar="PROTOCOL",
-                   help="protocols whose noisy input is replayed in MuJoCo (default: all; none without names)")  # fmt: skip
+                   help="protocols whose noisy input is replayed in MuJoCo "
+                   "(default: all; none without names)")  # fmt: skip
     args = p.parse_args(argv)
 
     import pandas as pd
@@ -80,12 +85,24 @@ def main(argv=None) -> int:
             simulate = args.simulate is None or protocol in args.simulate
             row = {"grasp": ref.name, "protocol": protocol, **grasp_row(seq, clean, hand, args.seed, simulate=simulate)}
             rows.append(row)
-            print(f"{ref.name:38s} {protocol:10s} MPJPE {row['mpjpe_mm']:6.2f} mm  PR {row['pr_auc_pct']:6.2f}  ROC {row['roc_auc_pct']:6.2f}"
+            print(f"{ref.name:38s} {protocol:10s} MPJPE {row['mpjpe_mm']:6.2f} mm  PR {row['pr_auc_pct']:6.2f}  "
+                  f"ROC {row['roc_auc_pct']:6.2f}"
                   f"  held {row.get('held', math.nan)}  [{time.perf_counter() - t0:.0f} s]", flush=True)  # fmt: skip
     table = pd.DataFrame(rows)
     if args.csv:
         write_text_atomic(args.csv, table.to_csv(index=False, float_format="%.4f"))
-    columns = ["input_mpjpe_mm", "input_pa_mpjpe_mm", "mpjpe_mm", "pa_mpjpe_mm", "pr_auc_pct", "roc_auc_pct", "max_penetration_mm", "object_center_mm", "object_corners_mm", "object_rotation_deg"]
+    columns = [
+        "input_mpjpe_mm",
+        "input_pa_mpjpe_mm",
+        "mpjpe_mm",
+        "pa_mpjpe_mm",
+        "pr_auc_pct",
+        "roc_auc_pct",
+        "max_penetration_mm",
+        "object_center_mm",
+        "object_corners_mm",
+        "object_rotation_deg",
+    ]
     if "held" in table:
         columns.append("held")
         table["simulated"] = table["held"].notna().astype(float)
@@ -95,15 +112,25 @@ def main(argv=None) -> int:
         if share in means:
             means[share] *= 100.0  # held: of the simulated grasps
     print()
-    print(f"# {len(refs)} grasps of {args.data}, noise seed {args.seed}; means over grasps ({time.perf_counter() - t0:.0f} s)")
-    print("| protocol | input MPJPE (mm) | input PA-MPJPE (mm) | refiner start MPJPE (mm) | refiner start PA-MPJPE (mm) | PR-AUC (%) | ROC-AUC (%) | max penetration (mm) | object centre (mm) | object corners (mm) | object rotation (deg) | held in MuJoCo (% of simulated) | simulated (%) |")
+    print(
+        f"# {len(refs)} grasps of {args.data}, noise seed {args.seed}; "
+        f"means over grasps ({time.perf_counter() - t0:.0f} s)"
+    )
+    print(
+        "| protocol | input MPJPE (mm) | input PA-MPJPE (mm) | refiner start MPJPE (mm) "
+        "| refiner start PA-MPJPE (mm) | PR-AUC (%) | ROC-AUC (%) | max penetration (mm) | object centre (mm) "
+        "| object corners (mm) | object rotation (deg) | held in MuJoCo (% of simulated) | simulated (%) |"
+    )
     print("|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     for protocol, m in means.iterrows():
         cells = [f"{m[c]:.2f}" for c in columns[:10]]
         replayed = args.simulate is None or protocol in args.simulate
         cells += [f"{m[c]:.1f}" if replayed and c in m and np.isfinite(m[c]) else "-" for c in ("held", "simulated")]
         print(f"| {protocol} | " + " | ".join(cells) + " |")
-    print(f"| the paper's initial row (ContactPose) | {PAPER_INITIAL['mpjpe_mm']} | - | - | - | {PAPER_INITIAL['pr_auc_pct']} | {PAPER_INITIAL['roc_auc_pct']} | - | - | - | - | - | - |")
+    print(
+        f"| the paper's initial row (ContactPose) | {PAPER_INITIAL['mpjpe_mm']} | - | - | - "
+        f"| {PAPER_INITIAL['pr_auc_pct']} | {PAPER_INITIAL['roc_auc_pct']} | - | - | - | - | - | - |"
+    )
     return 0
 
 

@@ -22,12 +22,12 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from hpr.config import apply_overrides  # noqa: E402
-from hpr.data.loading import iter_dataset, load_grasp  # noqa: E402
-from hpr.geometry.rotations import axis_angle_to_matrix_np  # noqa: E402
-from hpr.metrics import mpjpe  # noqa: E402
-from hpr.refine.config import RefineConfig, preset_overrides  # noqa: E402
-from hpr.refine.refiner import Refiner  # noqa: E402
+from hpr.config import apply_overrides
+from hpr.data.loading import iter_dataset, load_grasp
+from hpr.geometry.rotations import axis_angle_to_matrix_np
+from hpr.metrics import mpjpe
+from hpr.refine.config import RefineConfig, preset_overrides
+from hpr.refine.refiner import Refiner
 
 
 def main(argv=None) -> int:
@@ -45,11 +45,16 @@ def main(argv=None) -> int:
     result = Refiner(noisy, cfg, seed=args.seed).run()
     out = result.sequence
     hand_t = np.linalg.norm(out.hand_transl - truth.hand_transl, axis=1)
-    rel = np.einsum("tji,tjk->tik", axis_angle_to_matrix_np(out.hand_global_orient), axis_angle_to_matrix_np(truth.hand_global_orient))
+    rel = np.einsum(
+        "tji,tjk->tik",
+        axis_angle_to_matrix_np(out.hand_global_orient),
+        axis_angle_to_matrix_np(truth.hand_global_orient),
+    )
     hand_r = np.degrees(np.arccos(np.clip((np.trace(rel, axis1=1, axis2=2) - 1.0) / 2.0, -1.0, 1.0)))
     obj_t = np.linalg.norm(out.object_transl - truth.object_transl, axis=1)
     print(
-        f"{ref.name} preset {args.preset} {' '.join(args.overrides)}: MPJPE {1e3 * mpjpe(result.hand_joints, truth.gt_joints):.2f} mm; "
+        f"{ref.name} preset {args.preset} {' '.join(args.overrides)}: "
+        f"MPJPE {1e3 * mpjpe(result.hand_joints, truth.gt_joints):.2f} mm; "
         f"hand moved {1e3 * hand_t.mean():.2f} mm, {hand_r.mean():.2f} deg; object moved {1e3 * obj_t.mean():.2f} mm; "
         f"{result.timings['total_s']:.0f} s"
     )

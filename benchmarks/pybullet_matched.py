@@ -24,13 +24,13 @@ import pandas as pd
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from hpr.hand.loading import load_hand_model  # noqa: E402
-from validation.hand_parts import pose_hand  # noqa: E402
-from validation.pybullet_protocol import matched_settings, simulation_displacement  # noqa: E402
-from validation.replay import ReplayConfig  # noqa: E402
-from validation.summary import agreement  # noqa: E402
-from hpr.commands.validate import load_inputs  # noqa: E402
-from validation.validate import _safe_name  # noqa: E402
+from hpr.commands.validate import load_inputs
+from hpr.hand.loading import load_hand_model
+from validation.hand_parts import pose_hand
+from validation.pybullet_protocol import matched_settings, simulation_displacement
+from validation.replay import ReplayConfig
+from validation.summary import agreement
+from validation.validate import _safe_name
 
 
 def main(argv=None) -> int:
@@ -54,10 +54,20 @@ def main(argv=None) -> int:
     published = agreement(static, table["static_displacement_cm"] / 100, table["sim_displacement_cm"] / 100)
     same = agreement(static, table["static_displacement_cm"] / 100, table["matched_cm"] / 100, accept=hold)
     print(f"{args.validated}: published {published.line() if published else 'n/a'}")
-    print(f"{args.validated}: {same.line('PyBullet with matched settings (friction 2, own mass, 1 s)') if same else 'n/a'}")
+    print(
+        f"{args.validated}: "
+        f"{same.line('PyBullet with matched settings (friction 2, own mass, 1 s)') if same else 'n/a'}"
+    )
     both = static.notna()
     differ = both & ((table["matched_cm"] < hold * 100) != (static > 0.5))
-    cols = ["verdict", "static_displacement_cm", "sim_displacement_cm", "matched_cm", "penetration_depth_mm", "sim_hull_bulge_mm"]
+    cols = [
+        "verdict",
+        "static_displacement_cm",
+        "sim_displacement_cm",
+        "matched_cm",
+        "penetration_depth_mm",
+        "sim_hull_bulge_mm",
+    ]
     if differ.any():
         print(table.loc[differ, [c for c in cols if c in table]].round(2).to_string())
     return 0

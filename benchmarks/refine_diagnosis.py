@@ -43,14 +43,14 @@ import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from hpr.config import apply_overrides  # noqa: E402
-from hpr.data.loading import iter_dataset, load_grasp  # noqa: E402
-from hpr.hand.layer import pose_sequence_hand  # noqa: E402
-from hpr.io import write_text_atomic  # noqa: E402
-from hpr.metrics import mpjpe  # noqa: E402
-from hpr.refine import energy as E  # noqa: E402
-from hpr.refine.config import RefineConfig, preset_overrides  # noqa: E402
-from hpr.refine.refiner import Refiner  # noqa: E402
+from hpr.config import apply_overrides
+from hpr.data.loading import iter_dataset, load_grasp
+from hpr.hand.layer import pose_sequence_hand
+from hpr.io import write_text_atomic
+from hpr.metrics import mpjpe
+from hpr.refine import energy as E
+from hpr.refine.config import RefineConfig, preset_overrides
+from hpr.refine.refiner import Refiner
 
 GROUPS = ("finger", "hand_rot", "hand_transl", "object_rot", "object_transl")
 
@@ -103,7 +103,17 @@ def diagnose(ref, args, cfg: RefineConfig) -> tuple[list[dict], list[dict], dict
                 if group == "finger" and n > 0:
                     # -gradient is the step direction (Adam's sign aside).
                     cos = float(-(g @ towards) / (n * float(towards.norm())))
-                rows.append({"grasp": ref.name, "epoch": epoch, "group": group, "term": k, "norm": n, "share": n / total, "cos_truth": cos})
+                rows.append(
+                    {
+                        "grasp": ref.name,
+                        "epoch": epoch,
+                        "group": group,
+                        "term": k,
+                        "norm": n,
+                        "share": n / total,
+                        "cos_truth": cos,
+                    }
+                )
 
     if 0 in wanted:
         record(0)
@@ -112,7 +122,9 @@ def diagnose(ref, args, cfg: RefineConfig) -> tuple[list[dict], list[dict], dict
     travel_rows = []
     for c in range(theta0.numel()):
         err, trav = float(towards[c]), float(theta1[c] - theta0[c])
-        travel_rows.append({"grasp": ref.name, "coefficient": c, "error": err, "travel": trav, "ratio": trav / err if err else np.nan})
+        travel_rows.append(
+            {"grasp": ref.name, "coefficient": c, "error": err, "travel": trav, "ratio": trav / err if err else np.nan}
+        )
     initial = pose_sequence_hand(refiner.layer.model, noisy).joints21.numpy()
     summary = {
         "grasp": ref.name,
@@ -151,7 +163,14 @@ def main(argv=None) -> int:
         write_text_atomic(out.with_name(out.name + "_mpjpe.csv"), pd.DataFrame(summaries).to_csv(index=False))
     frame = pd.DataFrame(grads)
     print(frame.groupby(["group", "epoch", "term"])["share"].mean().unstack("term").round(3).to_string())
-    print(frame[frame.group == "finger"].groupby(["epoch", "term"])["cos_truth"].mean().unstack("term").round(3).to_string())
+    print(
+        frame[frame.group == "finger"]
+        .groupby(["epoch", "term"])["cos_truth"]
+        .mean()
+        .unstack("term")
+        .round(3)
+        .to_string()
+    )
     t = pd.DataFrame(travel)
     print("travel/error median per grasp:", t.groupby("grasp")["ratio"].median().round(2).to_dict())
     return 0

@@ -23,13 +23,13 @@ import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from hpr.data.loading import iter_dataset, load_grasp  # noqa: E402
-from hpr.geometry.distances import MeshTopology, signed_distance  # noqa: E402
-from hpr.geometry.rotations import axis_angle_to_matrix_np  # noqa: E402
-from hpr.hand.generator.skeleton import CHAINS, TIP_ORDER  # noqa: E402
-from hpr.hand.layer import pose_sequence_hand  # noqa: E402
-from hpr.hand.loading import load_hand_model  # noqa: E402
-from hpr.hand.model import OPENPOSE_ORDER  # noqa: E402
+from hpr.data.loading import iter_dataset, load_grasp
+from hpr.geometry.distances import MeshTopology, signed_distance
+from hpr.geometry.rotations import axis_angle_to_matrix_np
+from hpr.hand.generator.skeleton import CHAINS, TIP_ORDER
+from hpr.hand.layer import pose_sequence_hand
+from hpr.hand.loading import load_hand_model
+from hpr.hand.model import OPENPOSE_ORDER
 
 
 def finger_joints21(digit: str) -> np.ndarray:
@@ -56,14 +56,21 @@ def main(argv=None) -> int:
         local = (skin - truth.object_transl[0]) @ rot  # into the object frame
         obj = truth.object
         with torch.no_grad():
-            d = signed_distance(torch.from_numpy(local), torch.from_numpy(obj.vertices), MeshTopology(obj.faces, num_vertices=obj.num_vertices)).distance.numpy()
+            d = signed_distance(
+                torch.from_numpy(local),
+                torch.from_numpy(obj.vertices),
+                MeshTopology(obj.faces, num_vertices=obj.num_vertices),
+            ).distance.numpy()
         err = np.linalg.norm(pose_sequence_hand(model, noisy, [0]).joints21.numpy()[0] - truth.gt_joints[0], axis=1)
         free = [digit for digit in TIP_ORDER if d[owner == CHAINS[digit][-1]].min() > args.gap]
         share = sum(err[finger_joints21(digit)].sum() for digit in free) / err.size
         total.append(err.mean())
         unseen.append(share)
         print(f"{ref.name:32s} MPJPE {1e3 * err.mean():5.2f} mm, on {len(free)} free finger(s) {1e3 * share:5.2f} mm")
-    print(f"share of the mean initial MPJPE on fingers whose tip is > {1e3 * args.gap:g} mm from the object: {100 * np.sum(unseen) / np.sum(total):.1f} %")
+    print(
+        f"share of the mean initial MPJPE on fingers whose tip is > {1e3 * args.gap:g} mm from the object: "
+        f"{100 * np.sum(unseen) / np.sum(total):.1f} %"
+    )
     return 0
 
 

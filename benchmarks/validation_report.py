@@ -23,8 +23,8 @@ import pandas as pd
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from hpr.io import write_text_atomic  # noqa: E402
-from validation.summary import agreement, verdict_counts  # noqa: E402
+from hpr.io import write_text_atomic
+from validation.summary import agreement, verdict_counts
 
 
 def _median(series) -> float:
@@ -48,7 +48,8 @@ def verdict_row(label: str, table: pd.DataFrame) -> str:
     cosine = _median(table.get("force_cosine_median", pd.Series(dtype=float)))
     return (
         f"| {label} | {n} | {c['held']} ({100 * c['held'] / n:.1f} %) | {c['held_by_penetration']} | {c['dropped']} | "
-        f"{c['failed']} | {_median(table.loc[simulated, 'max_drift_mm']):.1f} | {_median(table['penetration_depth_mm']):.2f} "
+        f"{c['failed']} | {_median(table.loc[simulated, 'max_drift_mm']):.1f} | "
+        f"{_median(table['penetration_depth_mm']):.2f} "
         f"| {'' if np.isnan(cosine) else f'{cosine:.3f}'} {pyb}"
     )
 
@@ -63,8 +64,8 @@ HEADER = (
 
 DETAIL = [
     "name", "verdict", "static_displacement_cm", "static_held", "sim_displacement_cm", "penetration_depth_mm",
-    "mujoco_penetration_mm", "mujoco_penetration_tolerance_mm", "initial_penetration_mm", "collision_fidelity_mm", "sim_hull_bulge_mm",
-    "hand_fidelity_mm", "reason",
+    "mujoco_penetration_mm", "mujoco_penetration_tolerance_mm", "initial_penetration_mm", "collision_fidelity_mm",
+    "sim_hull_bulge_mm", "hand_fidelity_mm", "reason",
 ]  # fmt: skip
 
 
@@ -88,7 +89,9 @@ def markdown(frame: pd.DataFrame) -> str:
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--table", action="append", required=True, metavar="LABEL=DIR", help="hpr validate folder, repeatable")
+    ap.add_argument(
+        "--table", action="append", required=True, metavar="LABEL=DIR", help="hpr validate folder, repeatable"
+    )
     ap.add_argument("--out", required=True)
     args = ap.parse_args(argv)
     tables = []

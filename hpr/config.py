@@ -19,8 +19,9 @@ import math
 import re
 import tomllib
 import typing
+from collections.abc import Iterable
 from pathlib import Path
-from typing import Any, Iterable, TypeVar
+from typing import Any, TypeVar
 
 from hpr.errors import HprError
 

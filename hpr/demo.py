@@ -46,7 +46,13 @@ class DemoConfig:
     """
 
     #: Ranges of the numbers that are not [0, inf) (hpr.config.check_ranges).
-    RANGES: ClassVar[dict[str, str]] = {"grasps": "[1, inf)", "frames": "[2, inf)", "workers": "[1, 1024]", "seed": "[0, 4294967295]", "epochs": "[0, 1000000]"}
+    RANGES: ClassVar[dict[str, str]] = {
+        "grasps": "[1, inf)",
+        "frames": "[2, inf)",
+        "workers": "[1, 1024]",
+        "seed": "[0, 4294967295]",
+        "epochs": "[0, 1000000]",
+    }
 
     object_name: str = "013_apple"
     grasps: int = 2
@@ -89,7 +95,9 @@ def make_sample(sample_dir: str | Path, config: DemoConfig | None = None, *, pro
     return sample_dir
 
 
-def run_demo(out_dir: str | Path = "demo_output", config: DemoConfig | None = None, *, progress: bool = True) -> DemoOutputs:
+def run_demo(
+    out_dir: str | Path = "demo_output", config: DemoConfig | None = None, *, progress: bool = True
+) -> DemoOutputs:
     """Make the sample, refine and validate every grasp, write reports and recordings.
 
     Parameters
@@ -117,7 +125,9 @@ def run_demo(out_dir: str | Path = "demo_output", config: DemoConfig | None = No
     refine = preset_config(cfg.preset)
     sample = make_sample(out / "sample_data", cfg, progress=progress)
     refine = dataclasses.replace(refine, schedule=dataclasses.replace(refine.schedule, epochs=cfg.epochs))
-    run_cfg = RunConfig(noise="paper", seed=cfg.seed, record=True, workers=cfg.workers, progress=progress, refine=refine)
+    run_cfg = RunConfig(
+        noise="paper", seed=cfg.seed, record=True, workers=cfg.workers, progress=progress, refine=refine
+    )
     summary = run_dataset(sample, out / "run", run_cfg)
     run_dir = Path(summary.out_dir)
     return DemoOutputs(

@@ -66,7 +66,7 @@ def unmet_dependencies(distribution: str = "hpr") -> list[str]:
     return [message for message, _ in _unmet(distribution)]
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def _unmet_once(distribution: str) -> tuple[tuple[str, str], ...]:
     return tuple(_unmet(distribution))
 

@@ -80,9 +80,13 @@ def evaluate_sequence(
     """
     from hpr.refine import refine_and_score
 
-    _, result = refine_and_score(sequence, config, seed=seed, device=device, hand_model=hand_model, progress=progress, mesh_metrics=True)
+    _, result = refine_and_score(
+        sequence, config, seed=seed, device=device, hand_model=hand_model, progress=progress, mesh_metrics=True
+    )
     row: dict[str, Any] = {"sequence": sequence.name, "object": sequence.object.name, "frames": sequence.num_frames}
-    row.update({f"{stem}_{which}": math.nan for _, stem in METRICS for which in ("initial", "refined")})  # the table's columns
+    row.update(
+        {f"{stem}_{which}": math.nan for _, stem in METRICS for which in ("initial", "refined")}
+    )  # the table's columns
     row.update(result.metrics)
     row.update(learned_force_metrics(result))
     row["epochs"] = result.epochs_completed
@@ -134,7 +138,9 @@ def summarise(per_sequence) -> Any:
     if "learned_force_cosine_median" in ok:
         # Median over the grasps whose learned force reaches 0.05 N (NaN if none does).
         rows[1]["Force cosine learned/needed"] = float(ok["learned_force_cosine_median"].median())
-        rows[1]["Learned / needed force (median)"] = float(np.median(ok["learned_hand_force_n_median"] / ok["needed_hand_force_n_median"]))
+        rows[1]["Learned / needed force (median)"] = float(
+            np.median(ok["learned_hand_force_n_median"] / ok["needed_hand_force_n_median"])
+        )
     return pd.DataFrame(rows)
 
 
@@ -206,8 +212,18 @@ def evaluate_dataset(
     if not refs:
         raise HprError(f"data set {root} has no one-handed grasp")
     with locked_dir(out_dir, what="output folder"):
-        return _evaluate_locked(refs, out_dir, noise=noise, seed=seed, config=config, device=device,
-                                hand_model=hand_model, mano_dir=mano_dir, save_results=save_results, progress=progress)
+        return _evaluate_locked(
+            refs,
+            out_dir,
+            noise=noise,
+            seed=seed,
+            config=config,
+            device=device,
+            hand_model=hand_model,
+            mano_dir=mano_dir,
+            save_results=save_results,
+            progress=progress,
+        )
 
 
 def _evaluate_locked(refs, out_dir: Path, *, noise, seed, config, device, hand_model, mano_dir, save_results, progress):
@@ -233,10 +249,24 @@ def _evaluate_locked(refs, out_dir: Path, *, noise, seed, config, device, hand_m
                     ev.result.save(out_dir / "results" / ref.name)
                 rows.append(ev.row)
             except HprError as exc:
-                rows.append({"sequence": ref.name, "object": ref.object_name, "error": str(exc), "refine_s": time.perf_counter() - t0})
-            except Exception as exc:  # noqa: BLE001 - one failing grasp must not stop the run
+                rows.append(
+                    {
+                        "sequence": ref.name,
+                        "object": ref.object_name,
+                        "error": str(exc),
+                        "refine_s": time.perf_counter() - t0,
+                    }
+                )
+            except Exception as exc:
                 last = traceback.format_exception_only(type(exc), exc)[-1].strip()
-                rows.append({"sequence": ref.name, "object": ref.object_name, "error": last, "refine_s": time.perf_counter() - t0})
+                rows.append(
+                    {
+                        "sequence": ref.name,
+                        "object": ref.object_name,
+                        "error": last,
+                        "refine_s": time.perf_counter() - t0,
+                    }
+                )
             if bar is not None:
                 bar.update(1)
     finally:

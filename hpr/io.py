@@ -10,8 +10,9 @@ import math
 import os
 import shutil
 import tempfile
+from collections.abc import Iterator
 from pathlib import Path
-from typing import Any, Iterator
+from typing import Any
 
 
 def cache_dir(kind: str) -> Path:
@@ -339,7 +340,9 @@ def locked_dir(path: str | Path, what: str = "run folder") -> Iterator[Path]:
             except OSError:
                 fh.seek(0)
                 holder = fh.read().strip() or "another process"
-                raise HprError(f"{what} {path} is in use by another hpr command ({holder}); wait for it to finish") from None
+                raise HprError(
+                    f"{what} {path} is in use by another hpr command ({holder}); wait for it to finish"
+                ) from None
             fh.seek(0)
             fh.truncate()
             fh.write(f"pid {os.getpid()}\n")

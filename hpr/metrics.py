@@ -65,6 +65,7 @@ import torch
 
 from hpr.errors import HprError, require_finite
 
+
 @dataclass(frozen=True)
 class ContactAUC:
     """Areas under the precision-recall and ROC curves, fractions in [0, 1].
@@ -121,7 +122,9 @@ def mpjpe(pred_joints, gt_joints) -> float:
     -------
     float
     """
-    errors = _vector_errors(pred_joints, gt_joints, ("predicted joints", "ground-truth joints"), "joint arrays", "(..., J, 3)")
+    errors = _vector_errors(
+        pred_joints, gt_joints, ("predicted joints", "ground-truth joints"), "joint arrays", "(..., J, 3)"
+    )
     return float(errors.mean())
 
 
@@ -140,7 +143,9 @@ def pa_mpjpe(pred_joints, gt_joints) -> float:
     -------
     float
     """
-    pred, gt = _same_vectors(pred_joints, gt_joints, ("predicted joints", "ground-truth joints"), "joint arrays", "(..., J, 3)")
+    pred, gt = _same_vectors(
+        pred_joints, gt_joints, ("predicted joints", "ground-truth joints"), "joint arrays", "(..., J, 3)"
+    )
     pred = pred.reshape(-1, *pred.shape[-2:])
     gt = gt.reshape(pred.shape)
     p = pred - pred.mean(axis=1, keepdims=True)
@@ -193,7 +198,10 @@ def object_pose_error(object_vertices, rotvec, transl, gt_rotvec, gt_transl) -> 
     from scipy.spatial.transform import Rotation
 
     verts = _as_array(object_vertices, "object vertices")
-    poses = [_as_array(x, name) for x, name in ((rotvec, "rotvec"), (transl, "transl"), (gt_rotvec, "gt_rotvec"), (gt_transl, "gt_transl"))]
+    poses = [
+        _as_array(x, name)
+        for x, name in ((rotvec, "rotvec"), (transl, "transl"), (gt_rotvec, "gt_rotvec"), (gt_transl, "gt_transl"))
+    ]
     if verts.ndim != 2 or verts.shape[1] != 3 or len(verts) == 0:
         raise HprError(f"object vertices must have shape (N, 3), not {verts.shape}")
     shapes = {p.shape for p in poses}
@@ -376,7 +384,15 @@ def acceleration_error(pred_joints, gt_joints, fps: float) -> float:
     return float(np.linalg.norm(acc(a) - acc(b), axis=-1).mean())
 
 
-def contact_sliding(hand_vertices, distances: np.ndarray, object_rotvec, object_transl, *, threshold: float = 0.003, min_frames: int = 15) -> float:
+def contact_sliding(
+    hand_vertices,
+    distances: np.ndarray,
+    object_rotvec,
+    object_transl,
+    *,
+    threshold: float = 0.003,
+    min_frames: int = 15,
+) -> float:
     """ARCTIC's MDev on the estimate's own contact windows, metres per frame (NaN if none).
 
     Parameters
@@ -503,11 +519,15 @@ def force_residual(learned_net, observed_net) -> float:
     -------
     float
     """
-    errors = _vector_errors(learned_net, observed_net, ("learned net force", "observed net force"), "force arrays", "(T, 3)")
+    errors = _vector_errors(
+        learned_net, observed_net, ("learned net force", "observed net force"), "force arrays", "(T, 3)"
+    )
     return float(np.sqrt(np.mean(errors**2)))
 
 
-def force_agreement(simulated: np.ndarray, reference: np.ndarray, *, min_force: float = 0.05) -> tuple[float, float, np.ndarray]:
+def force_agreement(
+    simulated: np.ndarray, reference: np.ndarray, *, min_force: float = 0.05
+) -> tuple[float, float, np.ndarray]:
     """Per-frame cosine similarity and medians of it and of the relative magnitude error.
 
     Parameters

@@ -1,8 +1,8 @@
 """rerun recordings of one grasp: initial, refined and simulated, forces, energies.
 
 :func:`record_grasp` writes an ``.rrd`` file offline (no viewer needed; it works
-headless) and :func:`show_recording` opens one in rerun's viewer, native or in the
-browser (``hpr show``); :func:`read_recording` indexes one with rerun's own reader.
+headless); :mod:`hpr.recording_files` reads one back and opens it in rerun's viewer
+(``hpr show``).
 
 Entities (timeline in brackets; "static" is logged once):
 
@@ -43,10 +43,6 @@ translated by the centre-of-mass drift. Where ``per_frame`` also has
 from __future__ import annotations
 
 import math
-import os
-import shutil
-import subprocess
-import sys
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, ClassVar
@@ -274,7 +270,11 @@ def record_grasp(
             g = np.asarray(seq.gravity, dtype=np.float64)
             if np.linalg.norm(g) > 0 and g[1] < 0 and abs(g[1]) > 0.99 * np.linalg.norm(g):
                 rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Y_UP, static=True)
-            rec.log("info", rr.TextDocument(_info_text(seq, refinement, validation), media_type="text/markdown"), static=True)
+            rec.log(
+                "info",
+                rr.TextDocument(_info_text(seq, refinement, validation), media_type="text/markdown"),
+                static=True,
+            )
 
             poses = {"initial": (seq.object_rotvec, seq.object_transl)}
             if refinement is not None:
@@ -297,17 +297,33 @@ def record_grasp(
                 rec.send_columns(
                     entity,
                     indexes=[rr.TimeColumn("frame", sequence=frames)],
-                    columns=rr.Transform3D.columns(translation=np.asarray(tr, dtype=np.float32)[frames], quaternion=_quat_xyzw(rv)[frames]),
+                    columns=rr.Transform3D.columns(
+                        translation=np.asarray(tr, dtype=np.float32)[frames], quaternion=_quat_xyzw(rv)[frames]
+                    ),
                 )
 
-            rec.log("world/hand/initial", rr.Mesh3D.from_fields(triangle_indices=faces_h, albedo_factor=np.asarray(_COLOURS["hand_initial"], dtype=np.uint8)), static=True)
+            rec.log(
+                "world/hand/initial",
+                rr.Mesh3D.from_fields(
+                    triangle_indices=faces_h, albedo_factor=np.asarray(_COLOURS["hand_initial"], dtype=np.uint8)
+                ),
+                static=True,
+            )
             hand_init, joints_init = hand_vertices_and_joints(seq, hand_model, frames)
             _log_points(rec, "world/joints/initial", frames, joints_init, (200, 120, 200, 255))
             if seq.gt_joints is not None:
                 _log_points(rec, "world/joints/gt", frames, seq.gt_joints[frames], (20, 20, 20, 255))
             if refinement is not None:
-                rec.log("world/hand/refined", rr.Mesh3D.from_fields(triangle_indices=faces_h, albedo_factor=np.asarray(_COLOURS["hand_refined"], dtype=np.uint8)), static=True)
-                _log_points(rec, "world/joints/refined", frames, np.asarray(refinement.hand_joints)[frames], (240, 160, 60, 255))
+                rec.log(
+                    "world/hand/refined",
+                    rr.Mesh3D.from_fields(
+                        triangle_indices=faces_h, albedo_factor=np.asarray(_COLOURS["hand_refined"], dtype=np.uint8)
+                    ),
+                    static=True,
+                )
+                _log_points(
+                    rec, "world/joints/refined", frames, np.asarray(refinement.hand_joints)[frames], (240, 160, 60, 255)
+                )
 
             for i, f in enumerate(frames):
                 rec.set_time("frame", sequence=int(f))
@@ -342,12 +358,18 @@ def _log_refined_frame(rec, refinement, seq, f: int, cfg: RecordConfig) -> None:
     import rerun as rr
 
     ref = refinement.sequence
-    rec.log("world/hand/refined", rr.Mesh3D.from_fields(vertex_positions=np.asarray(refinement.hand_vertices[f], dtype=np.float32)))
+    rec.log(
+        "world/hand/refined",
+        rr.Mesh3D.from_fields(vertex_positions=np.asarray(refinement.hand_vertices[f], dtype=np.float32)),
+    )
     prob = np.asarray(refinement.contact_prob[f])
     rec.log("world/object/refined", rr.Mesh3D.from_fields(vertex_colors=contact_colours(prob)))
     origins = _object_world(seq, ref.object_rotvec[f : f + 1], ref.object_transl[f : f + 1])[0]
     for kind, forces in (("normal", refinement.normal_force[f]), ("friction", refinement.friction_force[f])):
-        rec.log(f"world/forces/{kind}", _arrows(origins, np.asarray(forces, dtype=np.float32), cfg.force_scale, cfg.min_force, _COLOURS[kind]))
+        rec.log(
+            f"world/forces/{kind}",
+            _arrows(origins, np.asarray(forces, dtype=np.float32), cfg.force_scale, cfg.min_force, _COLOURS[kind]),
+        )
 
 
 def _com_world(seq, rotvec: np.ndarray, transl: np.ndarray) -> np.ndarray:
@@ -375,12 +397,24 @@ def _log_net_forces(rec, refinement, seq, table, frames: np.ndarray, cfg: Record
             f"world/forces/{kind}",
             indexes=[rr.TimeColumn("frame", sequence=frames)],
             columns=rr.Arrows3D.columns(
-                origins=origin[frames].astype(np.float32), vectors=(force[frames] * cfg.net_force_scale).astype(np.float32)
+                origins=origin[frames].astype(np.float32),
+                vectors=(force[frames] * cfg.net_force_scale).astype(np.float32),
             ),
         )
-        rec.log(f"world/forces/{kind}", rr.Arrows3D.from_fields(colors=np.asarray(_COLOURS[kind], dtype=np.uint8)), static=True)
+        rec.log(
+            f"world/forces/{kind}",
+            rr.Arrows3D.from_fields(colors=np.asarray(_COLOURS[kind], dtype=np.uint8)),
+            static=True,
+        )
         name = kind.split("_", 1)[1]
-        _series(rec, f"plots/force/{name}_N", "frame", np.arange(seq.num_frames), np.linalg.norm(force, axis=1), f"|f| {name} (N)")
+        _series(
+            rec,
+            f"plots/force/{name}_N",
+            "frame",
+            np.arange(seq.num_frames),
+            np.linalg.norm(force, axis=1),
+            f"|f| {name} (N)",
+        )
 
 
 def _log_energies(rec, refinement) -> None:
@@ -399,9 +433,23 @@ def _log_validation_series(rec, table, seq, refined_pose) -> None:
 
     frame = np.asarray(table["frame"], dtype=np.int64) if "frame" in table.columns else np.arange(len(table))
     if "drift_m" in table.columns:
-        _series(rec, "plots/drift/translation_mm", "frame", frame, np.asarray(table["drift_m"], dtype=np.float64) * 1e3, "drift (mm)")
+        _series(
+            rec,
+            "plots/drift/translation_mm",
+            "frame",
+            frame,
+            np.asarray(table["drift_m"], dtype=np.float64) * 1e3,
+            "drift (mm)",
+        )
     if "rot_drift_rad" in table.columns:
-        _series(rec, "plots/drift/rotation_deg", "frame", frame, np.degrees(np.asarray(table["rot_drift_rad"], dtype=np.float64)), "rotation drift (deg)")
+        _series(
+            rec,
+            "plots/drift/rotation_deg",
+            "frame",
+            frame,
+            np.degrees(np.asarray(table["rot_drift_rad"], dtype=np.float64)),
+            "rotation drift (deg)",
+        )
     for kind, cols, colour in (
         ("simulated", ["com_x_m", "com_y_m", "com_z_m"], _COLOURS["simulated"]),
         ("reference", ["ref_com_x_m", "ref_com_y_m", "ref_com_z_m"], (20, 20, 20, 255)),
@@ -413,11 +461,19 @@ def _log_validation_series(rec, table, seq, refined_pose) -> None:
                 indexes=[rr.TimeColumn("frame", sequence=frame)],
                 columns=rr.Points3D.columns(positions=pts.astype(np.float32)),
             )
-            rec.log(f"world/com/{kind}", rr.Points3D.from_fields(colors=np.asarray(colour, dtype=np.uint8), radii=0.004), static=True)
+            rec.log(
+                f"world/com/{kind}",
+                rr.Points3D.from_fields(colors=np.asarray(colour, dtype=np.uint8), radii=0.004),
+                static=True,
+            )
 
 
 def _info_text(seq, refinement, validation) -> str:
-    lines = [f"# {seq.name}", "", f"- object: {seq.object.name}, {seq.object.mass * 1e3:.1f} g, {seq.object.num_vertices} vertices"]
+    lines = [
+        f"# {seq.name}",
+        "",
+        f"- object: {seq.object.name}, {seq.object.mass * 1e3:.1f} g, {seq.object.num_vertices} vertices",
+    ]
     lines.append(f"- frames: {seq.num_frames} at {seq.fps:g} fps")
     noise = seq.meta.get("noise") if isinstance(seq.meta, dict) else None
     if noise:
@@ -426,154 +482,13 @@ def _info_text(seq, refinement, validation) -> str:
         lines.append(f"- refined: {refinement.epochs_completed} epochs, seed {refinement.seed}")
     if validation is not None and hasattr(validation, "held"):
         drift = getattr(validation, "max_translation_drift", math.nan)
-        lines.append(f"- simulation: {'held' if validation.held else 'not held'}, max drift {drift * 1e3:.1f} mm, status {getattr(validation, 'status', '')}")
+        lines.append(
+            f"- simulation: {'held' if validation.held else 'not held'}, max drift {drift * 1e3:.1f} mm, "
+            f"status {getattr(validation, 'status', '')}"
+        )
     lines.append("")
-    lines.append("Arrows: red normal, blue friction (per vertex); orange learned, green simulated, black ground-truth net hand force.")
+    lines.append(
+        "Arrows: red normal, blue friction (per vertex); orange learned, green simulated, "
+        "black ground-truth net hand force."
+    )
     return "\n".join(lines)
-
-
-# ------------------------------------------------------------------- read back
-@dataclass
-class EntityRows:
-    """Rows of one entity in a recording.
-
-    Attributes
-    ----------
-    static_rows : int
-        Rows logged as static.
-    rows : dict of str -> int
-        Temporal rows per timeline (``frame``, ``epoch``; rerun also adds
-        ``log_time`` to rows logged with ``log``).
-    components : set of str
-        Component columns seen (e.g. ``"Mesh3D:vertex_positions"``).
-    """
-
-    static_rows: int = 0
-    rows: dict[str, int] | None = None
-    components: set[str] | None = None
-
-
-def read_recording(path: str | Path) -> dict[str, EntityRows]:
-    """Index a recording with rerun's own reader (:class:`rerun.chunk.RrdReader`).
-
-    Parameters
-    ----------
-    path : str or Path
-        An ``.rrd`` file.
-
-    Returns
-    -------
-    dict of str -> EntityRows
-        Keyed by entity path without the leading slash (``"world/object/refined"``).
-
-    Raises
-    ------
-    HprError
-        The file does not exist, cannot be read, or holds no recording.
-    """
-    from rerun.chunk import RrdReader
-
-    path = Path(path)
-    if not path.is_file():
-        raise HprError(f"recording {path} does not exist")
-    try:
-        reader = RrdReader(path)
-        if not reader.recordings():
-            raise HprError(f"recording {path} holds no rerun recording")
-        out: dict[str, EntityRows] = {}
-        for chunk in reader.stream():
-            entity = chunk.entity_path.lstrip("/")
-            item = out.setdefault(entity, EntityRows(rows={}, components=set()))
-            names = set(chunk.to_record_batch().schema.names)
-            item.components |= {n for n in names if ":" in n}
-            if chunk.is_static:
-                item.static_rows += chunk.num_rows
-            else:
-                for timeline in chunk.timeline_names:
-                    item.rows[timeline] = item.rows.get(timeline, 0) + chunk.num_rows
-    except HprError:
-        raise
-    except Exception as exc:  # rerun raises plain ValueError/OSError with varying texts
-        raise HprError(f"recording {path} is not a readable .rrd file ({exc})") from None
-    return out
-
-
-# ------------------------------------------------------------------------ show
-def resolve_recording(path: str | Path) -> Path:
-    """The ``.rrd`` of ``path``: the file itself, or ``recording.rrd`` in a grasp folder."""
-    path = Path(path)
-    if path.is_dir():
-        candidate = path / RECORDING_NAME
-        if candidate.is_file():
-            return candidate
-        found = sorted(path.glob("*.rrd"))
-        if len(found) == 1:
-            return found[0]
-        raise HprError(f"{path} holds no {RECORDING_NAME}; run `hpr run ... --record` to make one")
-    if not path.is_file():
-        raise HprError(f"recording {path} does not exist")
-    if path.suffix != ".rrd":
-        raise HprError(f"{path} is not an .rrd recording")
-    return path
-
-
-def rerun_executable() -> list[str]:
-    """How to start rerun's CLI: the ``rerun`` script next to this Python, on PATH, or
-    ``python -m rerun`` (all come with the rerun-sdk wheel)."""
-    beside = Path(sys.executable).with_name("rerun")
-    if beside.is_file():
-        return [str(beside)]
-    found = shutil.which("rerun")
-    if found:
-        return [found]
-    return [sys.executable, "-m", "rerun"]
-
-
-def viewer_command(path: str | Path, *, web: bool = False, port: int = 9090, grpc_port: int = 9876) -> list[str]:
-    """The command line that opens ``path`` (an ``.rrd``) in rerun's viewer.
-
-    Parameters
-    ----------
-    path : str or Path
-    web : bool
-        Serve rerun's web viewer on ``http://127.0.0.1:port`` instead of a native window.
-    port, grpc_port : int
-        Web viewer HTTP port and the gRPC port it streams the recording over (web only).
-    """
-    cmd = rerun_executable()
-    if web:
-        cmd += ["--web-viewer", "--bind", "127.0.0.1", "--web-viewer-port", str(port), "--port", str(grpc_port)]
-    return cmd + [str(path)]
-
-
-def show_recording(path: str | Path, web: bool = False, *, port: int = 9090, grpc_port: int = 9876) -> int:
-    """Open a recording in rerun's viewer and wait until it is closed (Ctrl-C stops a web one).
-
-    Parameters
-    ----------
-    path : str or Path
-        An ``.rrd`` file or a grasp folder of ``hpr run`` (``RUN_DIR/GRASP``).
-    web : bool
-        Serve the web viewer on localhost (``http://127.0.0.1:port``) instead of a
-        native window (needed where there is no display).
-    port, grpc_port : int
-        See :func:`viewer_command`.
-
-    Returns
-    -------
-    int
-        The viewer's exit status.
-    """
-    rrd = resolve_recording(path)
-    read_recording(rrd)  # a broken file gets a clear message, not a viewer error
-    if not web and sys.platform.startswith("linux") and not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
-        raise HprError("no display here for rerun's native viewer; use --web to serve it in a browser")
-    cmd = viewer_command(rrd, web=web, port=port, grpc_port=grpc_port)
-    if web:
-        print(f"hpr: serving {rrd} at http://127.0.0.1:{port} (Ctrl-C stops)", file=sys.stderr)
-    try:
-        return subprocess.call(cmd)
-    except FileNotFoundError:
-        raise HprError("rerun's viewer was not found; install rerun-sdk (pip install rerun-sdk)") from None
-    except KeyboardInterrupt:
-        return 0

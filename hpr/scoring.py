@@ -10,7 +10,8 @@ against Newton's law on the refined motion.
 from __future__ import annotations
 
 import math
-from typing import Any, Callable
+from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 
@@ -32,6 +33,7 @@ METRICS = (
 #: The column stems that need no hand mesh (what ``hpr run`` reports; it measures
 #: penetration, and DeepSimHO's SD and SR, in the simulator instead).
 POSE_CONTACT_STEMS = (*(stem for _, stem in METRICS[:3]), "accel_error_m_s2")
+
 
 def pose_metrics(
     *,
@@ -86,7 +88,9 @@ def pose_metrics(
         kwargs = dict(object_rotvec=sequence.object_rotvec, object_transl=sequence.object_transl, frames=frames)
         depth = metrics.penetration_depths(hand_vertices, hand_faces, sequence.object, **kwargs).per_frame
         out["max_penetration"], out["mean_penetration"] = 1e3 * float(depth.max()), 1e3 * float(depth.mean())
-        out["intersection_volume"] = 1e6 * metrics.intersection_volume(hand_vertices, hand_faces, sequence.object, **kwargs)
+        out["intersection_volume"] = 1e6 * metrics.intersection_volume(
+            hand_vertices, hand_faces, sequence.object, **kwargs
+        )
         pose = (sequence.object_rotvec, sequence.object_transl)
         near = metrics.surface_distances(hand_vertices, sequence.object, *pose, within=0.003)
         out["contact_frames"] = 100.0 * metrics.contact_frame_share(near, threshold=0.002)
@@ -168,7 +172,11 @@ def learned_force_metrics(result) -> dict[str, float]:
 
 #: The paper's Table 1 metrics as the summary tables label them: (label, column stem,
 #: unit, whether higher is better).
-TABLE1 = (("MPJPE", "mpjpe_mm", "mm", False), ("PR-AUC", "pr_auc_pct", "%", True), ("ROC-AUC", "roc_auc_pct", "%", True))
+TABLE1 = (
+    ("MPJPE", "mpjpe_mm", "mm", False),
+    ("PR-AUC", "pr_auc_pct", "%", True),
+    ("ROC-AUC", "roc_auc_pct", "%", True),
+)
 
 
 def table1_columns(mean: Callable[[str], float], which: str) -> dict[str, float]:
@@ -181,7 +189,9 @@ def improved_columns(values: Callable[[str], Any]) -> dict[str, float]:
     """``"MPJPE improved (%)"``, ... : :func:`improved_share` of the columns
     ``<stem>_initial`` and ``<stem>_refined`` that ``values(column)`` returns."""
     return {
-        f"{label} improved (%)": improved_share(values(f"{stem}_initial"), values(f"{stem}_refined"), higher_is_better=higher)
+        f"{label} improved (%)": improved_share(
+            values(f"{stem}_initial"), values(f"{stem}_refined"), higher_is_better=higher
+        )
         for label, stem, _, higher in TABLE1
     }
 

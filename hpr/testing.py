@@ -43,7 +43,6 @@ from hpr.hand.layer import HandLayer
 from hpr.hand.model import MANO_PARENTS, HandModel
 from hpr.objects.mesh import ObjectMesh
 
-
 #: Box corners, unit half-extent, and outward triangles (trimesh's box winding).
 _CORNERS = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)], dtype=np.float64)
 _BOX_FACES = np.array(
@@ -235,7 +234,13 @@ def pinch_grasp(
 
 
 def resting_box(
-    *, box_size: float = 0.04, mass: float = 1.0, num_frames: int = 31, fps: float = 30.0, gravity=(0.0, -9.8, 0.0), name: str = "resting"
+    *,
+    box_size: float = 0.04,
+    mass: float = 1.0,
+    num_frames: int = 31,
+    fps: float = 30.0,
+    gravity=(0.0, -9.8, 0.0),
+    name: str = "resting",
 ):
     """A box resting on a palm plate (wrist part), hand and box still.
 
@@ -367,7 +372,9 @@ def toy_sequence(
 
     fill = fill_holes(model.f, model.num_vertices)
     closed = fill.vertices(torch.as_tensor(local))
-    d = signed_distance(torch.as_tensor(obj.vertices), closed, MeshTopology(fill.faces, closed.shape[0])).distance.numpy()
+    d = signed_distance(
+        torch.as_tensor(obj.vertices), closed, MeshTopology(fill.faces, closed.shape[0])
+    ).distance.numpy()
     contact = np.exp(-np.maximum(d, 0.0) / 0.003)
     com = np.einsum("tij,j->ti", rot, obj.center_of_mass) + pos
     accel = np.gradient(np.gradient(com, 1.0 / fps, axis=0), 1.0 / fps, axis=0)

@@ -22,7 +22,7 @@ def make_tiny_hand_model(side: str = "right", seed: int = 0):
     rng = np.random.default_rng(seed)
     joints = np.zeros((16, 3))
     # A plausible fan of fingers along +x from a wrist at the origin.
-    for finger, (start, y) in enumerate(((1, 0.02), (4, 0.0), (7, -0.04), (10, -0.02), (13, 0.04))):
+    for _finger, (start, y) in enumerate(((1, 0.02), (4, 0.0), (7, -0.04), (10, -0.02), (13, 0.04))):
         for k in range(3):
             joints[start + k] = [0.08 + 0.03 * k - (0.05 if start == 13 else 0.0), y, 0.0]
     corners = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)]) * 0.006

@@ -110,7 +110,10 @@ def test_hand_samples_cover_the_skin_and_follow_the_pose(hand):
     vgap, _ = cKDTree(hand.v_template).query(points)
     assert vgap.max() > 2 * gap.max()
     # Samples are fixed convex combinations: a rigid motion of the vertices moves them rigidly.
-    rot = torch.as_tensor(frame_rotation(HandFrame.from_model(hand), np.array([0.0, 0.0, 1.0]), np.array([1.0, 0.0, 0.0])), dtype=torch.float32)
+    rot = torch.as_tensor(
+        frame_rotation(HandFrame.from_model(hand), np.array([0.0, 0.0, 1.0]), np.array([1.0, 0.0, 0.0])),
+        dtype=torch.float32,
+    )
     moved = samples(torch.as_tensor(hand.v_template[None], dtype=torch.float32) @ rot.T)[0]
     assert torch.allclose(moved, torch.as_tensor(rest) @ rot.T, atol=1e-6)
 
@@ -245,7 +248,9 @@ def test_the_wrap_term_closes_the_gaps_of_nearby_segments(hand, power_synth, cyl
 
     obj, sdf, grasps, _ = cylinder_grasps
     assert power_synth.cfg.wrap_reach > 0
-    unwrapped = GraspSynthesizer(hand, replace(power_synth.cfg, wrap_reach=0.0)).synthesize(obj, sdf, np.random.default_rng(0))
+    unwrapped = GraspSynthesizer(hand, replace(power_synth.cfg, wrap_reach=0.0)).synthesize(
+        obj, sdf, np.random.default_rng(0)
+    )
     # The same closed candidates are polished with and without the term, in the same order.
     assert len(unwrapped) == len(grasps)
     for wrapped, plain in zip(grasps, unwrapped):
@@ -287,7 +292,9 @@ def test_any_mano_format_model_runs_without_joint_axes(cache_dir):
 
     tiny = make_tiny_hand_model()
     assert tiny.joint_axes is None and tiny.joint_limits is None
-    synth = GraspSynthesizer(tiny, GraspConfig(strategies=("power", "tripod"), candidates=4, refine_candidates=1, refine_iterations=2))
+    synth = GraspSynthesizer(
+        tiny, GraspConfig(strategies=("power", "tripod"), candidates=4, refine_candidates=1, refine_iterations=2)
+    )
     obj = cylinder_object()
     grasps = synth.synthesize(obj, ObjectSDF.from_mesh(obj.vertices, obj.faces, band=0.01), np.random.default_rng(0))
     for g in grasps:

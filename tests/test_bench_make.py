@@ -17,11 +17,11 @@ from hpr.bench.make import (
     GENERATOR_VERSION,
     OBJECTS_CSV,
     BenchConfig,
-    load_objects,
     make_benchmark,
     object_seed,
 )
 from hpr.errors import HprError
+from hpr.objects.folder import load_objects
 from validation.scene import SceneConfig
 
 

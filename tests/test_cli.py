@@ -27,7 +27,10 @@ def _one_line_error(capsys) -> str:
     [
         (["demo", "--epochs", "-1"], r"config key 'epochs' must be in \[0, 1000000\], not -1"),
         (["demo", "--frames", "10"], "frames must be at least 25"),
-        (["bench", "make", "--objects", "builtin", "--only", "013_apple", "--frames", "20"], "frames must be at least 25"),
+        (
+            ["bench", "make", "--objects", "builtin", "--only", "013_apple", "--frames", "20"],
+            "frames must be at least 25",
+        ),
         (["hand", "export", "--betas", "1e6", "0", "0", "0", "0", "0", "0", "0", "0", "0"], "betas: 1e"),
         (["run", "{tmp}", "--limit", "0"], "--limit must be at least 1"),
         (["data", "check", "{tmp}"], "no grasp folders"),
@@ -99,7 +102,9 @@ def test_every_command_lets_an_explicit_option_win_over_set(monkeypatch, tmp_pat
     from hpr.cli import build_parser
     from hpr.commands.refine import build_config
 
-    args = build_parser().parse_args(["refine", "x.npz", "--out", str(tmp_path / "r"), "--set", "schedule.epochs=7", "--epochs", "3"])
+    args = build_parser().parse_args(
+        ["refine", "x.npz", "--out", str(tmp_path / "r"), "--set", "schedule.epochs=7", "--epochs", "3"]
+    )
     assert build_config(args).schedule.epochs == 3
 
     seen = {}
@@ -110,13 +115,28 @@ def test_every_command_lets_an_explicit_option_win_over_set(monkeypatch, tmp_pat
 
     monkeypatch.setattr("hpr.pipeline.runner.run_dataset", run_dataset)
     with pytest.raises(SystemExit):
-        main(["run", str(tmp_path), "--out", str(tmp_path / "o"), "--set", "seed=7", "--seed", "3", "--set", "refine.schedule.epochs=9", "--epochs", "2"])
+        main(
+            [
+                "run",
+                str(tmp_path),
+                "--out",
+                str(tmp_path / "o"),
+                "--set",
+                "seed=7",
+                "--seed",
+                "3",
+                "--set",
+                "refine.schedule.epochs=9",
+                "--epochs",
+                "2",
+            ]
+        )
     assert seen["run"].seed == 3 and seen["run"].refine.schedule.epochs == 2
 
     def load_objects(*a, **k):
         raise SystemExit(0)
 
-    monkeypatch.setattr("hpr.bench.make.load_objects", load_objects)
+    monkeypatch.setattr("hpr.objects.folder.load_objects", load_objects)
     import hpr.config
 
     original = hpr.config.load_config
@@ -127,5 +147,18 @@ def test_every_command_lets_an_explicit_option_win_over_set(monkeypatch, tmp_pat
 
     monkeypatch.setattr("hpr.config.load_config", capture)
     with pytest.raises(SystemExit):
-        main(["bench", "make", "--objects", "builtin", "--out", str(tmp_path / "b"), "--set", "frames=40", "--frames", "30"])
+        main(
+            [
+                "bench",
+                "make",
+                "--objects",
+                "builtin",
+                "--out",
+                str(tmp_path / "b"),
+                "--set",
+                "frames=40",
+                "--frames",
+                "30",
+            ]
+        )
     assert seen["bench"].frames == 30

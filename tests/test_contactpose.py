@@ -14,9 +14,9 @@ import numpy as np
 import pytest
 import torch
 import trimesh
+from conftest import make_tiny_hand_model
 from scipy.spatial.transform import Rotation
 
-from conftest import make_tiny_hand_model
 from hpr.data.contactpose import (
     contactpose_texture_proc,
     pose_to_matrix,
@@ -120,7 +120,8 @@ def write_handmade_grasp(root: Path, model, *, both_hands: bool = False, seed: i
     hX = joints_m @ hTm[:3, :3].T + hTm[:3, 3]  # joints in the hand frame
 
     left_valid = both_hands
-    frames = [{"oTw": _pose_dict(oTw[t]), "hTo": [_pose_dict(np.eye(4)), _pose_dict(hTo[t])], "object_pose_optimized": True}
+    frames = [{"oTw": _pose_dict(oTw[t]), "hTo": [_pose_dict(np.eye(4)), _pose_dict(hTo[t])],
+               "object_pose_optimized": True}
               for t in range(num_frames)]  # fmt: skip
     ann = {
         "frames": frames,
@@ -128,11 +129,27 @@ def write_handmade_grasp(root: Path, model, *, both_hands: bool = False, seed: i
             {"valid": left_valid, "moving": False, "joints": (rng.normal(size=(21, 3)) * 0.05).tolist()},
             {"valid": True, "moving": True, "joints": hX.tolist()},
         ],
-        "cameras": {"kinect2_middle": {"valid": True, "K": {"fx": 1.0, "fy": 1.0, "cx": 0, "cy": 0, "width": 1, "height": 1}, "wTc": _pose_dict(np.eye(4))}},
+        "cameras": {
+            "kinect2_middle": {
+                "valid": True,
+                "K": {"fx": 1.0, "fy": 1.0, "cx": 0, "cy": 0, "width": 1, "height": 1},
+                "wTc": _pose_dict(np.eye(4)),
+            }
+        },
     }
     (grasp / "annotations.json").write_text(json.dumps(ann))
-    left_fit = {"valid": left_valid, "pose": rng.normal(size=13).tolist(), "betas": [0.0] * 10, "mTc": _pose_dict(_rigid(rng))}
-    right_fit = {"valid": True, "pose": np.concatenate([g, pca]).tolist(), "betas": betas.tolist(), "mTc": _pose_dict(mTc)}
+    left_fit = {
+        "valid": left_valid,
+        "pose": rng.normal(size=13).tolist(),
+        "betas": [0.0] * 10,
+        "mTc": _pose_dict(_rigid(rng)),
+    }
+    right_fit = {
+        "valid": True,
+        "pose": np.concatenate([g, pca]).tolist(),
+        "betas": betas.tolist(),
+        "mTc": _pose_dict(mTc),
+    }
     (grasp / "mano_fits_10.json").write_text(json.dumps([left_fit, right_fit]))
 
     wTh = [np.linalg.inv(oTw[t]) @ np.linalg.inv(hTo[t]) for t in range(num_frames)]
@@ -171,7 +188,9 @@ def test_rigid_composition_with_the_layer_matches_the_formula():
     a = _rigid(rng)
     j0 = wrist_joint(model, betas)
     # The layer's own wrist joint is J0 (zero pose: joints16[0] = J0 + transl).
-    np.testing.assert_allclose(_layer_out(model, pose, np.zeros(3), betas, np.zeros(3)).joints16[0, 0].numpy(), j0, atol=1e-12)
+    np.testing.assert_allclose(
+        _layer_out(model, pose, np.zeros(3), betas, np.zeros(3)).joints16[0, 0].numpy(), j0, atol=1e-12
+    )
     # R' = R_A R, t' = R_A (J0 + t) + t_A - J0, written out.
     r_new = a[:3, :3] @ Rotation.from_rotvec(go).as_matrix()
     t_new = a[:3, :3] @ (j0 + tr) + a[:3, 3] - j0
@@ -208,7 +227,9 @@ def test_round_trip_through_the_layout(tmp_path, moving):
         np.testing.assert_allclose(getattr(back, key), getattr(seq, key), atol=1e-10, err_msg=key)
     for key in ("object_rotvec", "hand_global_orient"):
         np.testing.assert_allclose(
-            Rotation.from_rotvec(getattr(back, key)).as_matrix(), Rotation.from_rotvec(getattr(seq, key)).as_matrix(), atol=1e-10
+            Rotation.from_rotvec(getattr(back, key)).as_matrix(),
+            Rotation.from_rotvec(getattr(seq, key)).as_matrix(),
+            atol=1e-10,
         )
     np.testing.assert_allclose(back.object.vertices, seq.object.vertices, atol=1e-12)
     assert back.object.mass == pytest.approx(0.2)
@@ -454,7 +475,10 @@ def test_object_model_in_metres_is_refused_with_unit_advice(tmp_path):
     grasp = write_contactpose_grasp(tmp_path, 2, "use", "ball", grasp_sequence(model, num_frames=5), model)
     ball = trimesh.creation.icosphere(subdivisions=2, radius=0.04)  # metres, where ContactPose has mm
     ball.export(tmp_path / "object_models" / "ball.ply")
-    with pytest.raises(HprError, match=r"full2_use_ball: object mesh .*ball\.ply: extent 0\.08 mm with units='mm' is too small.*in metres"):
+    with pytest.raises(
+        HprError,
+        match=r"full2_use_ball: object mesh .*ball\.ply: extent 0\.08 mm with units='mm' is too small.*in metres",
+    ):
         read_contactpose_grasp(grasp, hand_model=model)
 
 

@@ -8,13 +8,13 @@ import shutil
 import numpy as np
 import pytest
 import trimesh
-
 from conftest import make_tiny_hand_model
+from test_contactpose import grasp_sequence, write_handmade_grasp
+
 from hpr.cli import main
 from hpr.data.check import check_dataset, check_grasp
 from hpr.data.contactpose import write_contactpose_grasp
 from hpr.errors import HprError
-from test_contactpose import grasp_sequence, write_handmade_grasp
 
 
 def _write(root, model, participant, obj_name="ball", frames=5, seed=0):

@@ -66,7 +66,11 @@ def mano_forward_np(model, full_pose: np.ndarray, betas: np.ndarray, transl: np.
             world_r[:, j] = world_r[:, p] @ rots[:, j]
             world_p[:, j] = world_p[:, p] + np.einsum("tij,j->ti", world_r[:, p], joints[j] - joints[p])
     # Skinning: each joint moves rest points x to R_j (x - J_j) + P_j.
-    per_joint = np.einsum("tjab,tvb->tvja", world_r, v_posed) - np.einsum("tjab,jb->tja", world_r, joints)[:, None] + world_p[:, None]
+    per_joint = (
+        np.einsum("tjab,tvb->tvja", world_r, v_posed)
+        - np.einsum("tjab,jb->tja", world_r, joints)[:, None]
+        + world_p[:, None]
+    )
     verts = np.einsum("vj,tvja->tva", model.weights, per_joint)
     return verts + transl[:, None]
 
@@ -141,7 +145,9 @@ def random_dexycb_params(side: str, seed: int, num_frames: int = NUM_FRAMES) -> 
     }
 
 
-def write_dexycb_sequence(root: Path, params: dict, *, subject: str = "20200709-subject-01", sequence: str = "20200709_141754") -> Path:
+def write_dexycb_sequence(
+    root: Path, params: dict, *, subject: str = "20200709-subject-01", sequence: str = "20200709_141754"
+) -> Path:
     """Write ``root/<subject>/<sequence>`` plus ``root/calibration`` and ``root/models``
     in DexYCB's layout; the grasped object is the second of two (ycb_grasp_ind 1)."""
     seq = root / subject / sequence
@@ -161,7 +167,11 @@ def write_dexycb_sequence(root: Path, params: dict, *, subject: str = "20200709-
         pose_m[frame] = 0.0
     for frame in params.get("unannotated_object", ()):
         pose_y[frame, 1] = [0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0]
-    np.savez(seq / "pose.npz", pose_y=pose_y.astype(np.float32 if params.get("float32") else np.float64), pose_m=pose_m[:, None])
+    np.savez(
+        seq / "pose.npz",
+        pose_y=pose_y.astype(np.float32 if params.get("float32") else np.float64),
+        pose_m=pose_m[:, None],
+    )
     calib = root / "calibration"
     (calib / f"mano_{CALIB}").mkdir(parents=True, exist_ok=True)
     (calib / f"mano_{CALIB}" / "mano.yml").write_text(f"betas: {flow(params['betas'], 10)}\n")
@@ -238,11 +248,20 @@ def test_round_trip_matches_independent_mano(tmp_path, builtin_models, side):
 
 def test_master_frame_gravity_is_the_tags_down_axis(tmp_path, builtin_models):
     params = random_dexycb_params("right", seed=5)
-    seq = read_dexycb_sequence(write_dexycb_sequence(tmp_path, params), hand_model=builtin_models["right"], world="master")
+    seq = read_dexycb_sequence(
+        write_dexycb_sequence(tmp_path, params), hand_model=builtin_models["right"], world="master"
+    )
     np.testing.assert_allclose(seq.gravity, -9.8 * params["tag"][:3, 2], atol=1e-9)
-    verts = mano_forward_np(builtin_models["right"], pca_full_pose(builtin_models["right"], params["pose_m"]), params["betas"], params["pose_m"][:, 48:])
+    verts = mano_forward_np(
+        builtin_models["right"],
+        pca_full_pose(builtin_models["right"], params["pose_m"]),
+        params["betas"],
+        params["pose_m"][:, 48:],
+    )
     assert np.abs(hpr_vertices(builtin_models["right"], seq) - verts).max() < 1e-5
-    given = read_dexycb_sequence(tmp_path / "20200709-subject-01" / "20200709_141754", hand_model=builtin_models["right"], gravity=[0, -9.81, 0])
+    given = read_dexycb_sequence(
+        tmp_path / "20200709-subject-01" / "20200709_141754", hand_model=builtin_models["right"], gravity=[0, -9.81, 0]
+    )
     assert given.meta["gravity_source"] == "given by the caller"
 
 
@@ -282,9 +301,13 @@ def test_unannotated_frames_are_trimmed_or_refused(tmp_path, builtin_models):
     seq = read_dexycb_sequence(seq_dir, hand_model=builtin_models["right"])
     # Runs 3..19 (17 frames) and 21..38 (18 frames): the longer one is kept.
     assert seq.meta["frames"] == [21, 39] and seq.num_frames == 18 and seq.meta["dropped_frames"] == 22
-    err = np.abs(hpr_vertices(builtin_models["right"], seq) - expected_world_hand(builtin_models["right"], params, slice(21, 39))).max()
+    err = np.abs(
+        hpr_vertices(builtin_models["right"], seq) - expected_world_hand(builtin_models["right"], params, slice(21, 39))
+    ).max()
     assert err < 1e-5
-    with pytest.raises(HprError, match=r"pose\.npz: 5 frame\(s\) without hand or object annotation \(0, 1, 2, 20, 39\)"):
+    with pytest.raises(
+        HprError, match=r"pose\.npz: 5 frame\(s\) without hand or object annotation \(0, 1, 2, 20, 39\)"
+    ):
         read_dexycb_sequence(seq_dir, hand_model=builtin_models["right"], invalid_frames="error")
 
 
@@ -387,7 +410,9 @@ def test_wrong_side_model_and_options_are_refused(tmp_path):
 
 def test_saves_loads_and_refines(tmp_path):
     model = make_tiny_hand_model()
-    seq = read_dexycb_sequence(write_dexycb_sequence(tmp_path, random_dexycb_params("right", seed=13)), hand_model=model)
+    seq = read_dexycb_sequence(
+        write_dexycb_sequence(tmp_path, random_dexycb_params("right", seed=13)), hand_model=model
+    )
     path = seq.save(tmp_path / "dexycb.npz")
     back = Sequence.load(path)
     for key in ("hand_pose", "hand_global_orient", "hand_transl", "object_rotvec", "object_transl", "betas", "gravity"):
@@ -396,7 +421,9 @@ def test_saves_loads_and_refines(tmp_path):
     from hpr.config import load_config
     from hpr.refine import RefineConfig, Refiner
 
-    cfg = load_config(RefineConfig, None, ["schedule.epochs=2", "schedule.batch_frames=16", "schedule.object_samples=200"])
+    cfg = load_config(
+        RefineConfig, None, ["schedule.epochs=2", "schedule.batch_frames=16", "schedule.object_samples=200"]
+    )
     torch.manual_seed(0)
     result = Refiner(back, cfg, hand_model=model).run()
     assert np.all(np.isfinite(result.hand_joints)) and result.hand_joints.shape == (NUM_FRAMES, 21, 3)

@@ -71,7 +71,9 @@ def test_box_matches_analytic_sdf_near_edges_vertices_and_far():
     rng = np.random.default_rng(0)
     corners = box.vertices
     edges = box.vertices[box.edges_unique].mean(axis=1)
-    anchors = np.vstack([corners, edges, box.vertices[box.edges_unique[:, 0]] * 0.3 + box.vertices[box.edges_unique[:, 1]] * 0.7])
+    anchors = np.vstack(
+        [corners, edges, box.vertices[box.edges_unique[:, 0]] * 0.3 + box.vertices[box.edges_unique[:, 1]] * 0.7]
+    )
     near = np.repeat(anchors, 20, axis=0) + rng.normal(scale=0.002, size=(anchors.shape[0] * 20, 3))
     far = rng.uniform(CENTER - 0.1, CENTER + 0.1, size=(500, 3))
     inside = rng.uniform(CENTER - HALF, CENTER + HALF, size=(300, 3))
@@ -366,7 +368,9 @@ def test_the_brute_force_start_bound_off_the_cpu_equals_the_k_d_tree_one():
     pts = torch.cat([_t(_near_and_far(mesh, 60, 60, seed=10)), _t([[0.001, 0.0, 0.0]])])[None]
     surface, trees = search_structures(verts, topo)[4:]
     brute = nearest_vertex_sq_dist(pts, surface, None)
-    np.testing.assert_allclose(brute.numpy(), nearest_vertex_sq_dist(pts, surface, trees).numpy(), rtol=1e-12, atol=1e-15)
+    np.testing.assert_allclose(
+        brute.numpy(), nearest_vertex_sq_dist(pts, surface, trees).numpy(), rtol=1e-12, atol=1e-15
+    )
     assert float(brute[-1]) > 0.03**2  # not the unused centre vertex 1 mm away
 
 
@@ -399,8 +403,12 @@ def test_the_field_strategies_are_the_functions_they_name():
     assert torch.equal(field.bruteforce(pts).distance, signed_distance_bruteforce(pts, verts, topo).distance)
     cand = field.candidates(pts, k=4)
     assert torch.equal(cand, find_candidates(pts, verts, topo, k=4))
-    assert torch.equal(field.exact(pts, candidates=cand).distance, signed_distance(pts, verts, topo, candidates=cand).distance)
-    assert torch.equal(field.on_faces(pts, cand[:, 0]).distance, signed_distance_to_faces(pts, verts, topo, cand[:, 0]).distance)
+    assert torch.equal(
+        field.exact(pts, candidates=cand).distance, signed_distance(pts, verts, topo, candidates=cand).distance
+    )
+    assert torch.equal(
+        field.on_faces(pts, cand[:, 0]).distance, signed_distance_to_faces(pts, verts, topo, cand[:, 0]).distance
+    )
     # From faces alone, the same mesh.
     assert torch.equal(MeshDistanceField(mesh.vertices, mesh.faces).exact(pts).distance, field.exact(pts).distance)
 

@@ -11,8 +11,8 @@ from hpr.cli import main
 from hpr.config import load_config
 from hpr.data.contactpose import write_contactpose_grasp
 from hpr.evaluate import SUMMARY_COLUMNS, evaluate_dataset, summarise
-from hpr.scoring import METRICS
 from hpr.refine import RefineConfig, RefinementResult
+from hpr.scoring import METRICS
 from hpr.testing import toy_sequence
 
 FAST = ["schedule.epochs=3", "schedule.batch_frames=3", "schedule.object_samples=60"]
@@ -25,7 +25,9 @@ def dataset(tmp_path_factory):
     model_path = model.save_npz(root / "tiny_hand.npz")
     for participant, pose_seed in ((1, 0), (2, 1)):
         pose = np.random.default_rng(pose_seed).normal(scale=0.4, size=15)
-        seq = toy_sequence(model, num_frames=6, subdivisions=2, squeeze=0.002, finger_pose=pose, name=f"toy{participant}")
+        seq = toy_sequence(
+            model, num_frames=6, subdivisions=2, squeeze=0.002, finger_pose=pose, name=f"toy{participant}"
+        )
         assert 0 < (seq.gt_contact >= 0.4).sum() < seq.object.num_vertices
         write_contactpose_grasp(root, participant, "use", "box", seq, model, hand_model_name=str(model_path))
     return root, model, model_path
@@ -34,7 +36,9 @@ def dataset(tmp_path_factory):
 def test_evaluate_dataset_writes_the_paper_tables(dataset, tmp_path):
     root, model, _ = dataset
     cfg = load_config(RefineConfig, None, FAST)
-    ev = evaluate_dataset(root, tmp_path / "ev", noise="paper", seed=0, config=cfg, hand_model=model, save_results=True, progress=False)
+    ev = evaluate_dataset(
+        root, tmp_path / "ev", noise="paper", seed=0, config=cfg, hand_model=model, save_results=True, progress=False
+    )
     per = pd.read_csv(tmp_path / "ev" / "per_sequence.csv", keep_default_na=False)
     assert len(per) == 2 and set(per["error"]) == {""}
     for _, stem in METRICS:
@@ -59,11 +63,23 @@ def test_evaluate_dataset_writes_the_paper_tables(dataset, tmp_path):
     need = np.linalg.norm(res.needed_hand_force[1:-1], axis=1)
     assert per["needed_hand_force_n_median"][0] == pytest.approx(np.median(need), rel=1e-3)
     assert per["needed_hand_force_n_median"][0] > 0.1  # the box is carried
-    assert per["learned_hand_force_n_median"][0] == pytest.approx(np.median(np.linalg.norm(res.hand_force[1:-1], axis=1)), rel=1e-3, abs=1e-4)
+    assert per["learned_hand_force_n_median"][0] == pytest.approx(
+        np.median(np.linalg.norm(res.hand_force[1:-1], axis=1)), rel=1e-3, abs=1e-4
+    )
 
     summary = pd.read_csv(tmp_path / "ev" / "summary.csv")
     assert list(summary.iloc[:, 0]) == ["Initial", "Refined"]
-    for column in (*SUMMARY_COLUMNS, "CP (%)", "PD (mm)", "Accel error (m/s^2)", "MDev (mm)", "MPJPE improved (%)", "PR-AUC improved (%)", "ROC-AUC improved (%)", "Learned / needed force (median)"):
+    for column in (
+        *SUMMARY_COLUMNS,
+        "CP (%)",
+        "PD (mm)",
+        "Accel error (m/s^2)",
+        "MDev (mm)",
+        "MPJPE improved (%)",
+        "PR-AUC improved (%)",
+        "ROC-AUC improved (%)",
+        "Learned / needed force (median)",
+    ):
         assert column in summary.columns
     assert summary["MPJPE (mm)"][0] == pytest.approx(per["mpjpe_mm_initial"].mean(), rel=1e-3)
     assert summary["ROC-AUC (%)"][1] == pytest.approx(per["roc_auc_pct_refined"].mean(), rel=1e-3)
@@ -139,7 +155,10 @@ def test_evaluate_exits_1_with_a_failed_line_when_a_grasp_fails(dataset, tmp_pat
 )
 def test_evaluate_rejects_bad_options_before_any_work(dataset, tmp_path, capsys, extra, words):
     root, _, model_path = dataset
-    assert main(["evaluate", str(root), "--out", str(tmp_path / "ev"), "--hand-model", str(model_path), "--quiet", *extra]) == 2
+    assert (
+        main(["evaluate", str(root), "--out", str(tmp_path / "ev"), "--hand-model", str(model_path), "--quiet", *extra])
+        == 2
+    )
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and __import__("re").search(words, err[0])
     assert not (tmp_path / "ev").exists()
@@ -150,6 +169,9 @@ def test_a_second_evaluate_on_a_locked_folder_stops_at_once(dataset, tmp_path, c
 
     root, _, model_path = dataset
     with locked_dir(tmp_path / "ev"):
-        assert main(["evaluate", str(root), "--out", str(tmp_path / "ev"), "--hand-model", str(model_path), "--quiet"]) == 2
+        assert (
+            main(["evaluate", str(root), "--out", str(tmp_path / "ev"), "--hand-model", str(model_path), "--quiet"])
+            == 2
+        )
     assert "in use by another hpr command" in capsys.readouterr().err
     assert not (tmp_path / "ev" / "per_sequence.csv").exists()

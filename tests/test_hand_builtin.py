@@ -248,4 +248,3 @@ def test_distal_joints_and_segments_follow_the_kinematic_tree():
     for joint in range(16):
         assert (owner == joint).sum() > 10
     assert (model.weights[np.arange(model.num_vertices), owner] >= model.weights.max(1) - 1e-12).all()
-

@@ -5,13 +5,13 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import torch
-
 from conftest import make_tiny_hand_model
+
 from hpr.geometry.rotations import axis_angle_to_matrix_np
 from hpr.hand.layer import HandLayer
 from hpr.hand.loading import builtin_model_path
-from hpr.hand.model import JOINT_NAMES, HandModel
 from hpr.hand.mirror import MIRROR, mirror_hand_model, mirror_pose
+from hpr.hand.model import JOINT_NAMES, HandModel
 
 POSE_SPACES = ("pca", "axis_angle")
 
@@ -84,9 +84,13 @@ def test_zero_pose_flat_mean_reproduces_template(pose_space):
     layer = _layer(model, pose_space, flat_hand_mean=True)
     width = layer.ncomps if pose_space == "pca" else 45
     out = layer(hand_pose=torch.zeros(2, width, dtype=torch.float64))
-    np.testing.assert_allclose(_np(out.vertices), np.broadcast_to(model.v_template, (2,) + model.v_template.shape), atol=1e-12)
+    np.testing.assert_allclose(
+        _np(out.vertices), np.broadcast_to(model.v_template, (2,) + model.v_template.shape), atol=1e-12
+    )
     np.testing.assert_allclose(_np(out.joints16[0]), model.J_regressor @ model.v_template, atol=1e-12)
-    np.testing.assert_allclose(_np(out.joint_transforms[0, :, :3, :3]), np.broadcast_to(np.eye(3), (16, 3, 3)), atol=1e-12)
+    np.testing.assert_allclose(
+        _np(out.joint_transforms[0, :, :3, :3]), np.broadcast_to(np.eye(3), (16, 3, 3)), atol=1e-12
+    )
     assert np.all(_np(out.full_pose) == 0.0)
 
 
@@ -129,7 +133,9 @@ def test_translation_adds():
     for name in ("vertices", "joints16", "joints21"):
         np.testing.assert_allclose(_np(getattr(moved, name)), _np(getattr(base, name)) + t, atol=1e-12, err_msg=name)
     np.testing.assert_allclose(_np(moved.normals), _np(base.normals), atol=1e-12)
-    np.testing.assert_allclose(_np(moved.joint_transforms[:, :, :3, 3]), _np(base.joint_transforms[:, :, :3, 3]) + t, atol=1e-12)
+    np.testing.assert_allclose(
+        _np(moved.joint_transforms[:, :, :3, 3]), _np(base.joint_transforms[:, :, :3, 3]) + t, atol=1e-12
+    )
 
 
 @pytest.mark.parametrize("pose_space", POSE_SPACES)
@@ -213,7 +219,9 @@ def test_joint_transforms_move_rigid_parts():
     shaped = model.v_template + np.einsum("vck,bk->bvc", model.shapedirs, inputs["betas"])
     rest_joints = np.einsum("jv,bvc->bjc", model.J_regressor, shaped)
     T = _np(out.joint_transforms)
-    expect = np.einsum("bvij,bvj->bvi", T[:, owner][..., :3, :3], shaped - rest_joints[:, owner]) + T[:, owner][..., :3, 3]
+    expect = (
+        np.einsum("bvij,bvj->bvi", T[:, owner][..., :3, :3], shaped - rest_joints[:, owner]) + T[:, owner][..., :3, 3]
+    )
     np.testing.assert_allclose(_np(out.vertices), expect, atol=1e-12)
     np.testing.assert_allclose(T[:, :, :3, 3], _np(out.joints16), atol=1e-14)
 

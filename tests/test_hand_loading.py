@@ -6,8 +6,8 @@ import os
 
 import numpy as np
 import pytest
-
 from conftest import make_tiny_hand_model
+
 from hpr.errors import HprError
 from hpr.hand.loading import builtin_model_path, load_hand_model
 from hpr.hand.mirror import mirror_hand_model

@@ -10,8 +10,8 @@ from scipy.spatial.transform import Rotation
 from hpr.errors import HprError
 from hpr.hand.generator.skeleton import TIP_ORDER, build_skeleton
 from hpr.hand.layer import HandLayer
-from hpr.hand.mirror import mirror_hand_model, mirror_rotvecs
 from hpr.hand.loading import load_hand_model
+from hpr.hand.mirror import mirror_hand_model, mirror_rotvecs
 from hpr.hand.poses import (
     DIGIT_POSE_ROWS,
     LONG_FINGERS,
@@ -43,7 +43,9 @@ def _random_angles(seed: int, n: int = 20) -> np.ndarray:
 
 def test_axes_are_right_handed_orthonormal_frames(model):
     axes = model.joint_axes
-    np.testing.assert_allclose(np.einsum("jab,jcb->jac", axes, axes), np.broadcast_to(np.eye(3), (15, 3, 3)), atol=1e-12)
+    np.testing.assert_allclose(
+        np.einsum("jab,jcb->jac", axes, axes), np.broadcast_to(np.eye(3), (15, 3, 3)), atol=1e-12
+    )
     np.testing.assert_allclose(np.linalg.det(axes), 1.0, atol=1e-12)
     sk = build_skeleton()
     tips = np.stack([sk.tips[d] for d in TIP_ORDER])
@@ -128,7 +130,9 @@ def test_named_poses_mirror_to_the_left_hand(model):
     # Axes estimated from a mirrored skeleton agree with the mirrored model's.
     sk = build_skeleton()
     tips = np.stack([sk.tips[d] for d in TIP_ORDER]) * [-1.0, 1.0, 1.0]
-    np.testing.assert_allclose(estimate_joint_axes(sk.joints * [-1.0, 1.0, 1.0], "left", tips), left.joint_axes, atol=1e-12)
+    np.testing.assert_allclose(
+        estimate_joint_axes(sk.joints * [-1.0, 1.0, 1.0], "left", tips), left.joint_axes, atol=1e-12
+    )
 
 
 def test_models_without_axes_get_estimated_ones(tiny_hand_model):

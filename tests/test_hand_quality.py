@@ -133,7 +133,9 @@ def test_adjacent_faces_are_not_reported():
     # Both faces share vertex 0 and cross each other: excluded by definition.
     faces = np.array([[0, 1, 2], [0, 3, 4]])
     assert len(self_intersections(verts, faces)) == 0
-    verts2, faces2 = _two_triangles(_tri([0, 0, 0], [1, 0, 0], [0, 1, 0])[0], _tri([0.2, 0.2, -0.5], [0.3, 0.2, 0.5], [0.2, 0.3, 0.5])[0])
+    verts2, faces2 = _two_triangles(
+        _tri([0, 0, 0], [1, 0, 0], [0, 1, 0])[0], _tri([0.2, 0.2, -0.5], [0.3, 0.2, 0.5], [0.2, 0.3, 0.5])[0]
+    )
     np.testing.assert_array_equal(self_intersections(verts2, faces2), [[0, 1]])
 
 

@@ -4,14 +4,14 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-
 from conftest import make_tiny_hand_model
+from test_contactpose import grasp_sequence, write_handmade_grasp
+
 from hpr.cli import main
 from hpr.data.contactpose import read_contactpose_grasp, write_contactpose_grasp
 from hpr.data.loading import GraspRef, iter_dataset, load_grasp, load_sequence
 from hpr.data.sequence import Sequence
 from hpr.errors import HprError
-from test_contactpose import grasp_sequence, write_handmade_grasp
 
 
 @pytest.fixture
@@ -29,7 +29,9 @@ def test_iter_dataset_selects_one_handed_grasps(dataset):
     root, _ = dataset
     refs = iter_dataset(root)
     assert [r.name for r in refs] == ["full3_handoff_ball", "full12_use_ball"]
-    assert refs[0] == GraspRef("full3_handoff_ball", root / "contactpose_data" / "full3_handoff" / "ball", 3, "handoff", "ball")
+    assert refs[0] == GraspRef(
+        "full3_handoff_ball", root / "contactpose_data" / "full3_handoff" / "ball", 3, "handoff", "ball"
+    )
     every = iter_dataset(root, one_handed_only=False)
     assert [r.name for r in every] == ["full3_handoff_ball", "full7_handoff_ball", "full12_use_ball"]
     # The sessions folder itself works as the root too.

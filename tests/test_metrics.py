@@ -18,13 +18,13 @@ from hpr.metrics import (
     contact_auc,
     contact_frame_share,
     contact_sliding,
-    surface_distances,
     force_agreement,
     force_residual,
     intersection_volume,
     max_penetration_depth,
     mpjpe,
     penetration_depths,
+    surface_distances,
 )
 from hpr.objects import object_from_arrays
 
@@ -119,7 +119,9 @@ def test_penetration_depth_known_boxes():
     got = penetration_depths(hand.vertices[None], hand.faces, obj.vertices, obj.faces)
     assert got.hand_in_object[0] == pytest.approx(hand_in, abs=1e-12)
     assert got.object_in_hand[0] == pytest.approx(obj_in, abs=1e-12)
-    assert max_penetration_depth(hand.vertices[None], hand.faces, obj.vertices, obj.faces) == pytest.approx(max(hand_in, obj_in))
+    assert max_penetration_depth(hand.vertices[None], hand.faces, obj.vertices, obj.faces) == pytest.approx(
+        max(hand_in, obj_in)
+    )
     # Separated: zero.
     apart = hand.vertices + [0.2, 0, 0]
     assert max_penetration_depth(apart[None], hand.faces, obj.vertices, obj.faces) == 0.0
@@ -132,7 +134,9 @@ def test_penetration_invariant_to_common_motion_and_input_forms():
     hand_world = np.stack([_rigid(hand.vertices, r, t) for r, t in zip(rotvecs, transls)])
     obj_world = np.stack([_rigid(obj.vertices, r, t) for r, t in zip(rotvecs, transls)])
     expected = max(hand_in, obj_in)
-    by_pose = penetration_depths(hand_world, hand.faces, obj.vertices, obj.faces, object_rotvec=rotvecs, object_transl=transls)
+    by_pose = penetration_depths(
+        hand_world, hand.faces, obj.vertices, obj.faces, object_rotvec=rotvecs, object_transl=transls
+    )
     np.testing.assert_allclose(by_pose.per_frame, expected, atol=1e-12)
     by_world = penetration_depths(hand_world, hand.faces, obj_world, obj.faces)
     np.testing.assert_allclose(by_world.per_frame, expected, atol=1e-10)
@@ -143,9 +147,13 @@ def test_penetration_invariant_to_common_motion_and_input_forms():
     # Frame-dependent depth and the reductions.
     deeper = hand_world.copy()
     deeper[1] = _rigid(hand.vertices - [0.002, 0.0, 0.0], rotvecs[1], transls[1])
-    per = penetration_depths(deeper, hand.faces, obj.vertices, obj.faces, object_rotvec=rotvecs, object_transl=transls).per_frame
+    per = penetration_depths(
+        deeper, hand.faces, obj.vertices, obj.faces, object_rotvec=rotvecs, object_transl=transls
+    ).per_frame
     assert per[1] > per[0]
-    assert max_penetration_depth(deeper, hand.faces, obj.vertices, obj.faces, object_rotvec=rotvecs, object_transl=transls) == pytest.approx(per.max())
+    assert max_penetration_depth(
+        deeper, hand.faces, obj.vertices, obj.faces, object_rotvec=rotvecs, object_transl=transls
+    ) == pytest.approx(per.max())
     assert max_penetration_depth(
         deeper, hand.faces, obj.vertices, obj.faces, object_rotvec=rotvecs, object_transl=transls, reduce="mean"
     ) == pytest.approx(per.mean())
@@ -189,10 +197,17 @@ def test_intersection_volume_of_boxes_and_spheres():
     rotvecs = np.array([[0.0, 0.0, 0.0], [0.4, 0.1, -0.3]])
     transls = np.array([[0.0, 0.0, 0.0], [0.05, -0.1, 0.2]])
     hv = np.stack([_rigid(b.vertices + [d, 0, 0], rv, t) for rv, t in zip(rotvecs, transls)])
-    per = intersection_volume(hv, b.faces, a.vertices, a.faces, object_rotvec=rotvecs, object_transl=transls, voxel=0.0005, reduce="none")
+    per = intersection_volume(
+        hv, b.faces, a.vertices, a.faces, object_rotvec=rotvecs, object_transl=transls, voxel=0.0005, reduce="none"
+    )
     assert per.shape == (2,)
     np.testing.assert_allclose(per, got, rtol=1e-12)  # same object-frame grid, same voxels
-    assert intersection_volume(hv, b.faces, a.vertices, a.faces, object_rotvec=rotvecs, object_transl=transls, reduce="max") >= 0
+    assert (
+        intersection_volume(
+            hv, b.faces, a.vertices, a.faces, object_rotvec=rotvecs, object_transl=transls, reduce="max"
+        )
+        >= 0
+    )
 
 
 def test_force_residual():
@@ -272,7 +287,9 @@ def test_surface_distances_are_exact_and_cut_at_within(tmp_path, monkeypatch):
     obj = _posed_box_object()
     # Object-frame points off the +x face: 1 mm and 2.5 mm out, 1 mm in, 5 mm out; and
     # one off a corner (distance to the corner point).
-    local = np.array([[0.041, 0.0, 0.0], [0.0425, 0.01, 0.0], [0.039, -0.01, 0.005], [0.045, 0.0, 0.0], [0.041, 0.031, 0.021]])
+    local = np.array(
+        [[0.041, 0.0, 0.0], [0.0425, 0.01, 0.0], [0.039, -0.01, 0.005], [0.045, 0.0, 0.0], [0.041, 0.031, 0.021]]
+    )
     rotvec, transl = np.array([[0.3, -0.2, 0.5]] * 2), np.array([[0.1, 0.2, 0.3], [0.1, 0.2, 0.31]])
     world = np.stack([_rigid(local, rotvec[t], transl[t]) for t in range(2)])
     d = surface_distances(world, obj, rotvec, transl, within=0.003)

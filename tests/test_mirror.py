@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import torch
+from conftest import make_tiny_hand_model
 from scipy.spatial.transform import Rotation
 
-from conftest import make_tiny_hand_model
 from hpr.hand.layer import HandLayer
 from hpr.hand.mirror import AXIAL_MIRROR, MIRROR, mirror_hand_model, mirror_pose, mirror_rotvecs
 from hpr.hand.model import HandModel
@@ -105,7 +105,8 @@ def test_joint_axes_and_limits_stay_consistent(compose):
     # the check above tells the two apart.
     wrong = np.einsum("jk,jkc->jc", angles, model.joint_axes * np.diag(MIRROR))
     assert not np.allclose(Rotation.from_rotvec(wrong).as_matrix(),
-                           MIRROR @ Rotation.from_rotvec(_pose_sum(model.joint_axes, angles)).as_matrix() @ MIRROR)  # fmt: skip
+                           MIRROR @ Rotation.from_rotvec(_pose_sum(model.joint_axes, angles)).as_matrix()
+                           @ MIRROR)  # fmt: skip
 
 
 def test_joint_angles_pose_the_mirror_image_through_the_layer():

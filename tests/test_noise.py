@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 import torch
 import trimesh
+from conftest import make_tiny_hand_model
 from scipy.spatial.transform import Rotation
 
-from conftest import make_tiny_hand_model
 from hpr.data.noise import (
     CALIBRATED_POSE_SIGMA,
     NoiseParams,
@@ -111,7 +111,12 @@ def test_hand_perturbation_is_a_world_rigid_motion_about_the_wrist():
 
     def run(g, x):
         with torch.no_grad():
-            return layer(hand_pose=torch.as_tensor(pose), global_orient=torch.as_tensor(g), betas=betas, transl=torch.as_tensor(x))
+            return layer(
+                hand_pose=torch.as_tensor(pose),
+                global_orient=torch.as_tensor(g),
+                betas=betas,
+                transl=torch.as_tensor(x),
+            )
 
     before, after = run(go, tr), run(go2, tr2)
     wrist = before.joints16[:, 0].numpy()
@@ -175,7 +180,9 @@ def test_correlated_noise_has_unit_variance_and_the_asked_correlation(white_shar
 
 def test_correlated_noise_is_as_large_at_the_ends_as_in_the_middle():
     rng = np.random.default_rng(1)
-    runs = np.stack([correlated_noise(rng, 60, 1, fps=30.0, correlation_time=0.5, white_share=0.0)[:, 0] for _ in range(3000)])
+    runs = np.stack(
+        [correlated_noise(rng, 60, 1, fps=30.0, correlation_time=0.5, white_share=0.0)[:, 0] for _ in range(3000)]
+    )
     assert runs[:, 0].std() == pytest.approx(1.0, rel=0.06)
     assert runs[:, 30].std() == pytest.approx(1.0, rel=0.06)
 

@@ -127,11 +127,15 @@ def test_millimetre_units_scale_to_metres(tmp_path):
 def test_wrong_units_are_errors_with_matching_advice(tmp_path):
     big = tmp_path / "big.ply"
     _box(extents=(100.0, 200.0, 50.0)).export(big)
-    with pytest.raises(HprError, match=r"big\.ply: extent 200 m with units='m' is too large.*millimetres \(units='mm'\)"):
+    with pytest.raises(
+        HprError, match=r"big\.ply: extent 200 m with units='m' is too large.*millimetres \(units='mm'\)"
+    ):
         load_object_mesh(big)  # a millimetre model read as metres
     small = tmp_path / "small.ply"
     _box(extents=(0.1, 0.2, 0.05)).export(small)
-    with pytest.raises(HprError, match=r"small\.ply: extent 0\.2 mm with units='mm' is too small.*in metres \(units='m'\)"):
+    with pytest.raises(
+        HprError, match=r"small\.ply: extent 0\.2 mm with units='mm' is too small.*in metres \(units='m'\)"
+    ):
         load_object_mesh(small, units="mm")  # a metre model read as millimetres
     tiny = tmp_path / "tiny.ply"
     _box(extents=(0.00075, 0.0005, 0.0005)).export(tiny)
@@ -162,7 +166,9 @@ def test_mesh_size_limit_and_override(tmp_path, monkeypatch):
     sphere = trimesh.creation.icosphere(subdivisions=3, radius=0.05)  # 1280 faces
     sphere.export(path)
     monkeypatch.setenv("HPR_MAX_MESH_FACES", "1000")
-    with pytest.raises(HprError, match=r"sphere\.ply has 1,280 faces, more than the limit of 1,000.*HPR_MAX_MESH_FACES"):
+    with pytest.raises(
+        HprError, match=r"sphere\.ply has 1,280 faces, more than the limit of 1,000.*HPR_MAX_MESH_FACES"
+    ):
         load_object_mesh(path)
     stl = tmp_path / "sphere.stl"
     sphere.export(stl)

@@ -103,10 +103,12 @@ def test_grasp_seed_depends_on_seed_and_name_only():
 
 
 def test_a_grasp_done_under_the_old_column_names_is_read_under_the_new(tmp_path):
-    from hpr.pipeline.report import summary_table
     from hpr.pipeline.grasps import DONE_JSON, read_marker
+    from hpr.pipeline.report import summary_table
 
-    (tmp_path / DONE_JSON).write_text(json.dumps({"status": "ok", "mpjpe_initial_mm": 2.0, "mpjpe_refined_mm": 1.5, "roc_auc_refined_pct": 99.0}))
+    (tmp_path / DONE_JSON).write_text(
+        json.dumps({"status": "ok", "mpjpe_initial_mm": 2.0, "mpjpe_refined_mm": 1.5, "roc_auc_refined_pct": 99.0})
+    )
     row = read_marker(tmp_path)
     assert row == {"status": "ok", "mpjpe_mm_initial": 2.0, "mpjpe_mm_refined": 1.5, "roc_auc_pct_refined": 99.0}
     assert summary_table([row]).loc[1, "MPJPE (mm)"] == 1.5
@@ -141,7 +143,9 @@ def test_resume_after_kill_runs_every_grasp_once(tmp_path):
         "run_dataset(sys.argv[2], sys.argv[3], _config(), job=counting_job)"
     )
     env = {**os.environ, "HPR_TEST_KILL_AT": "full1_use_c"}
-    proc = subprocess.run([sys.executable, "-c", script, str(TESTS_DIR), str(ds), str(run)], env=env, capture_output=True, timeout=120)
+    proc = subprocess.run(
+        [sys.executable, "-c", script, str(TESTS_DIR), str(ds), str(run)], env=env, capture_output=True, timeout=120
+    )
     assert proc.returncode == -signal.SIGKILL, proc.stderr.decode()[-2000:]
     assert _done_log(run) == ["full1_use_a", "full1_use_b"]
     assert (run / "full1_use_b" / "done.json").is_file() and not (run / "full1_use_c" / "done.json").exists()
@@ -278,11 +282,13 @@ def test_summary_table_from_rows():
     from hpr.pipeline.report import summary_table
 
     rows = [
-        {"status": "ok", "mpjpe_mm_initial": 10.0, "mpjpe_mm_refined": 5.0, "pr_auc_pct_initial": 60.0, "pr_auc_pct_refined": 70.0,
-         "initial_held": False, "refined_held": True, "refined_status": "ok", "initial_status": "ok",
+        {"status": "ok", "mpjpe_mm_initial": 10.0, "mpjpe_mm_refined": 5.0, "pr_auc_pct_initial": 60.0,
+         "pr_auc_pct_refined": 70.0, "initial_held": False, "refined_held": True, "refined_status": "ok",
+         "initial_status": "ok",
          "refined_force_cosine_median": 0.5, "initial_max_drift_mm": 80.0, "refined_max_drift_mm": 2.0},
-        {"status": "ok", "mpjpe_mm_initial": 8.0, "mpjpe_mm_refined": 9.0, "pr_auc_pct_initial": 50.0, "pr_auc_pct_refined": 40.0,
-         "initial_held": True, "refined_held": True, "refined_status": "failed", "initial_status": "ok",
+        {"status": "ok", "mpjpe_mm_initial": 8.0, "mpjpe_mm_refined": 9.0, "pr_auc_pct_initial": 50.0,
+         "pr_auc_pct_refined": 40.0, "initial_held": True, "refined_held": True, "refined_status": "failed",
+         "initial_status": "ok",
          "refined_force_cosine_median": math.nan, "initial_max_drift_mm": 1.0, "refined_max_drift_mm": 4.0},
         {"status": "failed", "error": "boom", "mpjpe_mm_initial": 1000.0},
     ]  # fmt: skip
@@ -291,7 +297,9 @@ def test_summary_table_from_rows():
     t = summary_table(rows).set_index("Poses")
     assert t.loc["Initial", "Held by penetration (%)"] == pytest.approx(100 / 3)
     assert t.loc["Refined", "Held by penetration (%)"] == 0
-    assert t.loc["Initial", "MPJPE (mm)"] == pytest.approx(26 / 3) and t.loc["Refined", "MPJPE (mm)"] == pytest.approx(23 / 3)
+    assert t.loc["Initial", "MPJPE (mm)"] == pytest.approx(26 / 3) and t.loc["Refined", "MPJPE (mm)"] == pytest.approx(
+        23 / 3
+    )
     assert t.loc["Initial", "Held (%)"] == pytest.approx(200 / 3)
     assert t.loc["Refined", "Held (%)"] == pytest.approx(100 / 3)  # a grasp whose validation failed is not held
     assert t.loc["Refined", "Force cosine sim/learned"] == pytest.approx(0.7)  # median; NaN grasps left out
@@ -308,20 +316,24 @@ def test_plots_are_written(tmp_path):
     rows = [
         {"status": "ok", "mpjpe_mm_initial": 9 + rng.normal(), "mpjpe_mm_refined": 4 + rng.normal(),
          "pr_auc_pct_initial": 70 + rng.normal(), "pr_auc_pct_refined": 78 + rng.normal(), "initial_held": False,
-         "refined_held": True, "refined_force_cosine_median": rng.uniform(), "initial_gt_force_cosine_median": rng.uniform()}
+         "refined_held": True, "refined_force_cosine_median": rng.uniform(),
+         "initial_gt_force_cosine_median": rng.uniform()}
         for _ in range(12)
     ]  # fmt: skip
     files = write_plots(tmp_path / "plots", rows)
     assert set(files) == {"histogram", "held_rate", "force_agreement"}
     for path in files.values():
         assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
-    assert sorted(p.name for p in (tmp_path / "plots").iterdir()) == sorted(p.name for p in files.values())  # no temp files
+    assert sorted(p.name for p in (tmp_path / "plots").iterdir()) == sorted(
+        p.name for p in files.values()
+    )  # no temp files
 
 
 # ------------------------------------------------------------------ end to end
 def tiny_dataset(root: Path, names=("boxa", "boxb")) -> tuple[Path, Path]:
     """A ContactPose-layout data set of toy grasps with the tiny hand; returns (root, hand.npz)."""
     from conftest import make_tiny_hand_model
+
     from hpr.data.contactpose import write_contactpose_grasp
     from hpr.testing import toy_sequence
 
@@ -335,7 +347,12 @@ def tiny_dataset(root: Path, names=("boxa", "boxb")) -> tuple[Path, Path]:
     return root, npz
 
 
-FAST = ["refine.schedule.epochs=2", "refine.schedule.batch_frames=3", "refine.schedule.object_samples=100", "validate.replay.static_duration=0.1"]
+FAST = [
+    "refine.schedule.epochs=2",
+    "refine.schedule.batch_frames=3",
+    "refine.schedule.object_samples=100",
+    "validate.replay.static_duration=0.1",
+]
 
 
 @pytest.fixture(scope="module")
@@ -356,7 +373,18 @@ def cli_run(tmp_path_factory):
         broken.mkdir(parents=True)
         (broken / "annotations.json").write_text("{ truncated")
         run = tmp / "run"
-        args = ["run", str(ds), "--out", str(run), "--hand-model", str(npz), "--record", "--no-progress", "--device", "cpu"]
+        args = [
+            "run",
+            str(ds),
+            "--out",
+            str(run),
+            "--hand-model",
+            str(npz),
+            "--record",
+            "--no-progress",
+            "--device",
+            "cpu",
+        ]
         args += ["--preset", "physical"]
         for item in FAST:
             args += ["--set", item]
@@ -369,7 +397,7 @@ def cli_run(tmp_path_factory):
 def test_hpr_run_end_to_end(cli_run):
     import mujoco
 
-    from hpr.record import read_recording
+    from hpr.recording_files import read_recording
     from hpr.refine.result import RefinementResult
 
     run, out, code = cli_run
@@ -390,18 +418,36 @@ def test_hpr_run_end_to_end(cli_run):
     table = pd.read_csv(run / "summary.csv")
     assert list(table["Poses"]) == ["Initial", "Refined"]
     assert list(table["Grasps"]) == [2, 2] and list(table["Failed"]) == [1, 1]
-    assert {"MPJPE (mm)", "PR-AUC (%)", "ROC-AUC (%)", "Held (%)", "Force cosine sim/learned", "Force cosine learned/needed"} <= set(table.columns)
+    assert {
+        "MPJPE (mm)",
+        "PR-AUC (%)",
+        "ROC-AUC (%)",
+        "Held (%)",
+        "Force cosine sim/learned",
+        "Force cosine learned/needed",
+    } <= set(table.columns)
     # The tiny boxes are carried: the motion needs a hand force.
     assert (report.loc[:1, "needed_hand_force_n_median"] > 0.1).all()
-    assert sorted(p.name for p in (run / "plots").iterdir()) == ["force_agreement.png", "held_rate.png", "histogram.png"]
+    assert sorted(p.name for p in (run / "plots").iterdir()) == [
+        "force_agreement.png",
+        "held_rate.png",
+        "histogram.png",
+    ]
 
     grasp = run / "full1_use_boxa"
     for name in ("done.json", "scene.xml", "per_frame.csv", "validation.csv", "before_after.png", "recording.rrd",
-                 "initial/scene.xml", "initial/per_frame.csv", "refinement/result.npz", "refinement/summary.json"):  # fmt: skip
+                 "initial/scene.xml", "initial/per_frame.csv", "refinement/result.npz",
+                 "refinement/summary.json"):  # fmt: skip
         assert (grasp / name).is_file(), name
     mujoco.MjModel.from_xml_path(str(grasp / "scene.xml"))
     index = read_recording(grasp / "recording.rrd")
-    assert {"world/object/refined", "world/object/simulated", "world/hand/refined", "world/forces/net_simulated", "plots/energy/total"} <= set(index)
+    assert {
+        "world/object/refined",
+        "world/object/simulated",
+        "world/hand/refined",
+        "world/forces/net_simulated",
+        "plots/energy/total",
+    } <= set(index)
     assert index["plots/energy/total"].rows["epoch"] == 2
     assert index["world/hand/refined"].rows["frame"] == 6
     val = pd.read_csv(grasp / "validation.csv")
@@ -428,15 +474,17 @@ def test_hpr_run_metrics_match_the_saved_result(cli_run):
 
 def test_run_counts_and_noise_seed(tmp_path):
     """The noise of each grasp is drawn from (run seed, grasp name), whatever runs with it."""
+    from hpr.config import load_config
     from hpr.data.noise import apply_noise
     from hpr.pipeline.runner import RunConfig, load_run_sequence, select_grasps
-    from hpr.config import load_config
 
     ds, npz = tiny_dataset(tmp_path / "ds")
     cfg = load_config(RunConfig, None, [f"hand_model={npz}", "seed=4"])
     refs = select_grasps(ds, cfg)
     one, _ = load_run_sequence(refs[1], cfg)
-    alone, _ = load_run_sequence(refs[1], load_config(RunConfig, None, [f"hand_model={npz}", "seed=4", "grasps=full1_use_boxb"]))
+    alone, _ = load_run_sequence(
+        refs[1], load_config(RunConfig, None, [f"hand_model={npz}", "seed=4", "grasps=full1_use_boxb"])
+    )
     np.testing.assert_array_equal(one.hand_pose, alone.hand_pose)
     clean, _ = load_run_sequence(refs[1], load_config(RunConfig, None, [f"hand_model={npz}", "noise=none"]))
     np.testing.assert_allclose(one.hand_pose, apply_noise(clean, "paper", 4).hand_pose)
@@ -459,7 +507,9 @@ def test_real_job_two_workers_match_serial(tmp_path):
     base = [f"hand_model={npz}", "progress=false", "plots=false", "picture=false", "device=cpu", *FAST]
     run_dataset(ds, tmp_path / "serial", load_config(RunConfig, None, base))
     run_dataset(ds, tmp_path / "pool", load_config(RunConfig, None, [*base, "workers=2"]))
-    pd.testing.assert_frame_equal(_numbers(tmp_path / "serial" / "report.csv"), _numbers(tmp_path / "pool" / "report.csv"), rtol=1e-5)
+    pd.testing.assert_frame_equal(
+        _numbers(tmp_path / "serial" / "report.csv"), _numbers(tmp_path / "pool" / "report.csv"), rtol=1e-5
+    )
 
 
 @pytest.mark.slow
@@ -473,7 +523,9 @@ def test_ray_engine_matches_local(tmp_path):
     run_dataset(ds, tmp_path / "local", load_config(RunConfig, None, base))
     summary = run_dataset(ds, tmp_path / "ray", load_config(RunConfig, None, [*base, "engine=ray", "workers=2"]))
     assert [r["status"] for r in summary.rows] == ["ok", "ok"]
-    pd.testing.assert_frame_equal(_numbers(tmp_path / "local" / "report.csv"), _numbers(tmp_path / "ray" / "report.csv"), rtol=1e-5)
+    pd.testing.assert_frame_equal(
+        _numbers(tmp_path / "local" / "report.csv"), _numbers(tmp_path / "ray" / "report.csv"), rtol=1e-5
+    )
 
 
 def test_every_validate_setting_of_a_run_reaches_validation(monkeypatch, tmp_path):
@@ -485,7 +537,11 @@ def test_every_validate_setting_of_a_run_reaches_validation(monkeypatch, tmp_pat
     from hpr.pipeline import runner
     from validation.validate import CHOOSING_FIELDS, ValidateConfig
 
-    cfg = load_config(runner.RunConfig, None, ["validate.mesh_metric_stride=3", "validate.min_force=0.2", "validate.static_test=false"])
+    cfg = load_config(
+        runner.RunConfig,
+        None,
+        ["validate.mesh_metric_stride=3", "validate.min_force=0.2", "validate.static_test=false"],
+    )
     seen = {}
 
     def fake(sequence, hand, **kwargs):

@@ -7,8 +7,8 @@ from types import SimpleNamespace
 
 import numpy as np
 import pytest
-
 from conftest import make_tiny_hand_model
+
 from hpr.errors import HprError
 
 
@@ -64,7 +64,11 @@ def _refinement(seq, hand, epochs=5, active=(3, 5, 6)):
     normal[:, 0] = [0.0, 1e-5, 0.0]  # below min_force: not drawn
     prob = np.zeros((T, N), np.float32)
     prob[:, list(active)] = 0.9
-    energy = {"physics": np.linspace(10, 1, epochs), "penetration": np.zeros(epochs), "total": np.linspace(20, 2, epochs)}
+    energy = {
+        "physics": np.linspace(10, 1, epochs),
+        "penetration": np.zeros(epochs),
+        "total": np.linspace(20, 2, epochs),
+    }
     return RefinementResult(
         sequence=refined, initial=seq, hand_vertices=verts, hand_joints=joints,
         normal_force=normal, friction_force=friction, contact_prob=prob,
@@ -108,12 +112,15 @@ def _rows_per_frame(path, entity, component):
 
 
 def test_full_recording_entities_and_rows(tmp_path):
-    from hpr.record import read_recording, record_grasp
+    from hpr.record import record_grasp
+    from hpr.recording_files import read_recording
 
     hand = make_tiny_hand_model()
     seq = _sequence()
     ref = _refinement(seq, hand)
-    path = record_grasp(tmp_path / "r.rrd", sequence_initial=seq, refinement=ref, validation=_validation(seq), hand_model=hand)
+    path = record_grasp(
+        tmp_path / "r.rrd", sequence_initial=seq, refinement=ref, validation=_validation(seq), hand_model=hand
+    )
     assert path.is_file()
     index = read_recording(path)
     T = seq.num_frames
@@ -175,11 +182,14 @@ def test_arrow_scale_and_origin(tmp_path):
 
 
 def test_every_kth_frame_and_initial_only(tmp_path):
-    from hpr.record import RecordConfig, read_recording, record_grasp
+    from hpr.record import RecordConfig, record_grasp
+    from hpr.recording_files import read_recording
 
     hand = make_tiny_hand_model()
     seq = _sequence(num_frames=9)
-    index = read_recording(record_grasp(tmp_path / "a.rrd", sequence_initial=seq, hand_model=hand, config=RecordConfig(every=4)))
+    index = read_recording(
+        record_grasp(tmp_path / "a.rrd", sequence_initial=seq, hand_model=hand, config=RecordConfig(every=4))
+    )
     assert index["world/hand/initial"].rows["frame"] == 3  # frames 0, 4, 8
     assert index["world/object/initial"].rows["frame"] == 3
     assert "world/object/refined" not in index and "world/forces/normal" not in index
@@ -200,7 +210,7 @@ def test_failed_recording_leaves_no_file(tmp_path):
 
 
 def test_read_recording_rejects_bad_files(tmp_path):
-    from hpr.record import read_recording
+    from hpr.recording_files import read_recording
 
     with pytest.raises(HprError, match="does not exist"):
         read_recording(tmp_path / "none.rrd")
@@ -226,8 +236,9 @@ def test_contact_colours():
 
 
 def test_show_resolves_and_builds_commands(tmp_path, monkeypatch):
-    from hpr import record
-    from hpr.record import RECORDING_NAME, record_grasp, resolve_recording, show_recording, viewer_command
+    from hpr import recording_files
+    from hpr.record import RECORDING_NAME, record_grasp
+    from hpr.recording_files import resolve_recording, show_recording, viewer_command
 
     hand = make_tiny_hand_model()
     grasp = tmp_path / "run" / "g"
@@ -240,12 +251,12 @@ def test_show_resolves_and_builds_commands(tmp_path, monkeypatch):
     assert "--web-viewer" not in viewer_command(rrd)
 
     calls = []
-    monkeypatch.setattr(record.subprocess, "call", lambda c: calls.append(c) or 0)
+    monkeypatch.setattr(recording_files.subprocess, "call", lambda c: calls.append(c) or 0)
     assert show_recording(grasp, web=True) == 0
     assert calls and "--web-viewer" in calls[0] and calls[0][-1] == str(rrd)
     monkeypatch.delenv("DISPLAY", raising=False)
     monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
-    if record.sys.platform.startswith("linux"):
+    if recording_files.sys.platform.startswith("linux"):
         with pytest.raises(HprError, match="--web"):
             show_recording(grasp)
 
@@ -270,7 +281,9 @@ def test_simulated_orientation_from_quaternion_columns(tmp_path):
     ref = _refinement(seq, hand)
 
     def simulated_quats(validation):
-        path = record_grasp(tmp_path / "q.rrd", sequence_initial=seq, refinement=ref, validation=validation, hand_model=hand)
+        path = record_grasp(
+            tmp_path / "q.rrd", sequence_initial=seq, refinement=ref, validation=validation, hand_model=hand
+        )
         out = []
         for chunk in RrdReader(path).stream():
             if chunk.entity_path.lstrip("/") == "world/object/simulated" and not chunk.is_static:
@@ -278,7 +291,9 @@ def test_simulated_orientation_from_quaternion_columns(tmp_path):
         return np.asarray([q[0] for q in out])
 
     plain = _validation(seq)
-    np.testing.assert_allclose(simulated_quats(plain), Rotation.from_rotvec(ref.sequence.object_rotvec).as_quat(), atol=1e-6)
+    np.testing.assert_allclose(
+        simulated_quats(plain), Rotation.from_rotvec(ref.sequence.object_rotvec).as_quat(), atol=1e-6
+    )
     turned = _validation(seq)
     q = Rotation.from_euler("z", [[0.0], [0.5], [1.0]]).as_quat()  # xyzw
     for k, a in enumerate("xyz"):

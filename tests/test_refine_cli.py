@@ -71,7 +71,19 @@ def test_cli_run_writes_a_loadable_result_and_is_reproducible(tmp_path, tiny_fil
     seq_path, _ = tiny_files
     cfg = tmp_path / "fast.toml"
     cfg.write_text("[schedule]\nbatch_frames = 3\nobject_samples = 40\n")
-    args = ["refine", str(seq_path), "--config", str(cfg), "--epochs", "2", "--noise", "paper", "--seed", "5", "--quiet"]
+    args = [
+        "refine",
+        str(seq_path),
+        "--config",
+        str(cfg),
+        "--epochs",
+        "2",
+        "--noise",
+        "paper",
+        "--seed",
+        "5",
+        "--quiet",
+    ]
     assert main([*args, "--out", str(tmp_path / "a")]) == 0
     assert main([*args, "--out", str(tmp_path / "b")]) == 0
     assert "refined 'toy'" in capsys.readouterr().out
@@ -103,7 +115,9 @@ def test_ctrl_c_saves_the_last_complete_epoch(tmp_path, tiny_files, capsys, monk
 
     monkeypatch.setattr(refiner_module.Refiner, "energy", interrupt_in_third_epoch)
     out = tmp_path / "stopped"
-    code = main(["refine", str(seq_path), "--out", str(out), "--epochs", "10", "--set", "schedule.batch_frames=3", "--quiet"])
+    code = main(
+        ["refine", str(seq_path), "--out", str(out), "--epochs", "10", "--set", "schedule.batch_frames=3", "--quiet"]
+    )
     assert code == 130
     assert "interrupted" in capsys.readouterr().err
     res = RefinementResult.load(out)

@@ -56,7 +56,16 @@ def test_only_the_frames_that_moved_too_far_are_searched_again():
     c, e = object_in_hand_frame(ro[off : off + 2], xo[off : off + 2], rh[off : off + 2], th[off : off + 2], r.wrist)
     e = e + torch.tensor([[0.0, 0.0, 0.0], [0.0, -0.02, 0.0]], dtype=e.dtype)
     closed = r.surface.closed(r._hand_local(b, detach=True).vertices)[0]
-    cache = NearVertexCache(r.surface, r.obj_vertices, r.obj_center, margin=0.003, candidates=8, inside_radius=0.02, linear_tolerance=2e-4, exact_band=0.0)
+    cache = NearVertexCache(
+        r.surface,
+        r.obj_vertices,
+        r.obj_center,
+        margin=0.003,
+        candidates=8,
+        inside_radius=0.02,
+        linear_tolerance=2e-4,
+        exact_band=0.0,
+    )
     ids = torch.arange(r.obj_vertices.shape[0])
 
     def check(c, e):

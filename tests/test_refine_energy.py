@@ -35,7 +35,9 @@ def test_rigid_deviation_closed_form_equals_the_sum_over_points():
     r = axis_angle_to_matrix(torch.randn(4, 3, generator=g, dtype=torch.float64) * 0.1) @ r0
     x0 = torch.randn(4, 3, generator=g, dtype=torch.float64)
     x = x0 + 0.01 * torch.randn(4, 3, generator=g, dtype=torch.float64)
-    direct = E.deviation_term(torch.einsum("tij,nj->tni", r, v) + x[:, None], torch.einsum("tij,nj->tni", r0, v) + x0[:, None])
+    direct = E.deviation_term(
+        torch.einsum("tij,nj->tni", r, v) + x[:, None], torch.einsum("tij,nj->tni", r0, v) + x0[:, None]
+    )
     closed = E.rigid_deviation_term(r, x, r0, x0, 50.0, v.sum(0), v.T @ v)
     assert float(closed) == pytest.approx(float(direct), rel=1e-10)
 
@@ -62,13 +64,17 @@ def test_angular_kinematics_and_torque_term_of_a_steady_spin():
     torch.testing.assert_close(omega, torch.tensor([[0.0, 0.0, 0.1]], dtype=torch.float64).expand(4, 3))
     torch.testing.assert_close(alpha, torch.zeros(4, 3, dtype=torch.float64), atol=1e-12, rtol=0)
     inertia = torch.diag(torch.tensor([1.0, 2.0, 3.0], dtype=torch.float64)).expand(4, 3, 3)
-    assert float(E.torque_term(inertia, omega, alpha, torch.zeros(4, 3, dtype=torch.float64))) == pytest.approx(0.0, abs=1e-20)
+    assert float(E.torque_term(inertia, omega, alpha, torch.zeros(4, 3, dtype=torch.float64))) == pytest.approx(
+        0.0, abs=1e-20
+    )
     # An asymmetric spin needs the gyroscopic torque omega x I omega.
     w = torch.tensor([[0.1, 0.0, 0.1]], dtype=torch.float64)
     i1 = torch.diag(torch.tensor([1.0, 2.0, 3.0], dtype=torch.float64))[None]
     gyro = torch.cross(w, (i1 @ w[..., None])[..., 0], dim=-1)
     assert float(E.torque_term(i1, w, torch.zeros_like(w), gyro)) == pytest.approx(0.0, abs=1e-20)
-    assert float(E.torque_term(i1, w, torch.zeros_like(w), torch.zeros_like(w))) == pytest.approx(float((gyro**2).sum()))
+    assert float(E.torque_term(i1, w, torch.zeros_like(w), torch.zeros_like(w))) == pytest.approx(
+        float((gyro**2).sum())
+    )
 
 
 def test_attraction_pulls_only_within_reach():
@@ -85,4 +91,3 @@ def test_attraction_falloff_weakens_the_pull_with_the_gap():
     # Small gaps are pulled as by the hinge.
     tiny = torch.tensor([1e-6])
     assert float(E.attraction_term(tiny, 0.01, 0.0, falloff=0.003)) == pytest.approx(1e-6, rel=1e-3)
-

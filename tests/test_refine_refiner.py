@@ -147,7 +147,12 @@ def test_reference_searches_agree(toy):
     noisy = _hand_into_box(toy, 0.003)
     energies = {}
     for search in ("bruteforce", "exact"):
-        r = Refiner(noisy, _cfg("reference=true", f"reference_search={search}", "schedule.batch_frames=4"), hand_model=MODEL, seed=2)
+        r = Refiner(
+            noisy,
+            _cfg("reference=true", f"reference_search={search}", "schedule.batch_frames=4"),
+            hand_model=MODEL,
+            seed=2,
+        )
         with torch.no_grad():
             energies[search] = {k: float(v) for k, v in r.energy(r.batches[0], 0.004).items()}
     for key, value in energies["bruteforce"].items():
@@ -157,8 +162,7 @@ def test_reference_searches_agree(toy):
 def test_presets_are_override_sets_of_the_defaults():
     from hpr.commands.refine import DEFAULT_PRESET as CLI_DEFAULT
     from hpr.commands.refine import PRESET_NAMES
-    from hpr.refine.config import DEFAULT_PRESET, default_config
-    from hpr.refine.config import PRESETS, preset_config, preset_overrides
+    from hpr.refine.config import DEFAULT_PRESET, PRESETS, default_config, preset_config, preset_overrides
 
     assert PRESET_NAMES == tuple(PRESETS)
     assert CLI_DEFAULT == DEFAULT_PRESET and default_config() == preset_config(DEFAULT_PRESET)
@@ -268,7 +272,7 @@ def test_scoring_a_state_builds_no_autograd_graph(toy):
     refiner = Refiner(toy, _cfg("schedule.epochs=0"), hand_model=MODEL)
     for score in (lambda: refiner.finalise({}, 0, False), refiner.initial_state):
         saved = []
-        with torch.autograd.graph.saved_tensors_hooks(lambda t: saved.append(t.shape) or t, lambda t: t):
+        with torch.autograd.graph.saved_tensors_hooks(lambda t, saved=saved: saved.append(t.shape) or t, lambda t: t):
             score()
         assert saved == []
 

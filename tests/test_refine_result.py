@@ -30,7 +30,9 @@ def test_result_has_the_documented_shapes(small_result):
     assert r.normal_force.shape == (t, n, 3) and r.friction_force.shape == (t, n, 3)
     assert r.hand_vertices.shape == (t, 128, 3) and r.hand_joints.shape == (t, 21, 3)
     assert r.net_force.shape == r.hand_force.shape == r.fd_force.shape == (t, 3)
-    np.testing.assert_allclose(r.net_force - r.hand_force, np.broadcast_to(r.sequence.object.mass * r.sequence.gravity, (t, 3)), atol=1e-6)
+    np.testing.assert_allclose(
+        r.net_force - r.hand_force, np.broadcast_to(r.sequence.object.mass * r.sequence.gravity, (t, 3)), atol=1e-6
+    )
     assert set(r.energy_history) >= {"physics", "force_reg", "penetration", "deviation", "smoothness", "total"}
     assert all(len(v) == 2 for v in r.energy_history.values())
     assert r.epochs_completed == 2 and not r.interrupted and r.seed == 3
@@ -52,7 +54,15 @@ def test_save_load_round_trip(small_result, tmp_path):
     for key, value in r.energy_history.items():
         np.testing.assert_array_equal(back.energy_history[key], value)
     for a, b in ((back.sequence, r.sequence), (back.initial, r.initial)):
-        for key in ("object_rotvec", "object_transl", "hand_global_orient", "hand_transl", "hand_pose", "gt_contact", "gt_joints"):
+        for key in (
+            "object_rotvec",
+            "object_transl",
+            "hand_global_orient",
+            "hand_transl",
+            "hand_pose",
+            "gt_contact",
+            "gt_joints",
+        ):
             np.testing.assert_array_equal(getattr(a, key), getattr(b, key), err_msg=key)
         assert a.name == b.name and a.fps == b.fps and a.object.mass == b.object.mass
     np.testing.assert_array_equal(back.sequence.object.vertices, r.sequence.object.vertices)

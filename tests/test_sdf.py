@@ -132,7 +132,9 @@ def test_cache_reuse_keys_and_corruption(tmp_path, torus):
     with pytest.warns(UserWarning, match="unreadable"):
         rebuilt = ObjectSDF.from_mesh(torus.vertices, torus.faces, cell=0.004, band=0.008, exact_band=0.004)
     np.testing.assert_array_equal(rebuilt.values, first.values)
-    explicit = ObjectSDF.from_mesh(torus.vertices, torus.faces, cell=0.004, band=0.008, exact_band=0.004, cache_dir=tmp_path / "x")
+    explicit = ObjectSDF.from_mesh(
+        torus.vertices, torus.faces, cell=0.004, band=0.008, exact_band=0.004, cache_dir=tmp_path / "x"
+    )
     assert (tmp_path / "x" / f"{explicit.mesh_hash}.npz").is_file()
 
 

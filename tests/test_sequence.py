@@ -43,7 +43,16 @@ def test_save_load_round_trip(tmp_path):
     path = seq.save(tmp_path / "toy.npz")
     back = Sequence.load(path)
     assert back.name == "toy" and back.num_frames == 5 and back.meta == {"source": "test"}
-    for key in ("object_rotvec", "object_transl", "hand_global_orient", "hand_transl", "hand_pose", "gt_contact", "gt_joints", "gravity"):
+    for key in (
+        "object_rotvec",
+        "object_transl",
+        "hand_global_orient",
+        "hand_transl",
+        "hand_pose",
+        "gt_contact",
+        "gt_joints",
+        "gravity",
+    ):
         np.testing.assert_array_equal(getattr(back, key), getattr(seq, key))
     np.testing.assert_array_equal(back.object.vertices, seq.object.vertices)
     assert back.gt_hand_force is None
@@ -159,7 +168,12 @@ def test_damaged_zip_structures_are_one_line_errors(tmp_path):
 
     def corrupt_stream(raw):
         at = raw.find(b"PK\x03\x04")  # first local header: 30 bytes, then the name, then data
-        start = at + 30 + int.from_bytes(raw[at + 26 : at + 28], "little") + int.from_bytes(raw[at + 28 : at + 30], "little")
+        start = (
+            at
+            + 30
+            + int.from_bytes(raw[at + 26 : at + 28], "little")
+            + int.from_bytes(raw[at + 28 : at + 30], "little")
+        )
         raw[start : start + 4] = b"\xff\xff\xff\xff"
 
     path.write_bytes(good)

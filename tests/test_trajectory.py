@@ -36,7 +36,9 @@ def test_the_fixtures_minimum_jerk_path_uses_the_profile():
 
     path = minimum_jerk(31, (0.0, 0.0, 0.0), (1.0, 2.0, 3.0), hold_frames=5)
     np.testing.assert_array_equal(path[:6], 0.0)
-    np.testing.assert_allclose(path, min_jerk_profile(np.clip((np.arange(31) - 5) / 25, 0, 1))[0][:, None] * [1.0, 2.0, 3.0], atol=1e-14)
+    np.testing.assert_allclose(
+        path, min_jerk_profile(np.clip((np.arange(31) - 5) / 25, 0, 1))[0][:, None] * [1.0, 2.0, 3.0], atol=1e-14
+    )
 
 
 @pytest.mark.parametrize("seed", [0, 1, 2, 3, 4, 5])

@@ -32,7 +32,10 @@ def test_config_file_and_overrides(tmp_path, sequence_file):
     cfg = tmp_path / "v.toml"
     cfg.write_text('[scene]\nhand_mode = "articulated"\n[replay]\nstatic_duration = 0.1\n')
     out = tmp_path / "out"
-    assert main(["validate", str(sequence_file), "--out", str(out), "--config", str(cfg), "--set", "static_test=false"]) == 0
+    assert (
+        main(["validate", str(sequence_file), "--out", str(out), "--config", str(cfg), "--set", "static_test=false"])
+        == 0
+    )
     row = pd.read_csv(out / "validation.csv").iloc[0]
     assert row["hand_mode"] == "articulated"
     assert pd.isna(row["static_displacement_cm"])
@@ -92,7 +95,12 @@ def test_contactpose_layout_data_set(tmp_path, monkeypatch):
     root = tmp_path / "data"
     write_contactpose_grasp(root, 1, "use", "box", seq, hand)
     out = tmp_path / "out"
-    assert main(["validate", str(root), "--out", str(out), "--set", f"hand_model={hand_path}", "--set", "static_test=false"]) == 0
+    assert (
+        main(
+            ["validate", str(root), "--out", str(out), "--set", f"hand_model={hand_path}", "--set", "static_test=false"]
+        )
+        == 0
+    )
     row = pd.read_csv(out / "validation.csv").iloc[0]
     assert row["status"] == "ok" and bool(row["held"]), row["reason"]
 
@@ -121,13 +129,32 @@ def test_refinement_result_folder(tmp_path, monkeypatch):
     (folder / "result.npz").write_bytes(b"placeholder")
     # The initial poses: the hand 3 cm off the box, which then drops.
     initial = seq.replace(hand_transl=seq.hand_transl + [0.0, 0.03, 0.0])
-    fake = FakeResult(seq, np.tile([0.0, 0.98, 0.0], (seq.num_frames, 1)), np.zeros((seq.num_frames, seq.object.num_vertices)), initial)
+    fake = FakeResult(
+        seq,
+        np.tile([0.0, 0.98, 0.0], (seq.num_frames, 1)),
+        np.zeros((seq.num_frames, seq.object.num_vertices)),
+        initial,
+    )
     monkeypatch.setattr(result_module.RefinementResult, "load", classmethod(lambda cls, path: fake))
     out = tmp_path / "out"
     assert main(["validate", str(folder), "--out", str(out), "--set", "static_test=false"]) == 0
     row = pd.read_csv(out / "validation.csv").iloc[0]
     assert bool(row["held"]) and row["force_cosine_median"] > 0.99
-    assert main(["validate", str(folder), "--out", str(tmp_path / "initial"), "--set", "static_test=false", "--poses", "initial"]) == 0
+    assert (
+        main(
+            [
+                "validate",
+                str(folder),
+                "--out",
+                str(tmp_path / "initial"),
+                "--set",
+                "static_test=false",
+                "--poses",
+                "initial",
+            ]
+        )
+        == 0
+    )
     row = pd.read_csv(tmp_path / "initial" / "validation.csv").iloc[0]
     assert row["verdict"] == "dropped" and pd.isna(row["force_cosine_median"])  # no learned force with the input
 

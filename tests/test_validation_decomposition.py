@@ -99,7 +99,7 @@ def test_hull_vertex_cap(tmp_path):
     sphere = trimesh.creation.icosphere(subdivisions=3, radius=0.03)
     assert len(sphere.vertices) > 64
     dec = decompose(sphere.vertices, sphere.faces, max_hull_vertices=32, cache_dir=tmp_path)
-    (hv, hf), = dec.hulls
+    ((hv, hf),) = dec.hulls
     assert hv.shape[0] <= 32
     tm = trimesh.Trimesh(hv, hf, process=False)
     assert tm.is_watertight and tm.volume > 0  # outward, closed

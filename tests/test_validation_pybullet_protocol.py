@@ -14,7 +14,7 @@ from validation.hand_parts import pose_hand
 
 pytest.importorskip("pybullet")
 
-from validation.pybullet_protocol import ProtocolSettings, simulation_displacement, vhacd_hulls  # noqa: E402
+from validation.pybullet_protocol import ProtocolSettings, simulation_displacement, vhacd_hulls
 
 
 def _frame0(hand, seq):

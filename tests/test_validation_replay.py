@@ -7,9 +7,9 @@ import numpy as np
 import pytest
 
 from hpr.testing import pinch_grasp, resting_box
+from validation.contact_mixing import has_per_geom_solmix
 from validation.hand_parts import pose_hand
 from validation.replay import ReplayConfig, initial_penetration, interpolate, replay, static_hold_test
-from validation.contact_mixing import has_per_geom_solmix
 from validation.scene import SceneConfig, build_scene, template_text
 
 
@@ -174,8 +174,13 @@ def unlike_surfaces_template(tmp_path_factory):
     on the rule, and under MuJoCo 4.1 the non-default global rules are used.
     """
     text = template_text()
-    hand_old = 'condim="3" friction="2 0.005 0.0001"\n            solref="0.005 1" solimp="0.9 0.95 0.001 0.5 2" group="1"'
-    hand_new = 'condim="4" friction="1.2 0.02 0.0003" margin="0.0004"\n            solref="0.004 1.2" solimp="0.85 0.97 0.002 0.4 3" group="1"'
+    hand_old = (
+        'condim="3" friction="2 0.005 0.0001"\n            solref="0.005 1" solimp="0.9 0.95 0.001 0.5 2" group="1"'
+    )
+    hand_new = (
+        'condim="4" friction="1.2 0.02 0.0003" margin="0.0004"\n'
+        '            solref="0.004 1.2" solimp="0.85 0.97 0.002 0.4 3" group="1"'
+    )
     assert hand_old in text
     text = text.replace(hand_old, hand_new)
     if has_per_geom_solmix(mujoco.MjModel.from_xml_string("<mujoco/>")):

@@ -40,10 +40,21 @@ def test_row_converts_units_only_in_named_columns():
     assert row["mujoco_warnings"] == "contactfull=2"
     assert math.isnan(row["drop_time_s"]) and math.isnan(row["force_cosine_median"])
     # Every numeric column that is not a ratio names its unit.
-    unitless = {"name", "status", "reason", "verdict", "held", "static_held", "sd_success", "sim_displacement_success", "hand_mode", "num_frames", "realtime_factor", "mujoco_warnings"}
+    unitless = {
+        "name",
+        "status",
+        "reason",
+        "verdict",
+        "held",
+        "static_held",
+        "sd_success",
+        "sim_displacement_success",
+        "hand_mode",
+        "num_frames",
+        "realtime_factor",
+        "mujoco_warnings",
+    }
     for key in row:
         if key in unitless or "cosine" in key or "rel_error" in key or "auc" in key:
             continue
         assert key.rsplit("_", 1)[-1] in {"mm", "cm", "deg", "cm3", "s"}, key
-
-

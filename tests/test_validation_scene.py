@@ -5,8 +5,8 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 import pytest
-
 from conftest import make_tiny_hand_model
+
 from hpr.errors import HprError
 from hpr.objects.mesh import ObjectMesh
 from hpr.testing import INDEX3, THUMB3, box_object, pinch_grasp
@@ -86,7 +86,9 @@ def test_saved_xml_loads_in_plain_mujoco(tmp_path, cache):
             scene.model.nbody, scene.model.ngeom, scene.model.neq, scene.model.nmocap
         )  # fmt: skip
         assert np.allclose(loaded.eq_data, scene.model.eq_data, atol=1e-6)
-        assert loaded.body_mass[scene.object_body_id] == pytest.approx(scene.model.body_mass[scene.object_body_id], rel=1e-5)
+        assert loaded.body_mass[scene.object_body_id] == pytest.approx(
+            scene.model.body_mass[scene.object_body_id], rel=1e-5
+        )
 
 
 def test_auto_mode_follows_the_finger_pose(cache):
@@ -118,7 +120,11 @@ def test_tiny_hand_parts_sit_on_the_posed_mesh():
         assert d.max() < 1e-9
 
 
-def curved_plate(radius=0.04, thickness=0.008, width=0.06, angle=np.radians(120), segments=24):
+#: Arc the default curved plate spans, rad.
+PLATE_ANGLE = np.radians(120)
+
+
+def curved_plate(radius=0.04, thickness=0.008, width=0.06, angle=PLATE_ANGLE, segments=24):
     """A thick circular arc (a cupped palm), watertight, faces outward."""
     import trimesh
 
@@ -196,7 +202,15 @@ def test_degenerate_object_is_an_error(cache):
 
 def test_template_is_found_and_documented():
     text = template_text()
-    for word in ("impratio", "noslip_iterations", "elliptic", "hpr_weld_torquescale", 'class="hand"', 'class="object"', 'class="weld"'):
+    for word in (
+        "impratio",
+        "noslip_iterations",
+        "elliptic",
+        "hpr_weld_torquescale",
+        'class="hand"',
+        'class="object"',
+        'class="weld"',
+    ):
         assert word in text
     assert text.count("<!--") >= 6  # the parameters carry their reasons
 

@@ -11,10 +11,10 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 import pytest
-
 from conftest import make_tiny_hand_model
-from hpr.objects.mesh import ObjectMesh
 from test_validation_decomposition import l_prism
+
+from hpr.objects.mesh import ObjectMesh
 from hpr.testing import pinch_grasp, resting_box
 from validation.scene import SceneConfig, build_scene
 
@@ -23,7 +23,9 @@ def _tiny_hand_around_a_box():
     hand = make_tiny_hand_model()
     _, seq = pinch_grasp()
     # The tiny hand's fingers fan along +x at y in [-0.04, 0.04]: put the box below them.
-    seq = seq.replace(object_transl=seq.object_transl + [0.1, -0.031, 0.0], hand_pose=np.zeros(15), flat_hand_mean=False)
+    seq = seq.replace(
+        object_transl=seq.object_transl + [0.1, -0.031, 0.0], hand_pose=np.zeros(15), flat_hand_mean=False
+    )
     return hand, seq
 
 
@@ -77,7 +79,9 @@ def test_scene_loads_and_runs_one_second_without_warnings(case, tmp_path):
     steps = int(round(1.0 / model.opt.timestep))
     for _ in range(steps):
         mujoco.mj_step(model, data)
-    warnings = {mujoco.mjtWarning(i).name: data.warning[i].number for i in range(len(data.warning)) if data.warning[i].number}
+    warnings = {
+        mujoco.mjtWarning(i).name: data.warning[i].number for i in range(len(data.warning)) if data.warning[i].number
+    }
     assert warnings == {}, f"{case}: MuJoCo warned {warnings}"
     assert np.all(np.isfinite(data.qpos))
     assert data.time == pytest.approx(1.0)

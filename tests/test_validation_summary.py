@@ -11,7 +11,10 @@ from validation.summary import agreement, protocol_agreement, verdict_summary
 
 
 def test_verdict_summary_counts_each_verdict():
-    results = [ValidationResult(name=str(i), verdict=v) for i, v in enumerate(["held", "held", "held_by_penetration", "dropped", "failed"])]
+    results = [
+        ValidationResult(name=str(i), verdict=v)
+        for i, v in enumerate(["held", "held", "held_by_penetration", "dropped", "failed"])
+    ]
     assert verdict_summary(results) == "validated 5 sequence(s): 2 held, 1 held by penetration, 1 dropped, 1 failed"
 
 

@@ -64,7 +64,9 @@ def test_held_grasp_agrees_with_a_physical_learned_force(tmp_path, cache):
     under_pads = (np.abs(v[:, 0]) > 0.0199) & (np.abs(v[:, 1]) < 0.012) & (np.abs(v[:, 2]) < 0.012)
     prob = np.tile(np.where(under_pads, 0.9, 0.05), (seq.num_frames, 1))
     learned = Learned(seq, newton_force(seq, 0.1), prob)
-    res = validate_sequence(seq, hand, learned=learned, scene_config=SceneConfig(cache_dir=cache), out_dir=tmp_path / "pinch")
+    res = validate_sequence(
+        seq, hand, learned=learned, scene_config=SceneConfig(cache_dir=cache), out_dir=tmp_path / "pinch"
+    )
     assert res.status == "ok" and res.held
     assert res.force_cosine_median > 0.999
     assert res.force_relative_error_median < 0.01
@@ -76,7 +78,9 @@ def test_held_grasp_agrees_with_a_physical_learned_force(tmp_path, cache):
     assert res.hand_mode == "rigid"
     frame = res.per_frame
     assert len(frame) == seq.num_frames
-    assert {"drift_m", "hand_force_y_N", "learned_force_y_N", "learned_force_cosine", "tracking_error_m"} <= set(frame.columns)
+    assert {"drift_m", "hand_force_y_N", "learned_force_y_N", "learned_force_cosine", "tracking_error_m"} <= set(
+        frame.columns
+    )
     on_disk = pd.read_csv(tmp_path / "pinch" / PER_FRAME_CSV)
     assert np.allclose(on_disk["drift_m"], frame["drift_m"])
     assert (tmp_path / "pinch" / SCENE_XML).is_file()
@@ -84,8 +88,9 @@ def test_held_grasp_agrees_with_a_physical_learned_force(tmp_path, cache):
         assert res.contact_auc_learned > 0.9
         # Contact predicted on the free top face instead: worse than chance.
         top = np.tile(np.where(v[:, 1] > 0.0199, 0.9, 0.05), (seq.num_frames, 1))
-        wrong = validate_sequence(seq, hand, learned=Learned(seq, learned.hand_force, top), scene_config=SceneConfig(cache_dir=cache),
-                                  static_test=False, mesh_metrics=False)  # fmt: skip
+        wrong = validate_sequence(seq, hand, learned=Learned(seq, learned.hand_force, top),
+                                  scene_config=SceneConfig(cache_dir=cache), static_test=False,
+                                  mesh_metrics=False)  # fmt: skip
         assert wrong.contact_auc_learned < 0.5
         assert res.penetration_depth == pytest.approx(0.001, abs=2e-4)  # the pads' 1 mm squeeze
         assert res.intersection_volume > 0
@@ -112,7 +117,9 @@ def test_ground_truth_force_and_contact_are_compared_too(cache):
     if metrics_available():
         assert res.contact_auc_gt > 0.9
     swapped = seq.replace(gt_contact=(v[:, 1] > 0.0199).astype(float))  # contact on the free top face
-    res2 = validate_sequence(swapped, hand, scene_config=SceneConfig(cache_dir=cache), static_test=False, mesh_metrics=False)
+    res2 = validate_sequence(
+        swapped, hand, scene_config=SceneConfig(cache_dir=cache), static_test=False, mesh_metrics=False
+    )
     if metrics_available():
         assert res2.contact_auc_gt < 0.5
 
@@ -226,7 +233,13 @@ def test_mujoco_depth_beyond_the_hull_allowance_is_held_by_penetration():
     from validation.validate import _judge
 
     def judged(mesh_depth, sim_depth, followed=True):
-        r = ValidationResult(name="x", penetration_depth=mesh_depth, mujoco_penetration=sim_depth, collision_fidelity=0.002, hand_fidelity=0.001)
+        r = ValidationResult(
+            name="x",
+            penetration_depth=mesh_depth,
+            mujoco_penetration=sim_depth,
+            collision_fidelity=0.002,
+            hand_fidelity=0.001,
+        )
         _judge(r, followed, 0.003)
         return r
 

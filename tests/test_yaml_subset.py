@@ -21,7 +21,9 @@ def test_yaml_subset_reads_pyyaml_styles():
     }  # fmt: skip
 
 
-@pytest.mark.parametrize("text", ["a: &x 1\n", "a: {b: 1}\n", "a: |\n  text\n", "a: [1, 2\n", "a: 1\na: 2\n", "- a: 1\n", "a: 1\n  b: 2\n"])
+@pytest.mark.parametrize(
+    "text", ["a: &x 1\n", "a: {b: 1}\n", "a: |\n  text\n", "a: [1, 2\n", "a: 1\na: 2\n", "- a: 1\n", "a: 1\n  b: 2\n"]
+)
 def test_yaml_subset_refuses_what_it_does_not_read(text):
     with pytest.raises(HprError) as exc:
         parse_yaml_subset(text, "file.yml")

@@ -157,9 +157,14 @@ def move_hand_off(
         offsets = d * np.einsum("tij,j->ti", rot, local_dir)
         moved = posed.vertices + offsets[:, None, :]
         # With no clearance asked the screen alone proves "outside".
-        if clearance <= 0 or np.isinf(
-            surface_distances(moved, sequence.object, sequence.object_rotvec, sequence.object_transl, within=clearance)
-        ).all():
+        if (
+            clearance <= 0
+            or np.isinf(
+                surface_distances(
+                    moved, sequence.object, sequence.object_rotvec, sequence.object_transl, within=clearance
+                )
+            ).all()
+        ):
             meta = {**sequence.meta, "negative_control": control, "hand_moved_m": float(d)}
             return sequence.replace(hand_transl=sequence.hand_transl + offsets, meta=meta)
     raise HprError(

@@ -133,7 +133,10 @@ def check_mesh(vertices: np.ndarray, faces: np.ndarray, where: str = "object mes
     tri = v[f]
     signed = np.einsum("ij,ij->i", tri[:, 0], np.cross(tri[:, 1], tri[:, 2])).sum() / 6.0
     if abs(signed) < 1e-3 * float(np.prod(extent)):
-        raise HprError(f"{where}: degenerate mesh, enclosed volume {abs(signed) * 1e6:.3g} cm^3 is near zero (open or flat surface?)")
+        raise HprError(
+            f"{where}: degenerate mesh, enclosed volume {abs(signed) * 1e6:.3g} cm^3 is near zero "
+            "(open or flat surface?)"
+        )
     return v, f
 
 
@@ -302,7 +305,12 @@ def _compute(v: np.ndarray, f: np.ndarray, params: dict) -> dict:
                 continue  # a sliver hull with no volume adds nothing to collision
     if not pieces:
         raise HprError("CoACD returned no usable convex piece for the object mesh")
-    return {"hulls": pieces, "seconds": seconds, "method": "coacd-preview" if params["preview"] else "coacd", "fidelity": {}}
+    return {
+        "hulls": pieces,
+        "seconds": seconds,
+        "method": "coacd-preview" if params["preview"] else "coacd",
+        "fidelity": {},
+    }
 
 
 #: Vertex counts tried, smallest first, when simplifying a hull to a tolerance.
@@ -389,7 +397,9 @@ def _read(path: Path) -> dict | None:
             header = json.loads(str(data["header"]))
             if header.get("format") != CACHE_FORMAT:
                 return None
-            hulls = [(data[f"v{i}"].astype(np.float64), data[f"f{i}"].astype(np.int64)) for i in range(int(header["count"]))]
+            hulls = [
+                (data[f"v{i}"].astype(np.float64), data[f"f{i}"].astype(np.int64)) for i in range(int(header["count"]))
+            ]
     except (OSError, ValueError, KeyError, EOFError, json.JSONDecodeError):
         return None  # a damaged cache entry is recomputed and overwritten
     return {

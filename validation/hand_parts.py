@@ -91,7 +91,9 @@ def pose_hand(hand: HandModel, sequence, frames: np.ndarray | None = None) -> Po
     # FK composes exact rotations, but re-orthonormalise so MuJoCo quaternions are exact.
     u, _, vt = np.linalg.svd(frames_np[..., :3, :3])
     frames_np[..., :3, :3] = u @ vt
-    return PosedHandFrames(vertices=out.vertices.numpy().copy(), joint_frames=frames_np, faces=np.asarray(hand.f, dtype=np.int64))
+    return PosedHandFrames(
+        vertices=out.vertices.numpy().copy(), joint_frames=frames_np, faces=np.asarray(hand.f, dtype=np.int64)
+    )
 
 
 def build_hand_parts(
@@ -164,7 +166,9 @@ def build_hand_parts(
                     break  # fewest pieces first: the first split within tolerance wins
             k += 1
         undercut = hull_undercut(local[ids], pieces)[0]
-        parts.append(HandPart(joint=j, name=JOINT_NAMES[j], vertex_ids=ids, pieces=pieces, bulge_m=bulge, undercut_m=undercut))
+        parts.append(
+            HandPart(joint=j, name=JOINT_NAMES[j], vertex_ids=ids, pieces=pieces, bulge_m=bulge, undercut_m=undercut)
+        )
     if not parts:
         raise HprError(f"hand model {hand.source or ''}: no joint owns 4 or more vertices; cannot build hand geometry")
     return parts

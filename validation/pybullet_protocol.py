@@ -177,7 +177,11 @@ def simulation_displacement(
         )
         hand_body = p.createMultiBody(baseMass=0, baseCollisionShapeIndex=hand_shape, physicsClientId=client)
         p.changeDynamics(
-            hand_body, -1, lateralFriction=settings.hand_friction, restitution=settings.hand_restitution, physicsClientId=client
+            hand_body,
+            -1,
+            lateralFriction=settings.hand_friction,
+            restitution=settings.hand_restitution,
+            physicsClientId=client,
         )
         object_shape = p.createCollisionShape(p.GEOM_MESH, fileName=str(hull_file), physicsClientId=client)
         quat = _xyzw(rot0)
@@ -214,11 +218,15 @@ def hull_bulge(hull_file: str | Path, vertices: np.ndarray, faces: np.ndarray) -
     points = [line.split()[1:4] for line in Path(hull_file).read_text().splitlines() if line.startswith("v ")]
     if not points:
         return float("nan")
-    outside = MeshDistanceField(vertices, faces, close_holes=True).signed_by_trimesh(np.asarray(points, dtype=np.float64))
+    outside = MeshDistanceField(vertices, faces, close_holes=True).signed_by_trimesh(
+        np.asarray(points, dtype=np.float64)
+    )
     return float(max(0.0, outside.max()))
 
 
-def vhacd_hulls(vertices: np.ndarray, faces: np.ndarray, settings: ProtocolSettings, *, cache_dir=None) -> tuple[Path, int]:
+def vhacd_hulls(
+    vertices: np.ndarray, faces: np.ndarray, settings: ProtocolSettings, *, cache_dir=None
+) -> tuple[Path, int]:
     """V-HACD decomposition of a mesh as an OBJ file (one object per hull), cached.
 
     Returns
@@ -227,7 +235,8 @@ def vhacd_hulls(vertices: np.ndarray, faces: np.ndarray, settings: ProtocolSetti
         The decomposition, to load with ``createCollisionShape(GEOM_MESH, fileName=...)``.
     num_hulls : int
     """
-    from hpr.io import atomic_path, cache_dir as default_cache
+    from hpr.io import atomic_path
+    from hpr.io import cache_dir as default_cache
 
     folder = Path(cache_dir) if cache_dir is not None else default_cache("vhacd")
     v = np.ascontiguousarray(vertices, dtype=np.float64)

@@ -444,7 +444,8 @@ def replay(scene, sequence, config: ReplayConfig | None = None, *, posed=None) -
         penetration[i] = depth.max() if depth.size else 0.0
         contacts[i] = FrameContacts(
             pos, (pos - obj_pos[i]) @ rot, f, depth,
-            hand_geoms=hg, hand_geom_pos=data.geom_xpos[hg].copy(), hand_geom_mat=data.geom_xmat[hg].reshape(-1, 3, 3).copy(),
+            hand_geoms=hg, hand_geom_pos=data.geom_xpos[hg].copy(),
+            hand_geom_mat=data.geom_xmat[hg].reshape(-1, 3, 3).copy(),
             object_pos=obj_pos[i].copy(), object_mat=rot.copy(),
         )  # fmt: skip
         hand_pos[i] = data.xpos[hand_ids]

@@ -44,7 +44,6 @@ import math
 from dataclasses import dataclass, field
 from typing import Any
 
-
 NAN = float("nan")
 
 #: GraspTTA accepts a grasp whose PyBullet simulation displacement is below 3 cm.
@@ -210,7 +209,9 @@ class ValidationResult:
             "mujoco_penetration_mm": scaled(self.mujoco_penetration, 1e3),
             "mujoco_penetration_tolerance_mm": scaled(self.mujoco_penetration_tolerance, 1e3),
             "sim_displacement_cm": scaled(self.sim_displacement, 1e2),
-            "sim_displacement_success": NAN if math.isnan(self.sim_displacement) else float(self.sim_displacement < SIM_DISPLACEMENT_ACCEPT),
+            "sim_displacement_success": NAN
+            if math.isnan(self.sim_displacement)
+            else float(self.sim_displacement < SIM_DISPLACEMENT_ACCEPT),
             "sim_hull_bulge_mm": scaled(self.sim_hull_bulge, 1e3),
             "force_cosine_median": self.force_cosine_median,
             "force_rel_error_median": self.force_relative_error_median,

@@ -86,7 +86,12 @@ class SceneConfig:
     """
 
     #: Ranges of the numbers that are not [0, inf) (hpr.config.check_ranges).
-    RANGES: ClassVar[dict[str, str]] = {"timestep": "(0, inf)", "coacd_threshold": "(0, 1]", "hand_max_pieces": "[1, inf)", "hand_density": "(0, inf)"}
+    RANGES: ClassVar[dict[str, str]] = {
+        "timestep": "(0, inf)",
+        "coacd_threshold": "(0, 1]",
+        "hand_max_pieces": "[1, inf)",
+        "hand_density": "(0, inf)",
+    }
 
     hand_mode: Literal["auto", "rigid", "articulated"] = "auto"
     timestep: float = 0.002
@@ -243,7 +248,7 @@ def _finger_pose_varies(sequence) -> bool:
     return bool(np.ptp(pose, axis=0).max() > 1e-9)
 
 
-def build_scene(sequence, hand: HandModel, config: SceneConfig | None = None, *, posed=None) -> "Scene":
+def build_scene(sequence, hand: HandModel, config: SceneConfig | None = None, *, posed=None) -> Scene:
     """Build and compile the scene of one sequence at its frame 0.
 
     Parameters
@@ -398,7 +403,9 @@ def build_scene(sequence, hand: HandModel, config: SceneConfig | None = None, *,
     hand_geoms = np.flatnonzero(np.isin(model.geom_bodyid, hand_ids))
     obj_geoms = np.flatnonzero(model.geom_bodyid == oid)
     jadr = model.body_jntadr
-    mocap = np.array([model.body_mocapid[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, f"target_{n}")] for n in body_names])
+    mocap = np.array(
+        [model.body_mocapid[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, f"target_{n}")] for n in body_names]
+    )
     return Scene(
         model=model,
         spec=spec,

@@ -7,12 +7,12 @@ scene (:mod:`validation.pair_filter`) both read the counters through here.
 
 from __future__ import annotations
 
-from functools import lru_cache
+from functools import cache
 
 _PREFIX = "mjWARN_"
 
 
-@lru_cache(maxsize=None)
+@cache
 def warning_names() -> tuple[str, ...]:
     """The lower-case names of MuJoCo's warnings, indexed as ``mjData.warning``."""
     import mujoco
@@ -23,7 +23,7 @@ def warning_names() -> tuple[str, ...]:
     return tuple(name[len(_PREFIX) :].lower() for _, name in members)
 
 
-@lru_cache(maxsize=None)
+@cache
 def blow_up_names() -> tuple[str, ...]:
     """The warnings of a simulation that has blown up: bad positions, velocities, accelerations."""
     import mujoco

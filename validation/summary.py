@@ -5,8 +5,8 @@ from __future__ import annotations
 
 import math
 from collections import Counter
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
-from typing import Iterable, Sequence
 
 import numpy as np
 
@@ -69,7 +69,9 @@ class ProtocolAgreement:
         )
 
 
-def agreement(static_held, static_displacement, sim_displacement, *, accept: float = SIM_DISPLACEMENT_ACCEPT) -> ProtocolAgreement | None:
+def agreement(
+    static_held, static_displacement, sim_displacement, *, accept: float = SIM_DISPLACEMENT_ACCEPT
+) -> ProtocolAgreement | None:
     """Compare per-sequence arrays (flags, metres, metres); None when nothing compares.
 
     PyBullet holds where its displacement is below ``accept`` (metres; GraspTTA's 3 cm).

@@ -15,9 +15,10 @@ unstable simulation, a file that does not load within a data set) give a row wit
 from __future__ import annotations
 
 import math
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field, fields
 from pathlib import Path
-from typing import Any, Callable, ClassVar, Iterable
+from typing import Any, ClassVar
 
 import numpy as np
 
@@ -232,19 +233,30 @@ def validate_sequence(
             sim_force, sequence.gt_hand_force, min_force=min_force
         )
 
-    labels = simulated_contact_map(rep, sequence.object.vertices, replay_config.contact_radius, scene=scene, gap=replay_config.contact_gap)
+    labels = simulated_contact_map(
+        rep, sequence.object.vertices, replay_config.contact_radius, scene=scene, gap=replay_config.contact_gap
+    )
     if learned is not None and getattr(learned, "contact_prob", None) is not None:
         prob = np.asarray(learned.contact_prob, dtype=np.float64)
         if prob.shape == labels.shape:
             # Pooled over (frame, vertex): the simulated contact of each frame is the truth.
-            result.contact_pr_auc_learned, result.contact_auc_learned = _auc(prob, labels.astype(np.float64), threshold=0.5)
+            result.contact_pr_auc_learned, result.contact_auc_learned = _auc(
+                prob, labels.astype(np.float64), threshold=0.5
+            )
     if sequence.gt_contact is not None:
-        result.contact_pr_auc_gt, result.contact_auc_gt = _auc(labels.mean(axis=0), sequence.gt_contact, threshold=GT_CONTACT_THRESHOLD)
+        result.contact_pr_auc_gt, result.contact_auc_gt = _auc(
+            labels.mean(axis=0), sequence.gt_contact, threshold=GT_CONTACT_THRESHOLD
+        )
 
-    result.per_frame = per_frame_table(rep, learned=learned, learned_cos=learned_cos, gt=sequence.gt_hand_force, gt_cos=gt_cos)
+    result.per_frame = per_frame_table(
+        rep, learned=learned, learned_cos=learned_cos, gt=sequence.gt_hand_force, gt_cos=gt_cos
+    )
     _judge(result, rep.held, penetration_tolerance)
     if not rep.stable:
-        _failed(result, "simulation unstable (MuJoCo warnings: " + ", ".join(f"{k} x{v}" for k, v in rep.warnings.items()) + ")")
+        _failed(
+            result,
+            "simulation unstable (MuJoCo warnings: " + ", ".join(f"{k} x{v}" for k, v in rep.warnings.items()) + ")",
+        )
     if out_dir is not None:
         write_csv_atomic(Path(out_dir) / PER_FRAME_CSV, result.per_frame)
     return result
@@ -264,7 +276,11 @@ def validate_with_config(sequence, hand, config: ValidateConfig, *, learned=None
     Every field of :class:`ValidateConfig` but :data:`CHOOSING_FIELDS` is passed on
     (derived from the dataclass, so a new field reaches validation or fails loudly).
     """
-    settings = {_PARAMETER_NAMES.get(f.name, f.name): getattr(config, f.name) for f in fields(config) if f.name not in CHOOSING_FIELDS}
+    settings = {
+        _PARAMETER_NAMES.get(f.name, f.name): getattr(config, f.name)
+        for f in fields(config)
+        if f.name not in CHOOSING_FIELDS
+    }
     return validate_sequence(sequence, hand, learned=learned, out_dir=out_dir, **settings)
 
 
@@ -288,7 +304,9 @@ def _judge(result: ValidationResult, object_followed: bool, tolerance: float) ->
         result.verdict, result.held = "dropped", False
         return
     deep_mesh = math.isfinite(result.penetration_depth) and result.penetration_depth > tolerance
-    deep_sim = math.isfinite(result.mujoco_penetration) and result.mujoco_penetration > result.mujoco_penetration_tolerance
+    deep_sim = (
+        math.isfinite(result.mujoco_penetration) and result.mujoco_penetration > result.mujoco_penetration_tolerance
+    )
     result.held = not (deep_mesh or deep_sim)
     result.verdict = "held" if result.held else "held_by_penetration"
 
@@ -300,7 +318,9 @@ def _check_finite_pose(sequence, posed) -> None:
     require_finite("posed hand joint frames", posed.joint_frames, f"sequence '{sequence.name}'")
 
 
-def simulated_contact_map(rep, object_vertices: np.ndarray, radius: float, *, scene=None, gap: float = 0.002) -> np.ndarray:
+def simulated_contact_map(
+    rep, object_vertices: np.ndarray, radius: float, *, scene=None, gap: float = 0.002
+) -> np.ndarray:
     """(T, N) bool: object vertices in simulated contact, per frame.
 
     A MuJoCo contact is a point standing for a patch. Object vertices within
@@ -319,7 +339,9 @@ def simulated_contact_map(rep, object_vertices: np.ndarray, radius: float, *, sc
     for i, fc in enumerate(rep.contacts):
         if fc is None or fc.position_object.shape[0] == 0:
             continue
-        cand = np.unique(np.concatenate([np.asarray(h, dtype=np.int64) for h in tree.query_ball_point(fc.position_object, r=radius)]))
+        cand = np.unique(
+            np.concatenate([np.asarray(h, dtype=np.int64) for h in tree.query_ball_point(fc.position_object, r=radius)])
+        )
         if cand.size == 0:
             continue
         if not planes or fc.hand_geoms.size == 0:
@@ -401,9 +423,13 @@ def _mesh_metrics(sequence, hand, posed, stride: int) -> tuple[float, float]:
 
     frames = np.unique(np.r_[np.arange(0, sequence.num_frames, max(1, int(stride))), sequence.num_frames - 1])
     pose = dict(object_rotvec=sequence.object_rotvec, object_transl=sequence.object_transl)
-    depth = float(metrics.max_penetration_depth(posed.vertices, hand.f, sequence.object.vertices, sequence.object.faces, **pose))
+    depth = float(
+        metrics.max_penetration_depth(posed.vertices, hand.f, sequence.object.vertices, sequence.object.faces, **pose)
+    )
     volume = float(
-        metrics.intersection_volume(posed.vertices, hand.f, sequence.object.vertices, sequence.object.faces, reduce="max", frames=frames, **pose)
+        metrics.intersection_volume(
+            posed.vertices, hand.f, sequence.object.vertices, sequence.object.faces, reduce="max", frames=frames, **pose
+        )
     )
     return depth, volume
 
@@ -412,7 +438,9 @@ def _auc(scores: np.ndarray, truth: np.ndarray, *, threshold: float) -> tuple[fl
     """(PR-AUC, ROC-AUC) via :func:`hpr.metrics.contact_auc`; NaN for one class only."""
     from hpr import metrics
 
-    pr, roc = metrics.contact_auc(np.asarray(scores, dtype=np.float64), np.asarray(truth, dtype=np.float64), threshold=threshold)
+    pr, roc = metrics.contact_auc(
+        np.asarray(scores, dtype=np.float64), np.asarray(truth, dtype=np.float64), threshold=threshold
+    )
     return float(pr), float(roc)
 
 
@@ -485,7 +513,9 @@ def validate_many(
             except HprError as exc:
                 results.append(_failed(ValidationResult(name=sequence.name, num_frames=sequence.num_frames), str(exc)))
                 continue
-        res = validate_with_config(sequence, seq_hand, config, learned=learned, out_dir=None if out_dir is None else Path(out_dir) / name)
+        res = validate_with_config(
+            sequence, seq_hand, config, learned=learned, out_dir=None if out_dir is None else Path(out_dir) / name
+        )
         results.append(res)
     if out_dir is not None:
         write_csv_atomic(Path(out_dir) / VALIDATION_CSV, pd.DataFrame([r.to_row() for r in results]))
@@ -497,7 +527,7 @@ def _as_item(x) -> ValidationItem:
         return x
     if isinstance(x, tuple):
         seq, learned = x
-        return ValidationItem(name=seq.name, load=lambda s=seq, l=learned: (s, l))
+        return ValidationItem(name=seq.name, load=lambda s=seq, learned=learned: (s, learned))
     return ValidationItem(name=x.name, load=lambda s=x: (s, None))
 
 

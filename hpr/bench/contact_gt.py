@@ -45,9 +45,8 @@ Everything random comes from the generator passed in.
 
 from __future__ import annotations
 
-from typing import ClassVar
-
 from dataclasses import dataclass
+from typing import ClassVar
 
 import numpy as np
 
@@ -86,7 +85,15 @@ class ContactMapParams:
     """
 
     #: Ranges of the numbers that are not [0, inf) (hpr.config.check_ranges).
-    RANGES: ClassVar[dict[str, str]] = {"ambient": "[0, 1)", "floor": "[0, 1)", "cameras": "[1, inf)", "min_elevation_deg": "[0, 90]", "max_view_angle_deg": "[0, 90]", "smooth_noise": "[0, 1]", "white_noise": "[0, 1]"}
+    RANGES: ClassVar[dict[str, str]] = {
+        "ambient": "[0, 1)",
+        "floor": "[0, 1)",
+        "cameras": "[1, inf)",
+        "min_elevation_deg": "[0, 90]",
+        "max_view_angle_deg": "[0, 90]",
+        "smooth_noise": "[0, 1]",
+        "white_noise": "[0, 1]",
+    }
 
     touch_distance: float = 0.0
     decay_length: float = 0.0015
@@ -175,7 +182,9 @@ def surface_kernel(vertices: np.ndarray, faces: np.ndarray, width: float):
     return sp.diags(1.0 / rows) @ kernel
 
 
-def observed_vertices(vertices: np.ndarray, faces: np.ndarray, sdf, params: ContactMapParams | None = None) -> np.ndarray:
+def observed_vertices(
+    vertices: np.ndarray, faces: np.ndarray, sdf, params: ContactMapParams | None = None
+) -> np.ndarray:
     """Step 4: which vertices some thermal camera sees.
 
     Parameters

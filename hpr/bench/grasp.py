@@ -7,9 +7,8 @@ frame, as the hand layer's parameters, with the checks it passed.
 
 from __future__ import annotations
 
-from typing import ClassVar
-
 from dataclasses import dataclass
+from typing import ClassVar
 
 import numpy as np
 import torch
@@ -86,7 +85,14 @@ class GraspConfig:
     """
 
     #: Ranges of the numbers that are not [0, inf) (hpr.config.check_ranges).
-    RANGES: ClassVar[dict[str, str]] = {"candidates": "[1, inf)", "refine_candidates": "[1, inf)", "roll_samples": "[1, inf)", "clearance_points": "[1, inf)", "close_step": "(0, inf)", "min_close_step": "(0, inf)"}
+    RANGES: ClassVar[dict[str, str]] = {
+        "candidates": "[1, inf)",
+        "refine_candidates": "[1, inf)",
+        "roll_samples": "[1, inf)",
+        "clearance_points": "[1, inf)",
+        "close_step": "(0, inf)",
+        "min_close_step": "(0, inf)",
+    }
 
     strategies: tuple[str, ...] = ("power", "spherical", "tripod", "prismatic")
     candidates: int = 32
@@ -120,7 +126,6 @@ class GraspConfig:
     w_wrap: float = 1e6
     min_wrist_distance: float = 0.02
     min_wrist_angle_deg: float = 30.0
-
 
 
 @dataclass
@@ -178,7 +183,7 @@ class Grasp:
         """(3, 3) wrist rotation (object frame)."""
         return axis_angle_to_matrix(torch.as_tensor(np.asarray(self.global_orient, dtype=np.float64))).numpy()
 
-    def is_distinct_from(self, other: "Grasp", config: GraspConfig) -> bool:
+    def is_distinct_from(self, other: Grasp, config: GraspConfig) -> bool:
         """Far enough from ``other`` in wrist position or orientation."""
         if np.linalg.norm(self.transl - other.transl) >= config.min_wrist_distance:
             return True

@@ -136,7 +136,9 @@ def hand_contact_capture(
     topology = fill.topology()
     stored = torch.as_tensor(np.asarray(hand_vertices, dtype=np.float64))
     with torch.no_grad():
-        to_object = signed_distance(stored, torch.as_tensor(obj.vertices), MeshTopology(obj.faces, num_vertices=obj.num_vertices))
+        to_object = signed_distance(
+            stored, torch.as_tensor(obj.vertices), MeshTopology(obj.faces, num_vertices=obj.num_vertices)
+        )
         normals = segment_contact_normals(
             to_object.distance.numpy(), to_object.normal.numpy(), model.segment_of_vertex, model.weights.shape[1]
         )

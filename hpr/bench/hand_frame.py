@@ -42,7 +42,7 @@ class HandFrame:
     palm_point: np.ndarray
 
     @classmethod
-    def from_model(cls, model: HandModel) -> "HandFrame":
+    def from_model(cls, model: HandModel) -> HandFrame:
         j = model.J_regressor @ model.v_template
         finger_axis = unit_vector(j[4] - j[0])
         # cross(index1 - wrist, pinky1 - wrist) points out of a right palm (hpr.hand.poses).

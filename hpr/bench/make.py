@@ -41,14 +41,13 @@ after everything found has been written.
 
 from __future__ import annotations
 
-from typing import ClassVar
-
 import hashlib
 import math
 import shutil
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
+from typing import ClassVar
 
 import numpy as np
 
@@ -119,7 +118,15 @@ class BenchConfig:
     """
 
     #: Ranges of the numbers that are not [0, inf) (hpr.config.check_ranges).
-    RANGES: ClassVar[dict[str, str]] = {"grasps_per_object": "[1, inf)", "frames": "[2, inf)", "rounds": "[1, inf)", "trajectory_tries": "[1, inf)", "threads": "[1, 1024]", "seed": "[0, 4294967295]", "sdf_cell": "(0, inf)"}
+    RANGES: ClassVar[dict[str, str]] = {
+        "grasps_per_object": "[1, inf)",
+        "frames": "[2, inf)",
+        "rounds": "[1, inf)",
+        "trajectory_tries": "[1, inf)",
+        "threads": "[1, 1024]",
+        "seed": "[0, 4294967295]",
+        "sdf_cell": "(0, inf)",
+    }
 
     grasps_per_object: int = 2
     frames: int = 120
@@ -148,11 +155,14 @@ class BenchConfig:
         check_ranges(self)
         if self.frames < min_frames(self.trajectory):
             raise HprError(
-                f"frames must be at least {min_frames(self.trajectory)} (a rest of {self.trajectory.initial_rest} s and one "
+                f"frames must be at least {min_frames(self.trajectory)} "
+                f"(a rest of {self.trajectory.initial_rest} s and one "
                 f"{self.trajectory.min_segment_duration} s segment at {self.trajectory.fps} fps), not {self.frames}"
             )
         if not self.intent.isalpha():
-            raise HprError(f"intent must be a single word of letters (ContactPose's 'use'/'handoff'), not {self.intent!r}")
+            raise HprError(
+                f"intent must be a single word of letters (ContactPose's 'use'/'handoff'), not {self.intent!r}"
+            )
         if self.max_drift <= 0 or self.max_static_displacement <= 0:
             raise HprError("max_drift and max_static_displacement must be positive")
 
@@ -254,11 +264,16 @@ def hand_model_label(hand: str) -> str:
 
 def _prepare_output(out: Path, overwrite: bool) -> None:
     from hpr.data.contactpose import DATASET_META_FILE, GRASPS_SUBDIR, MODELS_SUBDIR
-
     from hpr.io import check_output_dir
 
     check_output_dir(out, what="data-set folder")
-    ours = [out / GRASPS_SUBDIR, out / MODELS_SUBDIR, out / DATASET_META_FILE, out / BENCH_SUMMARY_CSV, out / OBJECTS_CSV]
+    ours = [
+        out / GRASPS_SUBDIR,
+        out / MODELS_SUBDIR,
+        out / DATASET_META_FILE,
+        out / BENCH_SUMMARY_CSV,
+        out / OBJECTS_CSV,
+    ]
     present = [p for p in ours if p.exists()]
     if present and not overwrite:
         raise HprError(f"{out} already holds a data set ({present[0].name}); choose another --out or pass --overwrite")
@@ -388,7 +403,10 @@ def _make(objects, out, cfg, model, label, replay_cfg, synth, say, progress) -> 
                     f"drift {made[-1].max_drift_mm:.1f} mm, {made[-1].max_rotation_drift_deg:.1f} deg"
                 )
         reports.append(report)
-        say(f"{obj.name}: {report.grasps_written}/{cfg.grasps_per_object} grasps ({time.perf_counter() - start:.0f} s so far)")
+        say(
+            f"{obj.name}: {report.grasps_written}/{cfg.grasps_per_object} grasps "
+            f"({time.perf_counter() - start:.0f} s so far)"
+        )
 
     update_dataset_metadata(
         out,
@@ -408,8 +426,14 @@ def _make(objects, out, cfg, model, label, replay_cfg, synth, say, progress) -> 
             },
         },
     )
-    write_text_atomic(out / BENCH_SUMMARY_CSV, pd.DataFrame([asdict(m) for m in made], columns=_columns(MadeGrasp)).to_csv(index=False))
-    write_text_atomic(out / OBJECTS_CSV, pd.DataFrame([asdict(r) for r in reports], columns=_columns(ObjectReport)).to_csv(index=False))
+    write_text_atomic(
+        out / BENCH_SUMMARY_CSV,
+        pd.DataFrame([asdict(m) for m in made], columns=_columns(MadeGrasp)).to_csv(index=False),
+    )
+    write_text_atomic(
+        out / OBJECTS_CSV,
+        pd.DataFrame([asdict(r) for r in reports], columns=_columns(ObjectReport)).to_csv(index=False),
+    )
     result = BenchResult(made, reports, out, cfg.grasps_per_object, time.perf_counter() - start)
     short = result.incomplete
     if short:
@@ -458,7 +482,11 @@ def _try_grasp(obj, model, grasp, rng, cfg: BenchConfig, replay_cfg, name, label
 
     def draw():
         traj = make_trajectory(
-            cfg.frames, seed=int(rng.integers(2**31)), config=cfg.trajectory, pivot=obj.center_of_mass, start_rotvec=Z_UP_TO_Y_UP
+            cfg.frames,
+            seed=int(rng.integers(2**31)),
+            config=cfg.trajectory,
+            pivot=obj.center_of_mass,
+            start_rotvec=Z_UP_TO_Y_UP,
         )
         return traj, grasp_sequence(obj, model, grasp, traj, name=name, fps=cfg.trajectory.fps, hand_label=label)
 
@@ -466,7 +494,9 @@ def _try_grasp(obj, model, grasp, rng, cfg: BenchConfig, replay_cfg, name, label
     # Every trajectory starts from the same pose at rest, so one scene serves them all.
     scene = build_scene(seq, model, cfg.scene)
     hold = static_hold_test(scene, seq, replay_cfg)
-    if not (hold.displacement <= cfg.max_static_displacement and math.degrees(hold.rotation) <= cfg.max_static_rotation_deg):
+    if not (
+        hold.displacement <= cfg.max_static_displacement and math.degrees(hold.rotation) <= cfg.max_static_rotation_deg
+    ):
         return _Trial("static", hold=hold)
     for attempt in range(1, cfg.trajectory_tries + 1):
         if attempt > 1:
@@ -507,7 +537,9 @@ def _summary_row(obj, grasp: Grasp, participant: int, trial: _Trial, path: Path)
 def _replay_config(cfg: BenchConfig) -> ReplayConfig:
     from dataclasses import replace
 
-    return replace(cfg.replay, hold_translation=float(cfg.max_drift), hold_rotation=math.radians(cfg.max_rotation_drift_deg))
+    return replace(
+        cfg.replay, hold_translation=float(cfg.max_drift), hold_rotation=math.radians(cfg.max_rotation_drift_deg)
+    )
 
 
 def _columns(cls) -> list[str]:
@@ -524,50 +556,3 @@ def _jsonable(value):
     if isinstance(value, float) and not math.isfinite(value):
         return str(value)
     return value
-
-
-# ------------------------------------------------------------------------ objects
-def load_objects(folder: str | Path, *, units: str = "m", density: float | None = None, only=None) -> list:
-    """The object meshes of a folder (PLY, OBJ, STL), with masses.
-
-    Parameters
-    ----------
-    folder : str or Path
-        A folder of meshes, or ``"builtin"`` for the bundled YCB scans.
-    units : {"m", "cm", "mm"}
-        Unit of the files' coordinates.
-    density : float, optional
-        kg/m^3 for objects that are not YCB objects (default: the loader's 1000).
-        YCB names (``025_mug``, ``mug``, ...) take the YCB table's mass.
-    only : iterable of str, optional
-        Names (file stems) to keep.
-
-    Returns
-    -------
-    list of ObjectMesh
-        Sorted by name; names are the file stems.
-    """
-    from hpr.objects.loader import SUPPORTED_SUFFIXES, load_object_mesh
-    from hpr.objects.ycb import YCB_OBJECTS, builtin_objects_dir, resolve_builtin_name
-
-    root = builtin_objects_dir() if str(folder) == "builtin" else Path(folder)
-    if not root.is_dir():
-        raise HprError(f"--objects {root}: not a folder")
-    files = sorted(p for p in root.iterdir() if p.suffix.lower() in SUPPORTED_SUFFIXES and p.is_file())
-    if only:
-        wanted = set(only)
-        files = [p for p in files if p.stem in wanted]
-        missing = wanted - {p.stem for p in files}
-        if missing:
-            raise HprError(f"--objects {root}: no mesh named {', '.join(sorted(missing))}")
-    if not files:
-        raise HprError(f"--objects {root}: no PLY, OBJ or STL meshes found")
-    objects = []
-    for path in files:
-        mass = None
-        try:
-            mass = YCB_OBJECTS[resolve_builtin_name(path.stem)].mass
-        except HprError:
-            pass
-        objects.append(load_object_mesh(path, units=units, mass=mass, density=None if mass is not None else density, name=path.stem))
-    return objects

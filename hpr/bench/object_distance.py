@@ -42,7 +42,14 @@ class ObjectDistance:
     """
 
     def __init__(
-        self, obj: ObjectMesh, sdf, *, band_inside: float = 0.003, band_outside: float = 0.0015, k: int = 12, max_edge: float = 0.003
+        self,
+        obj: ObjectMesh,
+        sdf,
+        *,
+        band_inside: float = 0.003,
+        band_outside: float = 0.0015,
+        k: int = 12,
+        max_edge: float = 0.003,
     ) -> None:
         verts, faces = np.asarray(obj.vertices, dtype=np.float64), np.asarray(obj.faces, dtype=np.int64)
         tri = verts[faces]

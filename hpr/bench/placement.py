@@ -32,10 +32,16 @@ class GraspPlacement:
         them (a random subset keeps a spacing of a few mm on the scans, far below the
         hand's thickness)."""
         n = obj.num_vertices
-        idx = np.arange(n) if n <= self.cfg.clearance_points else np.sort(rng.choice(n, self.cfg.clearance_points, replace=False))
+        idx = (
+            np.arange(n)
+            if n <= self.cfg.clearance_points
+            else np.sort(rng.choice(n, self.cfg.clearance_points, replace=False))
+        )
         return torch.as_tensor(obj.vertices[idx], dtype=self.dtype)
 
-    def _clearance(self, table: PreShapeTable, obj_points: torch.Tensor, rot: np.ndarray, transl: np.ndarray) -> np.ndarray:
+    def _clearance(
+        self, table: PreShapeTable, obj_points: torch.Tensor, rot: np.ndarray, transl: np.ndarray
+    ) -> np.ndarray:
         """Smallest distance of the object's vertices to the open hand, per candidate
         (negative: they intersect). ``obj_points`` (N, 3), object frame."""
         r = torch.as_tensor(rot, dtype=self.dtype)
@@ -155,7 +161,9 @@ class GraspPlacement:
         # the wrist to the nearest edge wins.
         s = np.arange(1, 121) * 0.0005
         with torch.no_grad():
-            inside = dist(torch.as_tensor(mid[:, None] + s[None, :, None] * back[:, None], dtype=self.dtype)).numpy() <= 0
+            inside = (
+                dist(torch.as_tensor(mid[:, None] + s[None, :, None] * back[:, None], dtype=self.dtype)).numpy() <= 0
+            )
         beyond = np.where((~inside).any(1), s[(~inside).argmax(1)], np.inf)
         obj_pts = self._clearance_points(obj, rng)
         offset = np.zeros(len(rot))

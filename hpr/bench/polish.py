@@ -35,7 +35,9 @@ class GraspPolish:
         sd = signed_distance(obj_pts, hand, topology, candidates=cand)
         return sd.distance, sd.face
 
-    def _polish(self, dist, obj: ObjectMesh, pose45: torch.Tensor, rot: np.ndarray, transl: np.ndarray, contact: torch.Tensor):
+    def _polish(
+        self, dist, obj: ObjectMesh, pose45: torch.Tensor, rot: np.ndarray, transl: np.ndarray, contact: torch.Tensor
+    ):
         """Project on the PCA space and adjust wrist + coefficients (:mod:`hpr.bench.synthesis`, step 5).
 
         Penetration is penalised both ways: hand samples inside the object, and object
@@ -101,7 +103,9 @@ class GraspPolish:
             wrap_energy = 0.0
             if cfg.wrap_reach > 0:
                 s_obj = self.face_segment[face_obj]
-                seg_depth = torch.minimum(softmin(d, segment.expand(b, -1), segments), softmin(d_obj_m, s_obj, segments))
+                seg_depth = torch.minimum(
+                    softmin(d, segment.expand(b, -1), segments), softmin(d_obj_m, s_obj, segments)
+                )
                 # The segments the closed hand holds near the surface. The soft minimum
                 # is capped by its 20 mm filler (about 18 mm with 2e-4 m temperature over
                 # thousands of samples), so the default 20 mm selects every segment; the

@@ -106,13 +106,17 @@ class GraspSynthesizer(GraspPlacement, GraspPolish):
         self.cfg = config or GraspConfig()
         unknown = [s for s in self.cfg.strategies if s not in PRESHAPES]
         if unknown or not self.cfg.strategies:
-            raise HprError(f"grasp.strategies: unknown or no pre-shape(s) {unknown}; choose from {', '.join(PRESHAPES)}")
+            raise HprError(
+                f"grasp.strategies: unknown or no pre-shape(s) {unknown}; choose from {', '.join(PRESHAPES)}"
+            )
         self.dtype = torch.float32
         self.axis_layer = HandLayer(model, pose_space="axis_angle", flat_hand_mean=True, dtype=self.dtype)
         self.pca_layer = HandLayer(model, ncomps=15, flat_hand_mean=False, dtype=self.dtype)
         # Least-squares projection on the 15 components, computed once in float64:
         # torch.linalg.lstsq gave different bits on repeated calls (LAPACK workspace).
-        self.pca_projection = torch.as_tensor(np.linalg.pinv(np.asarray(model.hands_components[:15], dtype=np.float64).T), dtype=self.dtype)
+        self.pca_projection = torch.as_tensor(
+            np.linalg.pinv(np.asarray(model.hands_components[:15], dtype=np.float64).T), dtype=self.dtype
+        )
         self.frame = HandFrame.from_model(model)
         self.wrist = torch.as_tensor(self.frame.wrist, dtype=self.dtype)
         weights = np.asarray(model.weights)
@@ -314,7 +318,9 @@ class GraspSynthesizer(GraspPlacement, GraspPolish):
                     n = dist.normal(p0)
                     v_in = -((p1 - p0) * n).sum(-1) / eps  # inward normal speed per unit t
                     push = (m[:, k] + cfg.target_depth).clamp_min(0.0)
-                    dt[:, k] = torch.where(touching[:, k] & (v_in > 0.02), (push / v_in.clamp_min(0.02)).clamp(max=0.1), 0.0)
+                    dt[:, k] = torch.where(
+                        touching[:, k] & (v_in > 0.02), (push / v_in.clamp_min(0.02)).clamp(max=0.1), 0.0
+                    )
                 limit = -(cfg.target_depth + cfg.depth_tolerance)
                 for _ in range(4):
                     m_sq = minima((t + dt).clamp(max=1.0))
@@ -398,7 +404,18 @@ class GraspSynthesizer(GraspPlacement, GraspPolish):
             stats[f"{name}_eligible"] = int(good.sum())
             pose45 = self._pose(table, t)
             for i in np.flatnonzero(good):
-                pool.append((float(score[i]), name, pose45[i], rot[i], transl[i], torch.as_tensor(touch[i], dtype=self.dtype), closure[i], com_d[i]))
+                pool.append(
+                    (
+                        float(score[i]),
+                        name,
+                        pose45[i],
+                        rot[i],
+                        transl[i],
+                        torch.as_tensor(touch[i], dtype=self.dtype),
+                        closure[i],
+                        com_d[i],
+                    )
+                )
         pool.sort(key=lambda x: x[0])
         chosen = []
         for item in pool:
@@ -423,7 +440,11 @@ class GraspSynthesizer(GraspPlacement, GraspPolish):
         for c, g, t_, k, (m, hand_pen, obj_pen) in zip(chosen, go, tr, coef, checks):
             touching = tuple(f for f, dd in zip(DIGITS, m[:5]) if dd <= cfg.contact_tolerance)
             others = [f for f in touching if f != "thumb"]
-            accepted = "thumb" in touching and len(others) >= cfg.min_other_fingers and max(hand_pen, obj_pen) <= cfg.max_penetration
+            accepted = (
+                "thumb" in touching
+                and len(others) >= cfg.min_other_fingers
+                and max(hand_pen, obj_pen) <= cfg.max_penetration
+            )
             grasps.append(
                 Grasp(
                     global_orient=g.numpy().astype(np.float64),
@@ -443,7 +464,6 @@ class GraspSynthesizer(GraspPlacement, GraspPolish):
         stats["accepted"] = sum(g.accepted for g in grasps)
         grasps.sort(key=lambda g: (not g.accepted, g.score))
         return grasps
-
 
 
 def synthesize_grasps(

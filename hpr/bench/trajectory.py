@@ -30,9 +30,8 @@ same random stream, so the result is deterministic per seed.
 
 from __future__ import annotations
 
-from typing import ClassVar
-
 from dataclasses import dataclass, field
+from typing import ClassVar
 
 import numpy as np
 from scipy.spatial.transform import Rotation
@@ -83,7 +82,13 @@ class TrajectoryConfig:
     """
 
     #: Ranges of the numbers that are not [0, inf) (hpr.config.check_ranges).
-    RANGES: ClassVar[dict[str, str]] = {"fps": "(0, inf)", "workspace_center": "any", "workspace_size": "(0, inf)", "max_attempts": "[1, inf)", "min_segment_duration": "(0, inf)"}
+    RANGES: ClassVar[dict[str, str]] = {
+        "fps": "(0, inf)",
+        "workspace_center": "any",
+        "workspace_size": "(0, inf)",
+        "max_attempts": "[1, inf)",
+        "min_segment_duration": "(0, inf)",
+    }
 
     fps: float = 30.0
     workspace_center: tuple[float, float, float] = (0.0, 1.0, 0.4)
@@ -326,7 +331,10 @@ def make_trajectory(
     require_finite("trajectory pivot", pivot)
     require_finite("trajectory start pose", np.concatenate([start_r.as_rotvec(), start_p]))
     if num_frames < min_frames(cfg):
-        raise HprError(f"trajectory: {num_frames} frames at {cfg.fps} fps is too short; at least {min_frames(cfg)} frames are needed")
+        raise HprError(
+            f"trajectory: {num_frames} frames at {cfg.fps} fps is too short; "
+            f"at least {min_frames(cfg)} frames are needed"
+        )
     rng = np.random.default_rng(seed)
     times = np.arange(num_frames) / cfg.fps
     for _ in range(cfg.max_attempts):
@@ -417,6 +425,7 @@ def check_trajectory_limits(
             v.violations.append(f"peak angular speed {v.peak_angular_speed:.3f} rad/s above {config.max_angular_speed}")
         if v.peak_angular_acceleration > 1.05 * config.max_angular_acceleration:
             v.violations.append(
-                f"peak angular acceleration {v.peak_angular_acceleration:.3f} rad/s^2 above {config.max_angular_acceleration}"
+                f"peak angular acceleration {v.peak_angular_acceleration:.3f} rad/s^2 "
+                f"above {config.max_angular_acceleration}"
             )
     return limits

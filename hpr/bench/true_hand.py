@@ -110,7 +110,9 @@ def fit_error_offsets(
     return w @ segment
 
 
-def segment_contact_normals(distance: np.ndarray, normal: np.ndarray, segment: np.ndarray, num_segments: int, touch: float = 0.0) -> np.ndarray:
+def segment_contact_normals(
+    distance: np.ndarray, normal: np.ndarray, segment: np.ndarray, num_segments: int, touch: float = 0.0
+) -> np.ndarray:
     """Per hand segment, the mean outward object normal where it presses.
 
     Parameters

@@ -1,7 +1,7 @@
 """``hpr bench make``: generate the ContactPose-like benchmark.
 
 A thin layer over :func:`hpr.bench.make.make_benchmark` (objects from
-:func:`hpr.bench.make.load_objects`, configuration from :class:`hpr.bench.make.BenchConfig`).
+:func:`hpr.objects.folder.load_objects`, configuration from :class:`hpr.bench.make.BenchConfig`).
 """
 
 from __future__ import annotations
@@ -18,7 +18,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
     m = sub.add_parser(
         "make",
-        help="synthesise grasps that hold in MuJoCo, carry them along trajectories, write a ContactPose-layout data set",
+        help="synthesise grasps that hold in MuJoCo, carry them along trajectories, "
+        "write a ContactPose-layout data set",
         description=(
             "For each object mesh in --objects: synthesise grasps (thumb and two more fingers in contact, "
             "at most 2 mm of penetration), keep those that hold the object under gravity in MuJoCo and through "
@@ -40,9 +41,19 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     m.add_argument("--seed", type=int, default=None, metavar="S", help="seed (default 0)")
     m.add_argument("--hand", default=None, metavar="builtin|MANO_DIR", help="hand model (default builtin)")
     m.add_argument("--only", default=None, metavar="NAMES", help="comma-separated object names (file stems) to make")
-    m.add_argument("--density", type=float, default=None, metavar="KG_M3", help="density of objects without a YCB mass (default 1000)")
+    m.add_argument(
+        "--density",
+        type=float,
+        default=None,
+        metavar="KG_M3",
+        help="density of objects without a YCB mass (default 1000)",
+    )
     m.add_argument("--units", choices=("m", "cm", "mm"), default="m", help="unit of the mesh files (default m)")
-    m.add_argument("--config", metavar="FILE.toml", help="TOML file with BenchConfig fields ([grasp], [trajectory], [scene], [replay], ...)")
+    m.add_argument(
+        "--config",
+        metavar="FILE.toml",
+        help="TOML file with BenchConfig fields ([grasp], [trajectory], [scene], [replay], ...)",
+    )
     m.add_argument(
         "--set",
         dest="overrides",
@@ -58,10 +69,15 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def _make(args: argparse.Namespace) -> int:
-    from hpr.bench.make import BENCH_SUMMARY_CSV, OBJECTS_CSV, BenchConfig, load_objects, make_benchmark
+    from hpr.bench.make import BENCH_SUMMARY_CSV, OBJECTS_CSV, BenchConfig, make_benchmark
     from hpr.config import load_config
+    from hpr.objects.folder import load_objects
 
-    flags = [f"{key}={getattr(args, key)}" for key in ("grasps_per_object", "frames", "seed", "hand") if getattr(args, key) is not None]
+    flags = [
+        f"{key}={getattr(args, key)}"
+        for key in ("grasps_per_object", "frames", "seed", "hand")
+        if getattr(args, key) is not None
+    ]
     cfg = load_config(BenchConfig, args.config, args.overrides, flags=flags)
     only = [n.strip() for n in args.only.split(",") if n.strip()] if args.only else None
     objects = load_objects(args.objects, units=args.units, density=args.density, only=only)

@@ -14,7 +14,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "demo",
         help="make the built-in sample, refine and validate it, print the summary",
         description="Make a small benchmark from a bundled YCB object, run `hpr run` on it "
-        "(paper noise, the default refiner preset, rerun recordings), print the summary table and say where the files are.",
+        "(paper noise, the default refiner preset, rerun recordings), print the summary table "
+        "and say where the files are.",
     )
     p.add_argument("--out", default="demo_output", metavar="DIR", help="output folder (default demo_output)")
     p.add_argument("--object", default=d.object_name, help=f"bundled YCB object (default {d.object_name})")
@@ -30,9 +31,25 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 def _run(args: argparse.Namespace) -> int:
     from hpr.demo import DemoConfig, run_demo
 
-    cfg = DemoConfig(object_name=args.object, grasps=args.grasps, frames=args.frames, epochs=args.epochs, seed=args.seed, preset=args.preset)
+    cfg = DemoConfig(
+        object_name=args.object,
+        grasps=args.grasps,
+        frames=args.frames,
+        epochs=args.epochs,
+        seed=args.seed,
+        preset=args.preset,
+    )
     out = run_demo(args.out, cfg, progress=not args.no_progress)
-    columns = ["Poses", "MPJPE (mm)", "PR-AUC (%)", "ROC-AUC (%)", "Held (%)", "Held by penetration (%)", "Max penetration (mm)", "Force cosine sim/learned"]
+    columns = [
+        "Poses",
+        "MPJPE (mm)",
+        "PR-AUC (%)",
+        "ROC-AUC (%)",
+        "Held (%)",
+        "Held by penetration (%)",
+        "Max penetration (mm)",
+        "Force cosine sim/learned",
+    ]
     columns = [c for c in columns if c in out.table.columns]
     print(out.table[columns].to_string(index=False, float_format=lambda v: f"{v:.2f}"))
     print(f"\nreport:     {out.report}\nsummary:    {out.summary}")

@@ -38,9 +38,16 @@ def _run(args: argparse.Namespace) -> int:
         progress=not args.quiet,
     )  # fmt: skip
     table = ev.summary.set_index("")
-    print(table[[*SUMMARY_COLUMNS, *[c for c in table.columns if c not in SUMMARY_COLUMNS]]].to_string(float_format=lambda v: f"{v:.2f}"))
+    print(
+        table[[*SUMMARY_COLUMNS, *[c for c in table.columns if c not in SUMMARY_COLUMNS]]].to_string(
+            float_format=lambda v: f"{v:.2f}"
+        )
+    )
     failed = ev.per_sequence[ev.per_sequence["error"] != ""]
-    print(f"wrote {ev.out_dir / 'per_sequence.csv'}, summary.csv, histogram.png ({len(ev.per_sequence)} grasps, {len(failed)} failed)")
+    print(
+        f"wrote {ev.out_dir / 'per_sequence.csv'}, summary.csv, histogram.png "
+        f"({len(ev.per_sequence)} grasps, {len(failed)} failed)"
+    )
     for name, error in zip(failed["sequence"], failed["error"]):
         print(f"  {name}: FAILED: {error}")
     return 1 if len(failed) else 0

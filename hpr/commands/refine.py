@@ -9,7 +9,6 @@ from pathlib import Path
 from hpr.data.noise import NOISE_PROTOCOLS
 from hpr.errors import HprError
 
-
 #: The keys of hpr.refine.config.PRESETS and its DEFAULT_PRESET (not imported here:
 #: that loads torch, and the parser is built for every command; tests check that they agree).
 PRESET_NAMES = ("paper", "physical", "contact")
@@ -93,16 +92,27 @@ def _run(args: argparse.Namespace) -> int:
     resolve_device(args.device)
     # Before the optimisation, not when saving its result.
     check_output_dir(args.out)
-    hand_model = resolve_hand_model(args.hand_model, sequence_side(args.sequence) if Path(args.sequence).is_dir() else "right")
+    hand_model = resolve_hand_model(
+        args.hand_model, sequence_side(args.sequence) if Path(args.sequence).is_dir() else "right"
+    )
     sequence = load_sequence(args.sequence, hand_model=hand_model, noise=args.noise, seed=args.seed)
     has_truth = sequence.gt_joints is not None or sequence.gt_contact is not None
     # The input scored the same way as the output (the paper's Initial row), for the summary.
     _, result = refine_and_score(
-        sequence, cfg, seed=args.seed, device=args.device, hand_model=hand_model, progress=not args.quiet, score_initial=has_truth
+        sequence,
+        cfg,
+        seed=args.seed,
+        device=args.device,
+        hand_model=hand_model,
+        progress=not args.quiet,
+        score_initial=has_truth,
     )
     out = result.save(args.out)
     t = result.timings
-    line = f"refined '{sequence.name}' ({sequence.num_frames} frames, {result.epochs_completed} epochs) in {t['total_s']:.1f} s -> {out}"
+    line = (
+        f"refined '{sequence.name}' ({sequence.num_frames} frames, {result.epochs_completed} epochs) "
+        f"in {t['total_s']:.1f} s -> {out}"
+    )
     if result.metrics:
         line += "  " + "  ".join(f"{k}={v:.2f}" for k, v in result.metrics.items() if isinstance(v, float))
     print(line)

@@ -2,8 +2,9 @@
 
 A thin layer over :func:`hpr.pipeline.runner.run_dataset`; the options map onto
 :class:`hpr.pipeline.runner.RunConfig` fields (preset, then TOML ``--config``, then
-``--set`` overrides, then the options: :func:`hpr.config.load_config`). Exit status 0 when every grasp is done, 1 when some
-failed (their errors are in ``report.csv``), 2 for a user error.
+``--set`` overrides, then the options: :func:`hpr.config.load_config`). Exit status 0
+when every grasp is done, 1 when some failed (their errors are in ``report.csv``), 2
+for a user error.
 """
 
 from __future__ import annotations
@@ -28,15 +29,26 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     p.add_argument("dataset", type=Path, metavar="DATASET", help="ContactPose-layout data set (its data/ folder)")
     p.add_argument("--out", type=Path, required=True, metavar="DIR", help="run folder (created, or resumed)")
-    p.add_argument("--noise", choices=NOISE_PROTOCOLS, default=None, help="noise protocol before refining (default paper)")
+    p.add_argument(
+        "--noise", choices=NOISE_PROTOCOLS, default=None, help="noise protocol before refining (default paper)"
+    )
     p.add_argument("--seed", type=int, default=None, help="run seed (default 0)")
     p.add_argument("--engine", choices=("local", "ray"), default=None, help="local process pool (default) or Ray tasks")
     p.add_argument("--workers", type=int, default=None, metavar="N", help="grasps at once (default 1)")
-    p.add_argument("--address", default=None, metavar="A", help="Ray cluster address to join (default: start a local one)")
+    p.add_argument(
+        "--address", default=None, metavar="A", help="Ray cluster address to join (default: start a local one)"
+    )
     p.add_argument("--record", action="store_true", default=None, help="write a rerun recording per grasp")
     p.add_argument("--epochs", type=int, default=None, metavar="N", help="refinement epochs (default 300, the paper's)")
-    p.add_argument("--hand-model", default=None, metavar="SPEC", help="builtin, MANO .pkl or folder, or .npz (default: the data set's)")
-    p.add_argument("--models", default=None, metavar="DIR", help="object models folder (default: the data set's object_models/)")
+    p.add_argument(
+        "--hand-model",
+        default=None,
+        metavar="SPEC",
+        help="builtin, MANO .pkl or folder, or .npz (default: the data set's)",
+    )
+    p.add_argument(
+        "--models", default=None, metavar="DIR", help="object models folder (default: the data set's object_models/)"
+    )
     p.add_argument("--device", default=None, metavar="D", help="refiner device: auto (default), cpu or cuda")
     p.add_argument("--limit", type=int, default=None, metavar="N", help="process at most N grasps")
     p.add_argument("--grasps", nargs="+", default=None, metavar="NAME", help="only these grasps (e.g. full28_use_bowl)")
@@ -72,10 +84,9 @@ def option_overrides(args: argparse.Namespace) -> list[str]:
 
 def _run(args: argparse.Namespace) -> int:
     from hpr.config import load_config
+    from hpr.errors import HprError
     from hpr.pipeline.report import format_summary
     from hpr.pipeline.runner import RunConfig, run_dataset
-
-    from hpr.errors import HprError
     from hpr.refine.config import preset_config
 
     if args.limit is not None and args.limit < 1:
@@ -86,7 +97,8 @@ def _run(args: argparse.Namespace) -> int:
     print(format_summary(summary.table))
     print(
         f"{len(summary.processed)} grasp(s) processed, {len(summary.skipped)} already done, "
-        f"{len(summary.failed)} failed; {summary.files['report']} and {summary.files['summary']} in {summary.wall_s:.0f} s"
+        f"{len(summary.failed)} failed; {summary.files['report']} and {summary.files['summary']} "
+        f"in {summary.wall_s:.0f} s"
     )
     failed = [row for row in summary.rows if row.get("status") != "ok"]
     for row in failed:

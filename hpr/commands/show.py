@@ -1,6 +1,6 @@
 """``hpr show``: open a grasp's rerun recording in the viewer.
 
-A thin layer over :func:`hpr.record.show_recording`.
+A thin layer over :func:`hpr.recording_files.show_recording`.
 """
 
 from __future__ import annotations
@@ -23,6 +23,6 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def _run(args: argparse.Namespace) -> int:
-    from hpr.record import show_recording
+    from hpr.recording_files import show_recording
 
     return show_recording(args.path, web=args.web, port=args.port)

@@ -108,7 +108,9 @@ def _deepest(r) -> str:
     if math.isfinite(r.penetration_depth):
         parts.append(f"{r.penetration_depth * 1e3:.1f} mm into the mesh")
     if math.isfinite(r.mujoco_penetration):
-        parts.append(f"{r.mujoco_penetration * 1e3:.1f} mm in MuJoCo, {r.mujoco_penetration_tolerance * 1e3:.1f} allowed")
+        parts.append(
+            f"{r.mujoco_penetration * 1e3:.1f} mm in MuJoCo, {r.mujoco_penetration_tolerance * 1e3:.1f} allowed"
+        )
     return ", ".join(parts)
 
 

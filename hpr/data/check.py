@@ -113,7 +113,11 @@ class DatasetCheck:
             lines += [f"    - {p}" for p in g.problems]
             lines += [f"    warning: {w}" for w in g.warnings]
         bad = sum(1 for g in self.grasps if not g.ok)
-        lines.append("no problems" if self.ok else f"{self.num_problems} problem(s) in {bad} grasp(s)" + (" and the data set" if self.problems else ""))
+        lines.append(
+            "no problems"
+            if self.ok
+            else f"{self.num_problems} problem(s) in {bad} grasp(s)" + (" and the data set" if self.problems else "")
+        )
         return "\n".join(lines)
 
 
@@ -248,7 +252,9 @@ def _check_fits(grasp_dir: Path, hands: list[dict] | None, gc: GraspCheck) -> No
                 gc.problems.append(str(exc))
                 continue
             if not fit_valid:
-                gc.problems.append(f"{path.name}: {side} hand fit is missing or not valid, but the annotations mark the hand valid")
+                gc.problems.append(
+                    f"{path.name}: {side} hand fit is missing or not valid, but the annotations mark the hand valid"
+                )
                 continue
             issue = _numeric(fit.get("pose"), None)
             if issue:
@@ -307,7 +313,10 @@ def check_grasp(
     try:
         model_path = find_object_model(grasp_dir, object_name, models_dir)
     except HprError:
-        gc.problems.append(f"object model {object_name}.ply: missing (looked in object_models/ of the data set{' and ' + str(models_dir) if models_dir else ''})")
+        gc.problems.append(
+            f"object model {object_name}.ply: missing "
+            f"(looked in object_models/ of the data set{' and ' + str(models_dir) if models_dir else ''})"
+        )
         model_path = None
     if model_path is not None:
         key = str(model_path.resolve())
@@ -368,7 +377,9 @@ def check_grasp(
             except HprError as exc:
                 gc.problems.append(str(exc).replace(f"grasp {name}: ", "", 1))
         else:
-            gc.warnings.append("only the left hand is valid: not read into a sequence (hpr reads right hands by default)")
+            gc.warnings.append(
+                "only the left hand is valid: not read into a sequence (hpr reads right hands by default)"
+            )
     return gc
 
 
@@ -431,7 +442,12 @@ def check_dataset(
     root = Path(root)
     fmt = format
     if fmt == "auto":
-        detected = (("dexycb", is_dexycb_sequence), ("ho3d", is_ho3d_sequence), ("arctic", is_arctic_sequence), ("oakink", is_oakink_sequence))
+        detected = (
+            ("dexycb", is_dexycb_sequence),
+            ("ho3d", is_ho3d_sequence),
+            ("arctic", is_arctic_sequence),
+            ("oakink", is_oakink_sequence),
+        )
         fmt = next((name for name, test in detected if test(root)), "contactpose")
     if fmt in SEQUENCE_FORMATS:
         return _check_sequence_folder(root, fmt, models_dir=models_dir, mano_dir=mano_dir, hand_model=hand_model)
@@ -440,7 +456,11 @@ def check_dataset(
     if (root / ANNOTATIONS_FILE).is_file():
         grasp_dirs = [root]
         report = DatasetCheck(root=root)
-        meta_root = root.parent.parent.parent if (root.parent.parent.parent / DATASET_META_FILE).is_file() else root.parent.parent
+        meta_root = (
+            root.parent.parent.parent
+            if (root.parent.parent.parent / DATASET_META_FILE).is_file()
+            else root.parent.parent
+        )
     else:
         base = grasps_root(root)
         report = DatasetCheck(root=root)
@@ -460,7 +480,9 @@ def check_dataset(
     elif load:
         if hand_model is not None or mano_dir is not None or meta.get("hand_model") == "builtin":
             try:
-                model, _ = resolve_hand_model(meta, hand_model=hand_model, mano_dir=mano_dir, side="right", grasp=str(root))
+                model, _ = resolve_hand_model(
+                    meta, hand_model=hand_model, mano_dir=mano_dir, side="right", grasp=str(root)
+                )
             except HprError as exc:
                 report.warnings.append(f"grasps not read into sequences: {exc}")
         else:
@@ -469,7 +491,9 @@ def check_dataset(
     cache: dict = {}
     reader_cache: dict = {}
     for grasp_dir in grasp_dirs:
-        gc = check_grasp(grasp_dir, models_dir=models_dir, hand_model=model, object_cache=cache, reader_cache=reader_cache)
+        gc = check_grasp(
+            grasp_dir, models_dir=models_dir, hand_model=model, object_cache=cache, reader_cache=reader_cache
+        )
         report.grasps.append(gc)
     return report
 
@@ -482,7 +506,12 @@ def _check_sequence_folder(path: Path, fmt: str, **reader_options) -> DatasetChe
     from hpr.data.ho3d import check_ho3d_sequence
     from hpr.data.oakink import check_oakink_sequence
 
-    checks = {"dexycb": check_dexycb_sequence, "ho3d": check_ho3d_sequence, "arctic": check_arctic_sequence, "oakink": check_oakink_sequence}
+    checks = {
+        "dexycb": check_dexycb_sequence,
+        "ho3d": check_ho3d_sequence,
+        "arctic": check_arctic_sequence,
+        "oakink": check_oakink_sequence,
+    }
     check = checks[fmt]
     problems = check(path, **{k: v for k, v in reader_options.items() if v is not None})
     report = DatasetCheck(root=path)

@@ -124,7 +124,11 @@ def _int_field(data: Any, key: str, where: str) -> int:
 
 def _str_list(data: Any, key: str, where: str) -> list[str]:
     value = _field(data, key, where)
-    if not isinstance(value, list) or not value or not all(isinstance(v, (str, int)) and not isinstance(v, bool) for v in value):
+    if (
+        not isinstance(value, list)
+        or not value
+        or not all(isinstance(v, (str, int)) and not isinstance(v, bool) for v in value)
+    ):
         raise HprError(f"{where}: field '{key}' must be a non-empty list of names, not {value!r:.60}")
     return [str(v) for v in value]
 
@@ -136,7 +140,9 @@ def _float_array(value: Any, shape: tuple[int, ...], what: str, where: str) -> n
     except (TypeError, ValueError):
         raise HprError(f"{where}: '{what}' is not numeric") from None
     if arr.size != int(np.prod(shape)):
-        raise HprError(f"{where}: '{what}' has {arr.size} values, expected {int(np.prod(shape))} ({'x'.join(map(str, shape))})")
+        raise HprError(
+            f"{where}: '{what}' has {arr.size} values, expected {int(np.prod(shape))} ({'x'.join(map(str, shape))})"
+        )
     if not np.all(np.isfinite(arr)):
         raise HprError(f"{where}: '{what}' has non-finite values")
     return arr.reshape(shape)
@@ -161,7 +167,10 @@ def quat_xyzw_to_matrix(quat: np.ndarray, where: str) -> np.ndarray:
     norm = np.linalg.norm(q, axis=-1)
     bad = np.flatnonzero(np.abs(norm - 1.0).reshape(-1) > QUATERNION_NORM_TOLERANCE)
     if bad.size:
-        raise HprError(f"{where}: {bad.size} quaternion(s) with norm not 1 (first at frame {int(bad[0])}: {norm.reshape(-1)[bad[0]]:.4g})")
+        raise HprError(
+            f"{where}: {bad.size} quaternion(s) with norm not 1 "
+            f"(first at frame {int(bad[0])}: {norm.reshape(-1)[bad[0]]:.4g})"
+        )
     return quat_wxyz_to_matrix_np(q[..., [3, 0, 1, 2]])
 
 
@@ -185,7 +194,10 @@ def select_frames(valid: np.ndarray, policy: str, where: str) -> tuple[int, int]
     missing = np.flatnonzero(~valid)
     if policy == "error" and missing.size:
         shown = ", ".join(str(int(f)) for f in missing[:5])
-        raise HprError(f"{where}: {missing.size} frame(s) without hand or object annotation ({shown}{', ...' if missing.size > 5 else ''})")
+        raise HprError(
+            f"{where}: {missing.size} frame(s) without hand or object annotation "
+            f"({shown}{', ...' if missing.size > 5 else ''})"
+        )
     start, stop = longest_valid_run(valid)
     if stop - start < 3:
         raise HprError(f"{where}: only {stop - start} consecutive annotated frame(s); at least 3 are needed")
@@ -276,7 +288,10 @@ def read_pose_npz(path: Path, num_frames: int, num_objects: int, num_hands: int)
         if arr.dtype.kind not in "iuf":
             raise HprError(f"{where}: '{key}' must hold numbers, not {arr.dtype} data")
         if arr.shape != shape:
-            raise HprError(f"{where}: '{key}' has shape {arr.shape}, expected {shape} (frames, {'objects' if key == 'pose_y' else 'hands'}, values)")
+            raise HprError(
+                f"{where}: '{key}' has shape {arr.shape}, expected {shape} "
+                f"(frames, {'objects' if key == 'pose_y' else 'hands'}, values)"
+            )
         if not np.all(np.isfinite(arr)):
             raise HprError(f"{where}: '{key}' has non-finite values")
         out.append(arr.astype(np.float64))
@@ -295,14 +310,25 @@ def _read_meta(seq_dir: Path) -> dict:
         "extrinsics": str(_field(meta, "extrinsics", where)),
     }
     ids = info["ycb_ids"]
-    if not isinstance(ids, list) or not ids or not all(isinstance(i, int) and not isinstance(i, bool) and 1 <= i < len(YCB_CLASSES) for i in ids):
-        raise HprError(f"{where}: field 'ycb_ids' must be a list of YCB ids in 1..{len(YCB_CLASSES) - 1}, not {ids!r:.60}")
+    if (
+        not isinstance(ids, list)
+        or not ids
+        or not all(isinstance(i, int) and not isinstance(i, bool) and 1 <= i < len(YCB_CLASSES) for i in ids)
+    ):
+        raise HprError(
+            f"{where}: field 'ycb_ids' must be a list of YCB ids in 1..{len(YCB_CLASSES) - 1}, not {ids!r:.60}"
+        )
     if not 0 <= info["ycb_grasp_ind"] < len(ids):
-        raise HprError(f"{where}: field 'ycb_grasp_ind' is {info['ycb_grasp_ind']}, outside 0..{len(ids) - 1} (ycb_ids has {len(ids)})")
+        raise HprError(
+            f"{where}: field 'ycb_grasp_ind' is {info['ycb_grasp_ind']}, outside 0..{len(ids) - 1} "
+            f"(ycb_ids has {len(ids)})"
+        )
     if info["num_frames"] < 1:
         raise HprError(f"{where}: field 'num_frames' must be positive, not {info['num_frames']}")
     if len(info["mano_sides"]) != 1:
-        raise HprError(f"{where}: field 'mano_sides' lists {len(info['mano_sides'])} hands; hpr reads one-handed sequences only")
+        raise HprError(
+            f"{where}: field 'mano_sides' lists {len(info['mano_sides'])} hands; hpr reads one-handed sequences only"
+        )
     if info["mano_sides"][0] not in ("right", "left"):
         raise HprError(f"{where}: field 'mano_sides' must hold 'right' or 'left', not {info['mano_sides'][0]!r:.20}")
     if len(info["mano_calib"]) != len(info["mano_sides"]):
@@ -311,7 +337,7 @@ def _read_meta(seq_dir: Path) -> dict:
 
 
 def dexycb_hand_side(path: str | Path) -> str:
-    """"right" or "left": the hand of a DexYCB sequence folder (from its ``meta.yml``),
+    """ "right" or "left": the hand of a DexYCB sequence folder (from its ``meta.yml``),
     so a caller can load the matching hand model before reading the sequence."""
     return _read_meta(Path(path))["mano_sides"][0]
 
@@ -415,19 +441,26 @@ def read_dexycb_sequence(
         to_world = np.eye(4)
         default_gravity = -GRAVITY_MAGNITUDE * tag[:3, 2]
     if gravity is None:
-        g, gravity_source = default_gravity, f"AprilTag z axis is up (inferred from the toolkit's crop limits); world = {world} frame"
+        g, gravity_source = (
+            default_gravity,
+            f"AprilTag z axis is up (inferred from the toolkit's crop limits); world = {world} frame",
+        )
     else:
         g, gravity_source = _float_array(gravity, (3,), "gravity", "read_dexycb_sequence"), "given by the caller"
 
     model, model_ref, shapedirs_note = resolve_side_model(hand_model, mano_dir, side, left_shapedirs)
     if model.hands_components.shape[0] < DEXYCB_NCOMPS:
-        raise HprError(f"hand model {model_ref} has {model.hands_components.shape[0]} PCA components; DexYCB needs {DEXYCB_NCOMPS}")
+        raise HprError(
+            f"hand model {model_ref} has {model.hands_components.shape[0]} PCA components; DexYCB needs {DEXYCB_NCOMPS}"
+        )
     go, tr = change_hand_frame(to_world, hand[:, :3], hand[:, 48:51], wrist_joint(model, betas))
     obj_rotvec, obj_transl = change_object_frame(to_world, obj_rot, obj[:, 4:7])
 
     ycb_id = info["ycb_ids"][grasp]
     object_name = YCB_CLASSES[ycb_id]
-    mesh = load_model_mesh(models_dir / object_name / MODEL_FILE, object_name, object_mass, object_density, f"DexYCB sequence {seq_dir}")
+    mesh = load_model_mesh(
+        models_dir / object_name / MODEL_FILE, object_name, object_mass, object_density, f"DexYCB sequence {seq_dir}"
+    )
     return Sequence(
         name=name,
         object=mesh,

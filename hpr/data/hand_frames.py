@@ -81,7 +81,9 @@ def matrix_to_hand_params(matrix: np.ndarray, wrist: np.ndarray) -> tuple[np.nda
     return matrix_to_axis_angle_np(rot), transl
 
 
-def layer_joints21(hand_model, hand_pose: np.ndarray, global_orient: np.ndarray, betas: np.ndarray, transl: np.ndarray) -> np.ndarray:
+def layer_joints21(
+    hand_model, hand_pose: np.ndarray, global_orient: np.ndarray, betas: np.ndarray, transl: np.ndarray
+) -> np.ndarray:
     """The hand layer's 21 OpenPose joints (float64, no gradients).
 
     Parameters

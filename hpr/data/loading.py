@@ -133,7 +133,9 @@ def load_grasp(
         Passed to :func:`~hpr.data.contactpose.read_contactpose_grasp`.
     """
     path = ref.path if isinstance(ref, GraspRef) else Path(ref)
-    seq = read_contactpose_grasp(path, mano_dir=mano_dir, hand_model=hand_model, models_dir=models_dir, **reader_options)
+    seq = read_contactpose_grasp(
+        path, mano_dir=mano_dir, hand_model=hand_model, models_dir=models_dir, **reader_options
+    )
     return apply_noise(seq, noise, seed, noise_params)
 
 
@@ -237,14 +239,25 @@ def load_sequence(
         from hpr.data.ho3d import read_ho3d_sequence
         from hpr.data.oakink import read_oakink_sequence
 
-        readers = {"dexycb": read_dexycb_sequence, "ho3d": read_ho3d_sequence, "arctic": read_arctic_sequence, "oakink": read_oakink_sequence}
+        readers = {
+            "dexycb": read_dexycb_sequence,
+            "ho3d": read_ho3d_sequence,
+            "arctic": read_arctic_sequence,
+            "oakink": read_oakink_sequence,
+        }
         seq = readers[fmt](path, hand_model=hand_model, mano_dir=mano_dir, models_dir=models_dir, **reader_options)
         return apply_noise(seq, noise, seed)
     if path.is_dir():
         if fmt != "contactpose" or not (path / ANNOTATIONS_FILE).is_file():
             raise HprError(f"{path} is a folder without {ANNOTATIONS_FILE}: not a ContactPose grasp folder")
         return load_grasp(
-            path, mano_dir=mano_dir, hand_model=hand_model, models_dir=models_dir, noise=noise, seed=seed, **reader_options
+            path,
+            mano_dir=mano_dir,
+            hand_model=hand_model,
+            models_dir=models_dir,
+            noise=noise,
+            seed=seed,
+            **reader_options,
         )
     if not path.exists():
         raise HprError(f"sequence {path} does not exist")

@@ -35,10 +35,9 @@ recorded in ``sequence.meta["noise"]``.
 
 from __future__ import annotations
 
-from typing import ClassVar
-
 import zlib
 from dataclasses import asdict, dataclass
+from typing import ClassVar
 
 import numpy as np
 from scipy.spatial.transform import Rotation
@@ -101,7 +100,9 @@ class NoiseParams:
     estimator_white_share: float = 0.35
 
 
-def correlated_noise(rng: np.random.Generator, num_frames: int, dim: int, *, fps: float, correlation_time: float, white_share: float) -> np.ndarray:
+def correlated_noise(
+    rng: np.random.Generator, num_frames: int, dim: int, *, fps: float, correlation_time: float, white_share: float
+) -> np.ndarray:
     """(T, dim) zero-mean noise of unit variance per component, correlated in time.
 
     The sum of a smooth drift (white noise filtered by a Gaussian of standard deviation

@@ -138,14 +138,18 @@ class Sequence:
                 raise HprError(f"{where}: {key} has shape {arr.shape}, expected ({t}, 3) (frame-count mismatch?)")
         expected_p = self.ncomps if self.pose_space == "pca" else 45
         if self.hand_pose.shape not in ((expected_p,), (t, expected_p)):
-            raise HprError(f"{where}: hand_pose has shape {self.hand_pose.shape}, expected ({expected_p},) or ({t}, {expected_p})")
+            raise HprError(
+                f"{where}: hand_pose has shape {self.hand_pose.shape}, expected ({expected_p},) or ({t}, {expected_p})"
+            )
         if self.betas.shape != (10,):
             raise HprError(f"{where}: betas has shape {self.betas.shape}, expected (10,)")
         if self.gravity.shape != (3,):
             raise HprError(f"{where}: gravity has shape {self.gravity.shape}, expected (3,) (m/s^2)")
         n = self.object.num_vertices
         if self.gt_contact is not None and self.gt_contact.shape != (n,):
-            raise HprError(f"{where}: gt_contact has shape {self.gt_contact.shape}, expected ({n},) (one per object vertex)")
+            raise HprError(
+                f"{where}: gt_contact has shape {self.gt_contact.shape}, expected ({n},) (one per object vertex)"
+            )
         if self.gt_hand_force is not None and self.gt_hand_force.shape != (t, 3):
             raise HprError(f"{where}: gt_hand_force has shape {self.gt_hand_force.shape}, expected ({t}, 3)")
         if self.gt_joints is not None and self.gt_joints.shape != (t, 21, 3):
@@ -156,9 +160,18 @@ class Sequence:
                 require_finite(key, value, where)
         g = float(np.linalg.norm(self.gravity))
         if g > MAX_GRAVITY:
-            raise HprError(f"{where}: gravity has magnitude {g:.4g} m/s^2, over {MAX_GRAVITY:g} (is it in cm/s^2 or mm/s^2?)")
-        if self.gt_contact is not None and self.gt_contact.size and (self.gt_contact.min() < 0 or self.gt_contact.max() > 1):
-            raise HprError(f"{where}: gt_contact must lie in [0, 1], found {self.gt_contact.min():.3g}..{self.gt_contact.max():.3g}")
+            raise HprError(
+                f"{where}: gravity has magnitude {g:.4g} m/s^2, over {MAX_GRAVITY:g} (is it in cm/s^2 or mm/s^2?)"
+            )
+        if (
+            self.gt_contact is not None
+            and self.gt_contact.size
+            and (self.gt_contact.min() < 0 or self.gt_contact.max() > 1)
+        ):
+            raise HprError(
+                f"{where}: gt_contact must lie in [0, 1], "
+                f"found {self.gt_contact.min():.3g}..{self.gt_contact.max():.3g}"
+            )
 
     def _validate_scalars(self, where: str) -> None:
         """Types and ranges of the non-array fields (a header can hold any JSON value)."""
@@ -173,7 +186,11 @@ class Sequence:
             raise HprError(f"{where}: side must be 'right' or 'left', not {self.side!r}")
         if self.pose_space not in ("pca", "axis_angle"):
             raise HprError(f"{where}: pose_space must be 'pca' or 'axis_angle', not {self.pose_space!r}")
-        if isinstance(self.ncomps, bool) or not isinstance(self.ncomps, (int, np.integer)) or not 1 <= self.ncomps <= MAX_NCOMPS:
+        if (
+            isinstance(self.ncomps, bool)
+            or not isinstance(self.ncomps, (int, np.integer))
+            or not 1 <= self.ncomps <= MAX_NCOMPS
+        ):
             raise HprError(f"{where}: ncomps must be an integer in 1..{MAX_NCOMPS}, not {self.ncomps!r:.40}")
         if not isinstance(self.flat_hand_mean, (bool, np.bool_)):
             raise HprError(f"{where}: flat_hand_mean must be true or false, not {self.flat_hand_mean!r:.40}")
@@ -187,11 +204,11 @@ class Sequence:
         if not isinstance(self.meta, dict):
             raise HprError(f"{where}: meta must be a dictionary, not {type(self.meta).__name__}")
 
-    def replace(self, **changes) -> "Sequence":
+    def replace(self, **changes) -> Sequence:
         """A copy with some fields changed (validated again)."""
         return dataclasses.replace(self, **changes)
 
-    def slice(self, start: int, stop: int) -> "Sequence":
+    def slice(self, start: int, stop: int) -> Sequence:
         """Frames ``start:stop`` as a new sequence."""
         pick = slice(start, stop)
         changes: dict[str, Any] = {
@@ -240,7 +257,7 @@ class Sequence:
         return write_npz_with_header(path, header, arrays)
 
     @classmethod
-    def load(cls, path: str | Path) -> "Sequence":
+    def load(cls, path: str | Path) -> Sequence:
         """Read a sequence file written by :meth:`save` or by a user's own code.
 
         Raises
@@ -252,18 +269,30 @@ class Sequence:
             refuses (implausible extent: probably the wrong unit): one line naming the
             file and the field.
         """
-        from hpr.objects.loader import object_from_arrays
-
         from hpr.io import read_npz_with_header
+        from hpr.objects.loader import object_from_arrays
 
         path = Path(path)
         where = f"sequence file {path}"
-        required = ("object_vertices", "object_faces", "object_rotvec", "object_transl", "hand_global_orient", "hand_transl", "hand_pose")
+        required = (
+            "object_vertices",
+            "object_faces",
+            "object_rotvec",
+            "object_transl",
+            "hand_global_orient",
+            "hand_transl",
+            "hand_pose",
+        )
         header, arrays = read_npz_with_header(path, "sequence file", SEQUENCE_FORMAT, required)
         for key, (types, wanted) in _HEADER_TYPES.items():
             # JSON true is a Python int too; only flat_hand_mean may be a boolean.
-            if key in header and (isinstance(header[key], bool) and bool not in types or not isinstance(header[key], types)):
-                raise HprError(f"{where}: header field '{key}' must be {wanted}, not {type(header[key]).__name__} {header[key]!r:.40}")
+            if key in header and (
+                isinstance(header[key], bool) and bool not in types or not isinstance(header[key], types)
+            ):
+                raise HprError(
+                    f"{where}: header field '{key}' must be {wanted}, "
+                    f"not {type(header[key]).__name__} {header[key]!r:.40}"
+                )
         unknown = sorted(set(arrays) - set(_ARRAYS))
         if unknown:
             raise HprError(f"{where}: unknown array(s) {', '.join(unknown)} (known: {', '.join(_ARRAYS)})")
@@ -278,13 +307,20 @@ class Sequence:
                 mass=header.get("object_mass"),
                 source=str(path),
             )
-            kwargs = {k: header[k] for k in ("side", "hand_model", "ncomps", "flat_hand_mean", "pose_space", "fps") if k in header}
+            kwargs = {
+                k: header[k]
+                for k in ("side", "hand_model", "ncomps", "flat_hand_mean", "pose_space", "fps")
+                if k in header
+            }
             return cls(name=header.get("name", path.stem), object=obj, meta=header.get("meta", {}), **kwargs, **arrays)
         except HprError as exc:
             message = str(exc)
-            for prefix, label in ((f"sequence '{header.get('name', path.stem)}'", ""), (f"object {path}", ": object mesh")):
+            for prefix, label in (
+                (f"sequence '{header.get('name', path.stem)}'", ""),
+                (f"object {path}", ": object mesh"),
+            ):
                 if message.startswith(prefix):
-                    raise HprError(f"{where}{label}{message[len(prefix):]}") from None
+                    raise HprError(f"{where}{label}{message[len(prefix) :]}") from None
             raise HprError(f"{where}: {message}") from None
 
 

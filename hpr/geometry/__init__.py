@@ -7,10 +7,12 @@
 - :mod:`hpr.geometry.topology`             mesh connectivity and repair: :class:`~hpr.geometry.topology.MeshTopology`
                                            (edges, closedness, pseudonormals), :func:`~hpr.geometry.topology.fill_holes`
 - :mod:`hpr.geometry.triangles`            point-triangle kernels: exact closest point, fast squared distances
-- :mod:`hpr.geometry.bvh`                  nearest-triangle search: the face tree (bounding volume hierarchy), brute force
+- :mod:`hpr.geometry.bvh`                  nearest-triangle search: the face tree (bounding volume hierarchy),
+                                           brute force
 - :mod:`hpr.geometry.distance_strategies`  closest points by trimesh (R-tree) and by nearest face centroids
 - :mod:`hpr.geometry.parity`               inside tests by ray parity, for points and for grids
-- :mod:`hpr.geometry.sdf`                  :class:`~hpr.geometry.sdf.ObjectSDF`, a rigid object's distance grid, cached on disk
+- :mod:`hpr.geometry.sdf`                  :class:`~hpr.geometry.sdf.ObjectSDF`, a rigid object's distance grid,
+                                           cached on disk
 - :mod:`hpr.geometry.surface`              per-vertex surface quantities (vertex areas)
 
 Imports run one way: triangles <- topology <- bvh <- distances, which also uses

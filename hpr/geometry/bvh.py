@@ -156,7 +156,9 @@ def _box_sq_maxdist(p: torch.Tensor, lo: torch.Tensor, hi: torch.Tensor) -> torc
     return (far * far).sum(-1)
 
 
-def _pair_sq_dist(p: torch.Tensor, soa: torch.Tensor, n_faces: int, bidx: torch.Tensor, pid: torch.Tensor, fid: torch.Tensor) -> torch.Tensor:
+def _pair_sq_dist(
+    p: torch.Tensor, soa: torch.Tensor, n_faces: int, bidx: torch.Tensor, pid: torch.Tensor, fid: torch.Tensor
+) -> torch.Tensor:
     """Squared distances for flat (point, face) pairs, chunked; soa from (B, F, 3, 3) faces."""
     out = p.new_empty(pid.shape[0])
     step = 3 * EVAL_BUDGET

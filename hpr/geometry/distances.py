@@ -190,7 +190,9 @@ def find_candidates(
     pts, verts, _ = _batched(points, vertices)
     with torch.no_grad():
         pts, verts = pts.detach(), verts.detach()
-        tri, tree, levels, soa, surface_vertices, vertex_trees = topology.memo("search", vertices, lambda: search_structures(verts, topology))
+        tri, tree, levels, soa, surface_vertices, vertex_trees = topology.memo(
+            "search", vertices, lambda: search_structures(verts, topology)
+        )
         batch, n_points = pts.shape[:2]
         flat = pts.reshape(-1, 3)
         if tri.shape[0] > 1:
@@ -259,9 +261,7 @@ def signed_distance(
     return unflatten(_signed_distance_to_faces(pts, verts, topology, best))
 
 
-def signed_distance_bruteforce(
-    points: torch.Tensor, vertices: torch.Tensor, topology: MeshTopology
-) -> SignedDistance:
+def signed_distance_bruteforce(points: torch.Tensor, vertices: torch.Tensor, topology: MeshTopology) -> SignedDistance:
     """Exact signed distances against every triangle (the reference; chunked memory).
 
     Same parameters and result as :func:`signed_distance`, with no candidate search: the
@@ -323,7 +323,9 @@ class MeshDistanceField:
         How holes were closed (``close_holes``).
     """
 
-    def __init__(self, vertices, faces=None, *, topology: MeshTopology | None = None, close_holes: bool = False) -> None:
+    def __init__(
+        self, vertices, faces=None, *, topology: MeshTopology | None = None, close_holes: bool = False
+    ) -> None:
         if not isinstance(vertices, torch.Tensor):
             vertices = torch.as_tensor(np.asarray(vertices), dtype=torch.float64)
         self.hole_fill = None
@@ -344,7 +346,9 @@ class MeshDistanceField:
         self._trimesh: TrimeshClosestPoint | None = None
 
     # ------------------------------------------------------------- torch strategies
-    def exact(self, points: torch.Tensor, *, candidates: torch.Tensor | None = None, max_distance: float | None = None) -> SignedDistance:
+    def exact(
+        self, points: torch.Tensor, *, candidates: torch.Tensor | None = None, max_distance: float | None = None
+    ) -> SignedDistance:
         """Exact signed distances: :func:`signed_distance` on this mesh."""
         return signed_distance(points, self.vertices, self.topology, candidates=candidates, max_distance=max_distance)
 

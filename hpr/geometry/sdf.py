@@ -110,7 +110,7 @@ class ObjectSDF:
         exact_band: float | None = None,
         cache: bool = True,
         cache_dir: str | Path | None = None,
-    ) -> "ObjectSDF":
+    ) -> ObjectSDF:
         """Build (or load from the cache) the grid of a closed, outward-oriented mesh.
 
         Parameters
@@ -163,7 +163,7 @@ class ObjectSDF:
         return sdf
 
     @classmethod
-    def from_object(cls, obj, **kwargs) -> "ObjectSDF":
+    def from_object(cls, obj, **kwargs) -> ObjectSDF:
         """:meth:`from_mesh` of an :class:`~hpr.objects.mesh.ObjectMesh`."""
         return cls.from_mesh(obj.vertices, obj.faces, **kwargs)
 
@@ -243,7 +243,7 @@ class ObjectSDF:
         return path
 
     @classmethod
-    def load(cls, path: str | Path, *, expected_hash: str | None = None) -> "ObjectSDF":
+    def load(cls, path: str | Path, *, expected_hash: str | None = None) -> ObjectSDF:
         """Read a grid written by :meth:`save`.
 
         Raises
@@ -313,7 +313,9 @@ def _cache_key(vertices: np.ndarray, faces: np.ndarray, cell: float, band: float
     return h.hexdigest()[:32]
 
 
-def _grid_values(vertices: np.ndarray, faces: np.ndarray, origin: np.ndarray, shape, cell: float, exact_band: float) -> np.ndarray:
+def _grid_values(
+    vertices: np.ndarray, faces: np.ndarray, origin: np.ndarray, shape, cell: float, exact_band: float
+) -> np.ndarray:
     """Signed distances at every node (see the module docstring), float32 (nx, ny, nz)."""
     from scipy import ndimage
 
@@ -327,7 +329,9 @@ def _grid_values(vertices: np.ndarray, faces: np.ndarray, origin: np.ndarray, sh
         nearest = _rasterise_band(tri, org, dims, cell, exact_band)
         face_of = torch.where(nearest >= 0, nearest & 0xFFFFFFFF, torch.full_like(nearest, -1))
         d2_band = torch.where(
-            nearest >= 0, (nearest >> 32).to(torch.int32).view(torch.float32).double(), torch.full((n_nodes,), float("inf"), dtype=torch.float64)
+            nearest >= 0,
+            (nearest >> 32).to(torch.int32).view(torch.float32).double(),
+            torch.full((n_nodes,), float("inf"), dtype=torch.float64),
         )
         in_band = d2_band <= exact_band**2
         if not bool(in_band.any()):
@@ -371,7 +375,9 @@ def _node_positions(flat: torch.Tensor, origin: torch.Tensor, dims: torch.Tensor
     return origin + cell * torch.stack([i, j, k], dim=-1).double()
 
 
-def _rasterise_band(tri: torch.Tensor, origin: torch.Tensor, dims: torch.Tensor, cell: float, reach: float) -> torch.Tensor:
+def _rasterise_band(
+    tri: torch.Tensor, origin: torch.Tensor, dims: torch.Tensor, cell: float, reach: float
+) -> torch.Tensor:
     """Per node, ``(float32 bits of d^2) << 32 | face`` of the nearest triangle among those
     whose box grown by ``reach`` holds the node; -1 where none does. (n_nodes,) int64.
 
@@ -446,7 +452,9 @@ def _face_neighbours(faces: np.ndarray) -> torch.Tensor:
     return torch.from_numpy(table.astype(np.int64))
 
 
-def _descend(final: torch.Tensor, nodes: torch.Tensor, neighbours: torch.Tensor, soa, origin, dims, cell, max_steps: int = 64) -> None:
+def _descend(
+    final: torch.Tensor, nodes: torch.Tensor, neighbours: torch.Tensor, soa, origin, dims, cell, max_steps: int = 64
+) -> None:
     """Move each node's face to a nearer face sharing a vertex with it, until none is nearer.
 
     Propagation alone can settle on a face next to the closest one (the grid samples the

@@ -15,8 +15,8 @@
   ships as ``hpr/hand/data/builtin_right.npz``.
 """
 
-from hpr.hand.model import HandModel
-from hpr.hand.loading import load_hand_model
 from hpr.hand.layer import HandLayer, HandOutput
+from hpr.hand.loading import load_hand_model
+from hpr.hand.model import HandModel
 
 __all__ = ["HandModel", "HandLayer", "HandOutput", "load_hand_model"]

@@ -135,7 +135,9 @@ def export_posed_hand(
 
     out = Path(out)
     if out.suffix.lower() not in MESH_SUFFIXES:
-        raise HprError(f"output {out}: unsupported mesh format {out.suffix or '(none)'!r}; use {', '.join(MESH_SUFFIXES)}")
+        raise HprError(
+            f"output {out}: unsupported mesh format {out.suffix or '(none)'!r}; use {', '.join(MESH_SUFFIXES)}"
+        )
     hand = named_pose_mesh(model=model, pose=pose, betas=betas, side=side)
     mesh = trimesh.Trimesh(hand.vertices, hand.faces, process=False)
     with atomic_path(out) as tmp:

@@ -99,7 +99,9 @@ class HandLayer(nn.Module):
         buf("J_regressor", model.J_regressor)
         buf("weights", model.weights)
         buf("faces", model.f, torch.long)
-        buf("hands_components", model.hands_components[: self.ncomps] if pose_space == "pca" else model.hands_components)
+        buf(
+            "hands_components", model.hands_components[: self.ncomps] if pose_space == "pca" else model.hands_components
+        )
         buf("hands_mean", np.zeros(45) if self.flat_hand_mean else model.hands_mean)
         buf("tip_vertex_ids", model.tip_vertex_ids, torch.long)
         buf("openpose_order", OPENPOSE_ORDER, torch.long)
@@ -223,7 +225,11 @@ def pose_sequence_hand(model: HandModel, sequence, frames=None, *, dtype: torch.
     """
     idx = np.arange(sequence.num_frames) if frames is None else np.asarray(frames, dtype=np.int64)
     layer = HandLayer(
-        model, ncomps=sequence.ncomps, flat_hand_mean=sequence.flat_hand_mean, pose_space=sequence.pose_space, dtype=dtype
+        model,
+        ncomps=sequence.ncomps,
+        flat_hand_mean=sequence.flat_hand_mean,
+        pose_space=sequence.pose_space,
+        dtype=dtype,
     )
 
     def tensor(a):

@@ -156,14 +156,18 @@ class HandModel:
         }
         for key, shape in expected.items():
             arr = getattr(self, key)
-            if not isinstance(arr, np.ndarray) or arr.ndim != len(shape) or any(
-                s is not None and s != a for s, a in zip(shape, arr.shape)
+            if (
+                not isinstance(arr, np.ndarray)
+                or arr.ndim != len(shape)
+                or any(s is not None and s != a for s, a in zip(shape, arr.shape))
             ):
                 got = getattr(arr, "shape", type(arr).__name__)
                 raise HprError(f"{where}: '{key}' has shape {got}, expected {shape}")
             kinds = "iu" if key in _INTEGER_KEYS else "iuf"
             if arr.dtype.kind not in kinds:
-                raise HprError(f"{where}: '{key}' holds {arr.dtype} data, expected {'integers' if kinds == 'iu' else 'numbers'}")
+                raise HprError(
+                    f"{where}: '{key}' holds {arr.dtype} data, expected {'integers' if kinds == 'iu' else 'numbers'}"
+                )
             if arr.dtype.kind == "f" and not np.all(np.isfinite(arr)):
                 raise HprError(f"{where}: '{key}' has non-finite values")
         if not isinstance(self.side, str) or self.side not in ("right", "left"):
@@ -211,25 +215,32 @@ class HandModel:
         low, high = PLAUSIBLE_HAND_EXTENT_M
         if not low <= extent <= high:
             hint = " (is it in millimetres?)" if extent > high else ""
-            raise HprError(f"{where}: 'v_template' spans {extent:.4g} m, outside the plausible {low:g}..{high:g} m of a hand{hint}")
+            raise HprError(
+                f"{where}: 'v_template' spans {extent:.4g} m, outside the plausible {low:g}..{high:g} m of a hand{hint}"
+            )
         for key, limit, unit in (
             ("shapedirs", MAX_BLEND_OFFSET, "m"), ("posedirs", MAX_BLEND_OFFSET, "m"),
             ("hands_components", MAX_POSE_VALUE, "rad"), ("hands_mean", MAX_POSE_VALUE, "rad"),
         ):  # fmt: skip
             arr = getattr(self, key)
             if arr.size and np.abs(arr).max() > limit:
-                raise HprError(f"{where}: '{key}' has values up to {np.abs(arr).max():.3g} {unit}, over the plausible {limit:.3g}")
+                raise HprError(
+                    f"{where}: '{key}' has values up to {np.abs(arr).max():.3g} {unit}, over the plausible {limit:.3g}"
+                )
         if self.joint_limits is not None and np.abs(self.joint_limits).max() > MAX_POSE_VALUE:
             raise HprError(f"{where}: 'joint_limits' exceed {MAX_POSE_VALUE:.3g} rad")
         if np.abs(self.J_regressor).max() > 1.0 + REGRESSOR_ROW_SUM_TOLERANCE:
-            raise HprError(f"{where}: 'J_regressor' has weights of magnitude over 1 (a weighted average's weights are in [0, 1])")
+            raise HprError(
+                f"{where}: 'J_regressor' has weights of magnitude over 1 (a weighted average's weights are in [0, 1])"
+            )
         joints = self.J_regressor @ self.v_template
         parents = self.parents
         bones = np.linalg.norm(joints[1:] - joints[parents[1:]], axis=1)
         if bones.min() < MIN_BONE_LENGTH:
             j = int(np.argmin(bones)) + 1
             raise HprError(
-                f"{where}: 'J_regressor' puts joint {j} ({JOINT_NAMES[j]}) {bones.min() * 1000:.3g} mm from its parent, "
+                f"{where}: 'J_regressor' puts joint {j} ({JOINT_NAMES[j]}) "
+                f"{bones.min() * 1000:.3g} mm from its parent, "
                 f"under {MIN_BONE_LENGTH * 1000:g} mm: the joints do not make a hand"
             )
 
@@ -245,7 +256,7 @@ class HandModel:
         return write_npz_with_header(path, header, arrays)
 
     @classmethod
-    def load_npz(cls, path: str | Path) -> "HandModel":
+    def load_npz(cls, path: str | Path) -> HandModel:
         """Read a model written by :meth:`save_npz` (pickles are refused)."""
         from hpr.io import read_npz_with_header
 
@@ -258,7 +269,7 @@ class HandModel:
             arrays[key] = integer_array(arrays[key], key, where)
         return cls(side=header.get("side", "right"), source=str(path), **arrays)
 
-    def replace(self, **changes) -> "HandModel":
+    def replace(self, **changes) -> HandModel:
         return dataclasses.replace(self, **changes)
 
 
@@ -269,7 +280,11 @@ def integer_array(arr: np.ndarray, key: str, where: str) -> np.ndarray:
     if arr.dtype.kind == "f":
         # In float64: 2**62 overflows a float16, and the comparison would warn.
         wide = arr.astype(np.float64)
-        if not np.all(np.isfinite(wide)) or np.any(wide != np.round(wide)) or (wide.size and np.abs(wide).max() > 2**62):
+        if (
+            not np.all(np.isfinite(wide))
+            or np.any(wide != np.round(wide))
+            or (wide.size and np.abs(wide).max() > 2**62)
+        ):
             raise HprError(f"{where}: '{key}' must hold integers")
     elif arr.dtype.kind not in "iu":
         raise HprError(f"{where}: '{key}' holds {arr.dtype} data, expected integers")

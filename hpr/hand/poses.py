@@ -17,8 +17,9 @@ Axes are rotation axes: mirroring a model to the other side maps each axis ``a``
 ``-M a`` (M the reflection), so the same angles give the mirrored pose.
 
 ``JOINT_LIMITS_DEG`` holds approximate clinical active ranges (finger MCP flexion
--30..90, abduction +-20 trimmed on the side of the middle finger; PIP -5..110; DIP -10..80; thumb CMC flexion -20..50, palmar
-abduction 0..60 (with 10 degrees of slack below 0 so the flat template is inside);
+-30..90, abduction +-20 trimmed on the side of the middle finger; PIP -5..110; DIP
+-10..80; thumb CMC flexion -20..50, palmar abduction 0..60 (with 10 degrees of slack
+below 0 so the flat template is inside);
 thumb MCP 0..60; thumb IP -10..80); the off-axis degrees of freedom of hinge joints get
 a few degrees, enough to absorb fitting noise.
 
@@ -28,9 +29,8 @@ its PCA gives ``hands_components`` and ``hands_mean`` of the built-in hand.
 
 from __future__ import annotations
 
-from typing import ClassVar
-
 from dataclasses import dataclass
+from typing import ClassVar
 
 import numpy as np
 

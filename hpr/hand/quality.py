@@ -318,7 +318,9 @@ class HandDimensions:
     palm_breadth: float
 
 
-def hand_dimensions(vertices: np.ndarray, faces: np.ndarray, joints: np.ndarray, tip_vertex_ids: np.ndarray) -> HandDimensions:
+def hand_dimensions(
+    vertices: np.ndarray, faces: np.ndarray, joints: np.ndarray, tip_vertex_ids: np.ndarray
+) -> HandDimensions:
     """Measure a hand mesh (see :class:`HandDimensions`).
 
     Parameters

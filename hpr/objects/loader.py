@@ -118,7 +118,9 @@ def load_object_mesh(
         raise HprError(f"object mesh {path}: unknown units {units!r} (use one of {', '.join(UNIT_SCALE)})")
     suffix = path.suffix.lower()
     if suffix not in SUPPORTED_SUFFIXES:
-        raise HprError(f"object mesh {path}: unsupported file type {path.suffix or '(none)'!r} (use .ply, .obj or .stl)")
+        raise HprError(
+            f"object mesh {path}: unsupported file type {path.suffix or '(none)'!r} (use .ply, .obj or .stl)"
+        )
     if not path.is_file():
         raise HprError(f"object mesh {path} does not exist")
     check_declared_mesh_size(path, suffix)
@@ -262,7 +264,9 @@ def _positive_quantity(value, label: str, unit: str, bounds: tuple[float, float]
     if not (np.isfinite(value) and value > 0):
         raise HprError(f"object {where}: {label} must be a positive finite number, got {value!r}")
     if not low <= value <= high:
-        raise HprError(f"object {where}: {label} {value:g} {unit} is outside the plausible range {low:g}..{high:g} {unit}")
+        raise HprError(
+            f"object {where}: {label} {value:g} {unit} is outside the plausible range {low:g}..{high:g} {unit}"
+        )
     return value
 
 
@@ -349,7 +353,9 @@ def object_from_arrays(
             )
         # An open mesh has no inside; the convex hull is the closed solid closest to it
         # that always exists, and is good enough for a rigid body's inertia.
-        warnings.warn(f"object {where}: not watertight; centre of mass and inertia taken from its convex hull", stacklevel=2)
+        warnings.warn(
+            f"object {where}: not watertight; centre of mass and inertia taken from its convex hull", stacklevel=2
+        )
         hull = tm.convex_hull
         props = hull.mass_properties
         center = np.asarray(props["center_mass"], dtype=np.float64)
@@ -410,7 +416,9 @@ def _validated_arrays(vertices, faces, where: str) -> tuple[np.ndarray, np.ndarr
     # Range first: casting an out-of-range float to int64 is undefined.
     low, high = faces_in.min(), faces_in.max()
     if low < 0 or high >= vertices.shape[0]:
-        raise HprError(f"object {where}: face indices must lie in [0, {vertices.shape[0] - 1}], found {low:.0f}..{high:.0f}")
+        raise HprError(
+            f"object {where}: face indices must lie in [0, {vertices.shape[0] - 1}], found {low:.0f}..{high:.0f}"
+        )
     return vertices, faces_in.astype(np.int64)
 
 

@@ -24,8 +24,9 @@ numbers.
 from __future__ import annotations
 
 import os
+from collections.abc import Callable
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 from hpr.errors import HprError
 
@@ -104,7 +105,9 @@ def _pool(workers: int, threads: int):
     import multiprocessing as mp
     from concurrent.futures import ProcessPoolExecutor
 
-    return ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn"), initializer=_init_worker, initargs=(threads,))
+    return ProcessPoolExecutor(
+        max_workers=workers, mp_context=mp.get_context("spawn"), initializer=_init_worker, initargs=(threads,)
+    )
 
 
 def _abandon(pool) -> None:
@@ -151,7 +154,9 @@ def _run_pool(config, job, refs, run_dir, callback) -> None:
         try:
             row = single.submit(run_grasp, job, ref, run_dir, config).result()
         except BrokenProcessPool:
-            row = record_failure(ref, run_dir, "the worker process died while processing this grasp (crash or out of memory)")
+            row = record_failure(
+                ref, run_dir, "the worker process died while processing this grasp (crash or out of memory)"
+            )
         except KeyboardInterrupt:
             _abandon(single)
             raise
@@ -213,7 +218,9 @@ def _run_ray(config, job, refs, run_dir, callback) -> None:
                         row = ray.get(obj)
                     except ray.exceptions.RayError as exc:
                         text = str(exc).strip().splitlines()
-                        row = record_failure(ref, run_dir, f"Ray task failed: {text[-1] if text else type(exc).__name__}")
+                        row = record_failure(
+                            ref, run_dir, f"Ray task failed: {text[-1] if text else type(exc).__name__}"
+                        )
                     callback(ref, row)
                     submit()
         except KeyboardInterrupt:

@@ -116,10 +116,26 @@ def before_after_figure(
     up = _up_axis(initial.gravity)
     faces_o = np.asarray(initial.object.faces)
     faces_h = np.asarray(hand_model.f)
-    hand_init = hand_vertices_and_joints(initial, hand_model, np.array([f]))[0][0] if initial_state is None else np.asarray(initial_state.hand_vertices[f])
+    hand_init = (
+        hand_vertices_and_joints(initial, hand_model, np.array([f]))[0][0]
+        if initial_state is None
+        else np.asarray(initial_state.hand_vertices[f])
+    )
     panels = [
-        ("Initial", _object_world(initial, f), hand_init, None if initial_state is None else initial_state.contact_prob[f], None),
-        ("Refined", _object_world(refinement.sequence, f), np.asarray(refinement.hand_vertices[f]), refinement.contact_prob[f], refinement),
+        (
+            "Initial",
+            _object_world(initial, f),
+            hand_init,
+            None if initial_state is None else initial_state.contact_prob[f],
+            None,
+        ),
+        (
+            "Refined",
+            _object_world(refinement.sequence, f),
+            np.asarray(refinement.hand_vertices[f]),
+            refinement.contact_prob[f],
+            refinement,
+        ),
     ]
     metrics = getattr(refinement, "metrics", {}) or {}
     fig = new_figure(12, 6)
@@ -141,7 +157,17 @@ def before_after_figure(
                 idx = idx[mag[idx] >= min_force]
                 if idx.size:
                     o, v = _to_plot(obj[idx], up), _to_plot(vec[idx] * force_scale, up)
-                    ax.quiver(o[:, 0], o[:, 1], o[:, 2], v[:, 0], v[:, 1], v[:, 2], color=colour, linewidth=0.8, arrow_length_ratio=0.2)
+                    ax.quiver(
+                        o[:, 0],
+                        o[:, 1],
+                        o[:, 2],
+                        v[:, 0],
+                        v[:, 1],
+                        v[:, 2],
+                        color=colour,
+                        linewidth=0.8,
+                        arrow_length_ratio=0.2,
+                    )
         ax.set_xlim(centre[0] - half, centre[0] + half)
         ax.set_ylim(centre[1] - half, centre[1] + half)
         ax.set_zlim(centre[2] - half, centre[2] + half)
@@ -153,5 +179,8 @@ def before_after_figure(
         if m and np.isfinite(m.get("mpjpe_mm", np.nan)):
             label += f"  MPJPE {m['mpjpe_mm']:.2f} mm"
         ax.set_title(label)
-    fig.suptitle(f"{initial.name}, frame {f}: p_c grey 0 -> red 1; normal (red) and friction (blue) forces, {force_scale * 100:g} cm/N")
+    fig.suptitle(
+        f"{initial.name}, frame {f}: p_c grey 0 -> red 1; normal (red) and friction (blue) forces, "
+        f"{force_scale * 100:g} cm/N"
+    )
     return save_figure(fig, path)

@@ -13,8 +13,9 @@ import os
 import shutil
 import time
 import traceback
+from collections.abc import Callable
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 from hpr.errors import HprError
 from hpr.io import safe_name, write_json_atomic
@@ -80,14 +81,27 @@ def run_grasp(job: Callable, ref, run_dir: str | Path, config) -> dict[str, Any]
         raise
     except Exception as exc:  # one grasp's failure must not stop the run
         text = str(exc).strip().splitlines()
-        message = (text[0] if text else "") if isinstance(exc, HprError) else f"{type(exc).__name__}: {text[0] if text else ''}"
+        message = (
+            (text[0] if text else "")
+            if isinstance(exc, HprError)
+            else f"{type(exc).__name__}: {text[0] if text else ''}"
+        )
         return record_failure(ref, run_dir, message, traceback.format_exc(), total_s=time.perf_counter() - t0)
-    row = {**_identity(ref), "status": "ok", "error": "", **row, "total_s": time.perf_counter() - t0, "worker": os.getpid()}
+    row = {
+        **_identity(ref),
+        "status": "ok",
+        "error": "",
+        **row,
+        "total_s": time.perf_counter() - t0,
+        "worker": os.getpid(),
+    }
     write_json_atomic(grasp_dir / DONE_JSON, row)
     return row
 
 
-def record_failure(ref, run_dir: str | Path, message: str, tb: str = "", *, total_s: float = math.nan) -> dict[str, Any]:
+def record_failure(
+    ref, run_dir: str | Path, message: str, tb: str = "", *, total_s: float = math.nan
+) -> dict[str, Any]:
     """Write a grasp's ``error.json`` and return its failed report row.
 
     Parameters

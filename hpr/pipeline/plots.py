@@ -79,7 +79,14 @@ def change_histograms(d_mpjpe: np.ndarray, d_pr_auc: np.ndarray, path: str | Pat
     fig = new_figure(10, 4)
     a, b = fig.subplots(1, 2)
     _hist(a, d_mpjpe, title="Change in MPJPE", xlabel="refined - initial (mm)", better="< 0 is better", counted=counted)
-    _hist(b, d_pr_auc, title="Change in PR-AUC", xlabel="refined - initial (points)", better="> 0 is better", counted=counted)
+    _hist(
+        b,
+        d_pr_auc,
+        title="Change in PR-AUC",
+        xlabel="refined - initial (points)",
+        better="> 0 is better",
+        counted=counted,
+    )
     return save_figure(fig, path)
 
 
@@ -87,7 +94,9 @@ def plot_histograms(rows: list[dict[str, Any]], path: str | Path) -> Path:
     """Fig. 3 of the report rows (:func:`change_histograms` over the grasps with status "ok")."""
     ok = [r for r in rows if r.get("status") == "ok"]
     return change_histograms(
-        _column(ok, "mpjpe_mm_refined") - _column(ok, "mpjpe_mm_initial"), _column(ok, "pr_auc_pct_refined") - _column(ok, "pr_auc_pct_initial"), path
+        _column(ok, "mpjpe_mm_refined") - _column(ok, "mpjpe_mm_initial"),
+        _column(ok, "pr_auc_pct_refined") - _column(ok, "pr_auc_pct_initial"),
+        path,
     )
 
 
@@ -102,7 +111,12 @@ def plot_held_rate(rows: list[dict[str, Any]], path: str | Path) -> Path:
     labels = list(table["Poses"])
     bars = ax.bar(labels, [0.0 if not math.isfinite(h) else h for h in held], color=["#999999", "#55a868"])
     for bar, h in zip(bars, held):
-        ax.text(bar.get_x() + bar.get_width() / 2, bar.get_height() + 1, "n/a" if not math.isfinite(h) else f"{h:.0f} %", ha="center")
+        ax.text(
+            bar.get_x() + bar.get_width() / 2,
+            bar.get_height() + 1,
+            "n/a" if not math.isfinite(h) else f"{h:.0f} %",
+            ha="center",
+        )
     ax.set_ylim(0, 110)
     ax.set_ylabel("held in simulation (% of grasps)")
     ax.set_title(f"Held rate ({int(table['Grasps'].iloc[0])} grasps)")
@@ -125,7 +139,9 @@ def plot_force_agreement(rows: list[dict[str, Any]], path: str | Path) -> Path:
         ax.boxplot(list(shown.values()), showmeans=True)
         ax.set_xticks(range(1, len(shown) + 1), list(shown.keys()))
         for i, v in enumerate(shown.values(), start=1):
-            ax.scatter(np.full(v.size, i) + np.linspace(-0.08, 0.08, v.size), v, s=8, color="#4c72b0", alpha=0.6, zorder=3)
+            ax.scatter(
+                np.full(v.size, i) + np.linspace(-0.08, 0.08, v.size), v, s=8, color="#4c72b0", alpha=0.6, zorder=3
+            )
     else:
         ax.text(0.5, 0.5, "no force agreement values", ha="center", va="center", transform=ax.transAxes)
     ax.axhline(1.0, color="black", lw=0.5)

@@ -58,7 +58,9 @@ def report_frame(rows: list[dict[str, Any]]):
     return pd.DataFrame([{k: row.get(k, math.nan) for k in columns} for row in rows], columns=columns)
 
 
-def write_reports(out_dir: str | Path, rows: list[dict[str, Any]], *, plots: bool = True) -> tuple[Any, dict[str, Path]]:
+def write_reports(
+    out_dir: str | Path, rows: list[dict[str, Any]], *, plots: bool = True
+) -> tuple[Any, dict[str, Path]]:
     """Write ``report.csv``, ``summary.csv`` and (with ``plots``) ``plots/*.png``.
 
     Returns
@@ -81,7 +83,16 @@ def write_reports(out_dir: str | Path, rows: list[dict[str, Any]], *, plots: boo
 def format_summary(table) -> str:
     """The summary table as aligned text for the terminal (the paper's three columns,
     held rate and force agreement)."""
-    cols = ["Poses", "MPJPE (mm)", "PR-AUC (%)", "ROC-AUC (%)", "Held (%)", "Held by penetration (%)", "Force cosine sim/learned", "Force cosine sim/GT"]
+    cols = [
+        "Poses",
+        "MPJPE (mm)",
+        "PR-AUC (%)",
+        "ROC-AUC (%)",
+        "Held (%)",
+        "Held by penetration (%)",
+        "Force cosine sim/learned",
+        "Force cosine sim/GT",
+    ]
     cols = [c for c in cols if c in table.columns]
 
     def fmt(v):

@@ -36,9 +36,10 @@ import json
 import math
 import time
 import zlib
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable, ClassVar, Literal
+from typing import Any, ClassVar, Literal
 
 import numpy as np
 
@@ -122,7 +123,12 @@ class RunConfig:
     """
 
     #: Ranges of the numbers that are not [0, inf) (hpr.config.check_ranges).
-    RANGES: ClassVar[dict[str, str]] = {"workers": "[1, 1024]", "torch_threads": "[0, 1024]", "seed": "[0, 4294967295]", "limit": "[0, 1000000000]"}
+    RANGES: ClassVar[dict[str, str]] = {
+        "workers": "[1, 1024]",
+        "torch_threads": "[0, 1024]",
+        "seed": "[0, 4294967295]",
+        "limit": "[0, 1000000000]",
+    }
 
     refine: RefineConfig = field(default_factory=default_config)
     validate: ValidateConfig = field(default_factory=ValidateConfig)
@@ -219,7 +225,9 @@ def select_grasps(dataset_dir: str | Path, config: RunConfig) -> list:
         by_name = {r.name: r for r in refs}
         unknown = [g for g in config.grasps if g not in by_name]
         if unknown:
-            raise HprError(f"data set {dataset_dir} has no grasp(s) {', '.join(unknown)} (names look like {refs[0].name})")
+            raise HprError(
+                f"data set {dataset_dir} has no grasp(s) {', '.join(unknown)} (names look like {refs[0].name})"
+            )
         wanted = set(config.grasps)
         refs = [r for r in refs if r.name in wanted]
     if config.limit < 0:
@@ -247,7 +255,12 @@ def load_run_sequence(ref, config: RunConfig):
 
     hand = load_hand_model(config.hand_model, "right") if config.hand_model else None
     seq = load_grasp(
-        ref, hand_model=hand, models_dir=config.models_dir or None, noise=config.noise, seed=config.seed, noise_params=config.noise_params
+        ref,
+        hand_model=hand,
+        models_dir=config.models_dir or None,
+        noise=config.noise,
+        seed=config.seed,
+        noise_params=config.noise_params,
     )
     if hand is None or hand.side != seq.side:
         hand = load_hand_model(config.hand_model or seq.hand_model, seq.side)
@@ -286,7 +299,9 @@ def process_grasp(ref, out_dir: str | Path, config: RunConfig) -> dict[str, Any]
     device = _device(config.device)
     seq, hand = load_run_sequence(ref, config)
     in_process = config.engine == "local" and config.workers <= 1
-    init, result = refine_and_score(seq, config.refine, seed=seed, device=device, hand_model=hand, progress=config.progress and in_process)
+    init, result = refine_and_score(
+        seq, config.refine, seed=seed, device=device, hand_model=hand, progress=config.progress and in_process
+    )
     if result.interrupted:
         # Ctrl-C inside the refiner: stop the run, and do not mark a half-refined grasp done.
         raise KeyboardInterrupt
@@ -298,18 +313,29 @@ def process_grasp(ref, out_dir: str | Path, config: RunConfig) -> dict[str, Any]
     import pandas as pd
 
     val_rows = [("initial", val_initial), ("refined", val_refined)]
-    write_csv_atomic(out_dir / GRASP_VALIDATION_CSV, pd.DataFrame([{"poses": k, **v.to_row()} for k, v in val_rows if v is not None]))
+    write_csv_atomic(
+        out_dir / GRASP_VALIDATION_CSV, pd.DataFrame([{"poses": k, **v.to_row()} for k, v in val_rows if v is not None])
+    )
     t_validate = time.perf_counter()
 
     if config.record:
         from hpr.record import record_grasp
 
-        record_grasp(out_dir / RECORDING_NAME, sequence_initial=seq, refinement=result, validation=val_refined, hand_model=hand, config=config.recording)
+        record_grasp(
+            out_dir / RECORDING_NAME,
+            sequence_initial=seq,
+            refinement=result,
+            validation=val_refined,
+            hand_model=hand,
+            config=config.recording,
+        )
     t_record = time.perf_counter()
     if config.picture:
         from hpr.pipeline.figures import before_after_figure
 
-        before_after_figure(out_dir / PICTURE_NAME, seq, result, hand, initial_state=init, force_scale=config.recording.force_scale)
+        before_after_figure(
+            out_dir / PICTURE_NAME, seq, result, hand, initial_state=init, force_scale=config.recording.force_scale
+        )
     t_end = time.perf_counter()
 
     row: dict[str, Any] = {
@@ -321,7 +347,9 @@ def process_grasp(ref, out_dir: str | Path, config: RunConfig) -> dict[str, Any]
         "epochs": result.epochs_completed,
         "device": device,
     }
-    row.update({f"{stem}_{which}": math.nan for stem in POSE_CONTACT_STEMS for which in ("initial", "refined")})  # the report's columns
+    row.update(
+        {f"{stem}_{which}": math.nan for stem in POSE_CONTACT_STEMS for which in ("initial", "refined")}
+    )  # the report's columns
     row.update(result.metrics)
     row.update(learned_force_metrics(result))
     finals = result.final_energies()
@@ -364,7 +392,13 @@ def _prepare_out_dir(out_dir: Path, config: RunConfig, dataset_dir: Path) -> Non
 
     write_json_atomic(
         marker,
-        {"format": RUN_FORMAT, "hpr_version": __version__, "dataset": str(dataset_dir), "config": fingerprint, "created": time.strftime("%Y-%m-%dT%H:%M:%S")},
+        {
+            "format": RUN_FORMAT,
+            "hpr_version": __version__,
+            "dataset": str(dataset_dir),
+            "config": fingerprint,
+            "created": time.strftime("%Y-%m-%dT%H:%M:%S"),
+        },
     )
 
 

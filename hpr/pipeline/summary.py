@@ -81,7 +81,9 @@ def summary_table(rows: list[dict[str, Any]]):
             "Poses": label,
             **table1_columns(lambda column: _mean(_values(ok, column)), poses),
             "Held (%)": _held(ok, poses),
-            "Held by penetration (%)": _share(np.asarray([r.get(f"{poses}_verdict") == "held_by_penetration" for r in ok], dtype=bool)),
+            "Held by penetration (%)": _share(
+                np.asarray([r.get(f"{poses}_verdict") == "held_by_penetration" for r in ok], dtype=bool)
+            ),
             "Median max drift (mm)": _median(_values(ok, f"{poses}_max_drift_mm")),
             "Median static displacement (cm)": _median(_values(ok, f"{poses}_static_displacement_cm")),
             "SD (cm)": _mean(_values(ok, f"{poses}_sd_cm")),
@@ -93,7 +95,9 @@ def summary_table(rows: list[dict[str, Any]]):
             "Force rel. error sim/GT": _median(_values(ok, f"{poses}_gt_force_rel_error_median")),
         }
         refined = poses == "refined"
-        entry["Force cosine learned/needed"] = _median(_values(ok, "learned_force_cosine_median")) if refined else math.nan
+        entry["Force cosine learned/needed"] = (
+            _median(_values(ok, "learned_force_cosine_median")) if refined else math.nan
+        )
         for column, share in improved_columns(lambda column: _values(ok, column)).items():
             entry[column] = share if refined else math.nan
         entry["Grasps"] = len(ok)

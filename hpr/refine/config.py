@@ -216,7 +216,13 @@ class ScheduleConfig:
     """
 
     #: Ranges of the numbers that are not [0, inf) (hpr.config.check_ranges).
-    RANGES: ClassVar[dict[str, str]] = {"epochs": "[0, 1000000]", "batch_frames": "[1, inf)", "object_samples": "[1, inf)", "z_start": "(0, inf)", "z_end": "(0, inf)"}
+    RANGES: ClassVar[dict[str, str]] = {
+        "epochs": "[0, 1000000]",
+        "batch_frames": "[1, inf)",
+        "object_samples": "[1, inf)",
+        "z_start": "(0, inf)",
+        "z_end": "(0, inf)",
+    }
 
     epochs: int = 300
     batch_frames: int = 40
@@ -320,7 +326,12 @@ class FastConfig:
     """
 
     #: Ranges of the numbers that are not [0, inf) (hpr.config.check_ranges).
-    RANGES: ClassVar[dict[str, str]] = {"p_tol": "(0, 1)", "candidates": "[1, inf)", "step_candidates": "[1, inf)", "sdf_cell": "(0, inf)"}
+    RANGES: ClassVar[dict[str, str]] = {
+        "p_tol": "(0, 1)",
+        "candidates": "[1, inf)",
+        "step_candidates": "[1, inf)",
+        "sdf_cell": "(0, inf)",
+    }
 
     p_tol: float = 1.0e-2
     margin: float = 0.003

@@ -209,7 +209,9 @@ def _partition(c, e, hand, center, radius, tolerance) -> list[tuple[int, torch.T
     out = []
     while remaining.numel():
         rep = int(remaining[remaining.numel() // 2])
-        bound = motion_bound(c[remaining], e[remaining], _rows(hand, remaining), c[rep], e[rep], _row(hand, rep), center, radius)
+        bound = motion_bound(
+            c[remaining], e[remaining], _rows(hand, remaining), c[rep], e[rep], _row(hand, rep), center, radius
+        )
         inside = bound <= tolerance
         inside[remaining == rep] = True
         out.append((rep, remaining[inside]))
@@ -301,7 +303,9 @@ class NearVertexCache:
         # Far vertices must stay beyond the cut-off for up to 2 margins of motion.
         r_q = max(cutoff + 3.0 * self.margin, self.inside_radius)
         groups = []
-        for rep, members in _partition(c[frames], e[frames], _rows(hand, frames), self.center, self.radius, 0.5 * self.margin):
+        for rep, members in _partition(
+            c[frames], e[frames], _rows(hand, frames), self.center, self.radius, 0.5 * self.margin
+        ):
             rep, members = int(frames[rep]), frames[members]
             q = self.vertices @ c[rep].T + e[rep]
             mesh = _row(hand, rep)
@@ -380,10 +384,23 @@ class NearVertexCache:
                 # poses each frame is a group of its own, and few move that far at once).
                 kept, stale = [], []
                 for g in groups:
-                    moved = float(motion_bound(c_d[g.frames], e_d[g.frames], _rows(hand_b, g.frames), g.c_search, g.e_search, g.hand_search, self.center, self.radius).max())
+                    moved = float(
+                        motion_bound(
+                            c_d[g.frames],
+                            e_d[g.frames],
+                            _rows(hand_b, g.frames),
+                            g.c_search,
+                            g.e_search,
+                            g.hand_search,
+                            self.center,
+                            self.radius,
+                        ).max()
+                    )
                     (stale if moved > 2.0 * self.margin or g.r_q - moved < cutoff + self.margin else kept).append(g)
                 if stale:
-                    groups = kept + self._rebuild(c_d, e_d, hand_b, cutoff, torch.cat([g.frames for g in stale]).sort().values)
+                    groups = kept + self._rebuild(
+                        c_d, e_d, hand_b, cutoff, torch.cat([g.frames for g in stale]).sort().values
+                    )
             self._groups[batch_id] = groups
             bounds = []
             for g in groups:
@@ -435,8 +452,14 @@ class NearVertexCache:
             # (q - closest) / d on either side of the surface, the feature normal on it.
             off_surface = d_rep.abs() > 1e-9
             safe = torch.where(off_surface, d_rep, torch.ones_like(d_rep))
-            grad = torch.where(off_surface[..., None], (q_rep.detach() - closest.detach()) / safe[..., None], normal.detach())
-            idx = torch.nonzero((d_rep.abs() < self.exact_band).any(0)).squeeze(1) if q.shape[0] > n_sets else d_rep.new_zeros(0, dtype=torch.long)
+            grad = torch.where(
+                off_surface[..., None], (q_rep.detach() - closest.detach()) / safe[..., None], normal.detach()
+            )
+            idx = (
+                torch.nonzero((d_rep.abs() < self.exact_band).any(0)).squeeze(1)
+                if q.shape[0] > n_sets
+                else d_rep.new_zeros(0, dtype=torch.long)
+            )
         # First order in the point; a representative frame gets its own exact value.
         if n_sets == 1:
             dist = d_rep + ((q - q_rep) * grad).sum(-1)  # broadcast over frames
@@ -449,7 +472,9 @@ class NearVertexCache:
             mesh = hand_local if shared else hand_local[frames]
             pts = q[:, idx]
             if shared:
-                exact = signed_distance(pts.reshape(-1, 3), mesh, topo, candidates=cand[idx].repeat(q.shape[0], 1)).distance.reshape(pts.shape[:2])
+                exact = signed_distance(
+                    pts.reshape(-1, 3), mesh, topo, candidates=cand[idx].repeat(q.shape[0], 1)
+                ).distance.reshape(pts.shape[:2])
             else:
                 exact = signed_distance(pts, mesh, topo, candidates=cand[idx].expand(q.shape[0], -1, -1)).distance
             self.exact_evaluations += exact.numel()
@@ -508,7 +533,9 @@ def all_distances(
             s = int(members[sub])
             frames = members[subs]
             q_s = vertices @ c[s].T + e[s]
-            sd = signed_distance(q_s, hands[s], surface.topology, candidates=torch.where(near[:, None], cand, cand[:, :1]))
+            sd = signed_distance(
+                q_s, hands[s], surface.topology, candidates=torch.where(near[:, None], cand, cand[:, :1])
+            )
             # Far vertices: the unproven sign of the best triangle found is dropped (they
             # are outside: no hand is 2 * exact_radius thick).
             d_s = torch.where(near, sd.distance, sd.distance.abs())
@@ -520,6 +547,8 @@ def all_distances(
             close = torch.nonzero(near & (d_s.abs() < exact_band)).squeeze(1)
             if close.numel() and frames.numel() > 1:
                 mesh = hands[s] if hand_local.shape[0] == 1 else hands[frames]
-                d_t[:, close] = signed_distance(q_t[:, close], mesh, surface.topology, candidates=cand[close].expand(frames.numel(), -1, -1)).distance
+                d_t[:, close] = signed_distance(
+                    q_t[:, close], mesh, surface.topology, candidates=cand[close].expand(frames.numel(), -1, -1)
+                ).distance
             out[frames] = d_t
     return out

@@ -158,9 +158,12 @@ def relative_rotvec(rot_a: torch.Tensor, rot_b: torch.Tensor) -> torch.Tensor:
     at the identity (where the general matrix logarithm's gradient is singular).
     """
     rel = rot_a @ rot_b.transpose(-1, -2)
-    skew_part = torch.stack(
-        [rel[..., 2, 1] - rel[..., 1, 2], rel[..., 0, 2] - rel[..., 2, 0], rel[..., 1, 0] - rel[..., 0, 1]], dim=-1
-    ) * 0.5  # = sin(theta) * axis
+    skew_part = (
+        torch.stack(
+            [rel[..., 2, 1] - rel[..., 1, 2], rel[..., 0, 2] - rel[..., 2, 0], rel[..., 1, 0] - rel[..., 0, 1]], dim=-1
+        )
+        * 0.5
+    )  # = sin(theta) * axis
     s_sq = (skew_part * skew_part).sum(-1, keepdim=True)
     small = s_sq < 1e-10
     s = torch.sqrt(torch.where(small, torch.ones_like(s_sq), s_sq)).clamp(max=1.0)

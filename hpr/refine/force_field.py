@@ -57,13 +57,13 @@ class _ELU(torch.autograd.Function):
     """ELU whose backward reads the saved output (one pass instead of torch's two)."""
 
     @staticmethod
-    def forward(ctx, x):  # noqa: D102
+    def forward(ctx, x):
         y = torch.nn.functional.elu(x)
         ctx.save_for_backward(y)
         return y
 
     @staticmethod
-    def backward(ctx, grad):  # noqa: D102
+    def backward(ctx, grad):
         (y,) = ctx.saved_tensors
         # d elu / dx = 1 for x > 0 and exp(x) = y + 1 otherwise.
         return grad * (y.clamp(max=0.0) + 1.0)

@@ -73,7 +73,9 @@ class HandPenetrationCache:
             cand[frame, vertex] = find_candidates(p[frame, vertex], self.mesh[0], self.mesh[1], k=self.k)
         return p, grid, cand
 
-    def hinge_sum(self, batch_id: int, a: torch.Tensor, b: torch.Tensor, local: torch.Tensor, d_pen: float) -> torch.Tensor:
+    def hinge_sum(
+        self, batch_id: int, a: torch.Tensor, b: torch.Tensor, local: torch.Tensor, d_pen: float
+    ) -> torch.Tensor:
         """Sum over frames and vertices of ``max(0, -(s + d_pen))``.
 
         Parameters
@@ -86,7 +88,10 @@ class HandPenetrationCache:
         d_pen : float
         """
         with torch.no_grad():
-            p = torch.einsum("fij,fvj->fvi", a.detach(), local.detach().expand(a.shape[0], -1, -1)) + b.detach()[:, None]
+            p = (
+                torch.einsum("fij,fvj->fvi", a.detach(), local.detach().expand(a.shape[0], -1, -1))
+                + b.detach()[:, None]
+            )
             cached = self._cache.get(batch_id)
             if cached is not None and cached[0].shape == p.shape:
                 moved = (p - cached[0]).norm(dim=-1)

@@ -163,7 +163,9 @@ class BatchObjective:
             lv, l0 = local.vertices[0], self.hand0_local
             if hsel is not None:
                 lv, l0 = lv[hsel], l0[hsel]
-            dev = E.hand_deviation_closed_form(r_hand, t_hand, self.r0_hand[frames_t], self.t0_hand[frames_t], lv, l0, self.wrist)
+            dev = E.hand_deviation_closed_form(
+                r_hand, t_hand, self.r0_hand[frames_t], self.t0_hand[frames_t], lv, l0, self.wrist
+            )
         else:
             if hw is None:
                 hw = self._to_world(local.vertices, r_hand, t_hand)
@@ -182,12 +184,19 @@ class BatchObjective:
         """
         cfg = self.cfg
         if cfg.reference:
-            d = reference_distances(self.surface, hand_closed, c, e, self.obj_vertices[ids], search=cfg.reference_search)
+            d = reference_distances(
+                self.surface, hand_closed, c, e, self.obj_vertices[ids], search=cfg.reference_search
+            )
             return [(torch.arange(len(batch.frames), device=self.device), ids, d)]
         cut = cutoff_distance(z, cfg.physics.p0, cfg.fast.p_tol)
-        return [(ch.frames, ch.vertex_ids, ch.distance) for ch in self.cache.distances(batch.index, c, e, hand_closed, ids, cut)]
+        return [
+            (ch.frames, ch.vertex_ids, ch.distance)
+            for ch in self.cache.distances(batch.index, c, e, hand_closed, ids, cut)
+        ]
 
-    def _contact_terms(self, batch: _Batch, z: float, frames_t, local, r_obj, x_obj, r_hand, t_hand, ids, terms) -> tuple:
+    def _contact_terms(
+        self, batch: _Batch, z: float, frames_t, local, r_obj, x_obj, r_hand, t_hand, ids, terms
+    ) -> tuple:
         """Object-to-hand distances, contact probability, forces: adds the weighted
         ``force_reg`` and ``penetration`` terms to ``terms``.
 
@@ -247,7 +256,9 @@ class BatchObjective:
         pos = torch.arange(1 - off, len(ext) - 1 - off, device=self.device)
         unit = (self.sequence.fps**2) if p.units == "si" else 1.0
         f_net = self.mass * self.gravity + contact_force
-        terms["physics"] = w.physics * E.physics_term(self.mass, acc * unit, f_net[pos]) if pos.numel() else f_net.new_zeros(())
+        terms["physics"] = (
+            w.physics * E.physics_term(self.mass, acc * unit, f_net[pos]) if pos.numel() else f_net.new_zeros(())
+        )
         if p.torque and pos.numel():
             omega, alpha = E.angular_kinematics(r_obj_e)
             rate = self.sequence.fps if p.units == "si" else 1.0

@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import copy
 import time
-from typing import Callable
+from collections.abc import Callable
 
 import numpy as np
 import torch
@@ -31,8 +31,8 @@ from hpr.config import to_dict
 from hpr.data.sequence import Sequence
 from hpr.errors import HprError
 from hpr.geometry.distances import MeshDistanceField, MeshTopology
-from hpr.geometry.sdf import ObjectSDF
 from hpr.geometry.rotations import axis_angle_to_matrix, matrix_to_axis_angle_np
+from hpr.geometry.sdf import ObjectSDF
 from hpr.geometry.surface import vertex_areas
 from hpr.hand.layer import HandLayer
 from hpr.hand.loading import load_hand_model
@@ -45,16 +45,16 @@ from hpr.refine.contact import (
     all_distances,
     object_in_hand_frame,
 )
-from hpr.refine.hand_penetration import HandPenetrationCache
 from hpr.refine.force_field import ForceField, contact_probability, z_schedule
+from hpr.refine.hand_penetration import HandPenetrationCache
 from hpr.refine.objective import BatchObjective
 from hpr.refine.result import RefinementResult
 from hpr.refine.setup import MAX_SEED, make_batches, resolve_device, segment_vertex_index
 
 #: Short names for the progress bar.
 _SHORT = {"physics": "phy", "force_reg": "fr", "penetration": "pen", "hand_penetration": "hpen", "deviation": "dev",
-          "hand_deviation": "hdev", "smoothness": "sm", "hand_smoothness": "hsm", "torque": "tq", "rotation_smoothness": "rsm",
-          "attraction": "att"}  # fmt: skip
+          "hand_deviation": "hdev", "smoothness": "sm", "hand_smoothness": "hsm", "torque": "tq",
+          "rotation_smoothness": "rsm", "attraction": "att"}  # fmt: skip
 
 
 class _HandToObject:
@@ -146,7 +146,12 @@ class Refiner(BatchObjective):
         """The hand layer, its closed surface, shape, rest wrist and attracted segments."""
         seq, cfg = self.sequence, self.cfg
         self.layer = HandLayer(
-            model, ncomps=seq.ncomps, flat_hand_mean=seq.flat_hand_mean, pose_space=seq.pose_space, dtype=self.dtype, device=self.device
+            model,
+            ncomps=seq.ncomps,
+            flat_hand_mean=seq.flat_hand_mean,
+            pose_space=seq.pose_space,
+            dtype=self.dtype,
+            device=self.device,
         )
         self.surface = HandSurface(model.f, model.num_vertices)
         self.betas = self._tensor(seq.betas)
@@ -155,7 +160,9 @@ class Refiner(BatchObjective):
         self.wrist = probe.joints16[0, 0].clone()  # rest wrist joint: the global rotation's centre
         self.attract_index = None
         if cfg.weights.attraction > 0:
-            self.attract_index = torch.as_tensor(segment_vertex_index(model, cfg.attraction.segments), device=self.device)
+            self.attract_index = torch.as_tensor(
+                segment_vertex_index(model, cfg.attraction.segments), device=self.device
+            )
 
     def _set_up_object(self) -> None:
         """The object's mesh constants (object frame), mass, gravity and bounding sphere."""
@@ -249,7 +256,9 @@ class Refiner(BatchObjective):
         """How distances are found: the reference path's exact searches, or the fast
         path's caches of near vertices (object to hand, hand to object)."""
         cfg, obj = self.cfg, self.sequence.object
-        self.closed_form_hand = (not cfg.reference) and (not cfg.per_frame_finger_pose) and (not self.sequence.per_frame_pose)
+        self.closed_form_hand = (
+            (not cfg.reference) and (not cfg.per_frame_finger_pose) and (not self.sequence.per_frame_pose)
+        )
         self.hand_to_object = _HandToObject(obj, cfg, self.dtype, self.device)
         self.cache = None
         self.hand_pen = None
@@ -263,7 +272,9 @@ class Refiner(BatchObjective):
             h2o = self.hand_to_object
             mesh = (h2o.vertices, h2o.topology) if cfg.fast.exact_hand_penetration else None
             grid = h2o.sdf if h2o.sdf is not None else h2o
-            self.hand_pen = HandPenetrationCache(grid, margin=cfg.fast.margin, mesh=mesh, candidates=cfg.fast.candidates)
+            self.hand_pen = HandPenetrationCache(
+                grid, margin=cfg.fast.margin, mesh=mesh, candidates=cfg.fast.candidates
+            )
 
     # ----------------------------------------------------------------- checks
     def _check_config(self) -> None:
@@ -278,7 +289,10 @@ class Refiner(BatchObjective):
     # ------------------------------------------------------------------- run
     def _snapshot(self):
         return {
-            "vars": [[t.detach().clone() for t in group] for group in (self.obj_dr, self.obj_dx, self.hand_dr, self.hand_dx, self.finger)],
+            "vars": [
+                [t.detach().clone() for t in group]
+                for group in (self.obj_dr, self.obj_dx, self.hand_dr, self.hand_dx, self.finger)
+            ],
             "net": copy.deepcopy(self.net.state_dict()),
         }
 
@@ -332,7 +346,11 @@ class Refiner(BatchObjective):
                 if epoch == cfg.optim.global_lr_switch_epoch > 0:
                     for group in self.optimizer.param_groups[:4]:
                         group["lr"] *= cfg.optim.global_lr_factor
-                order = self.rng.permutation(len(self.batches)) if cfg.schedule.shuffle_batches else np.arange(len(self.batches))
+                order = (
+                    self.rng.permutation(len(self.batches))
+                    if cfg.schedule.shuffle_batches
+                    else np.arange(len(self.batches))
+                )
                 sums = dict.fromkeys(history, 0.0)
                 for bi in order:
                     t1 = time.perf_counter()
@@ -353,7 +371,11 @@ class Refiner(BatchObjective):
                 done = epoch + 1
                 snapshot = self._snapshot()
                 if bar is not None:
-                    bar.set_postfix_str(f"z={z * 1e3:.1f}mm " + " ".join(f"{_SHORT[k]}={sums[k]:.3g}" for k in E.TERM_NAMES if sums[k]) + f" tot={sums['total']:.3g}")
+                    bar.set_postfix_str(
+                        f"z={z * 1e3:.1f}mm "
+                        + " ".join(f"{_SHORT[k]}={sums[k]:.3g}" for k in E.TERM_NAMES if sums[k])
+                        + f" tot={sums['total']:.3g}"
+                    )
                     bar.update(1)
                 if on_epoch is not None:
                     on_epoch(epoch, sums)

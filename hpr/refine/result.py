@@ -28,7 +28,15 @@ RESULT_FORMAT = "hpr-refinement/1"
 RESULT_NPZ = "result.npz"
 SUMMARY_JSON = "summary.json"
 
-_SEQUENCE_ARRAYS = ("object_rotvec", "object_transl", "hand_global_orient", "hand_transl", "hand_pose", "betas", "gravity")
+_SEQUENCE_ARRAYS = (
+    "object_rotvec",
+    "object_transl",
+    "hand_global_orient",
+    "hand_transl",
+    "hand_pose",
+    "betas",
+    "gravity",
+)
 _SEQUENCE_OPTIONAL = ("gt_contact", "gt_hand_force", "gt_joints")
 _SEQUENCE_HEADER = ("name", "side", "hand_model", "ncomps", "flat_hand_mean", "pose_space", "fps", "meta")
 _RESULT_ARRAYS = (
@@ -193,7 +201,7 @@ class RefinementResult:
         return directory
 
     @classmethod
-    def load(cls, directory: str | Path) -> "RefinementResult":
+    def load(cls, directory: str | Path) -> RefinementResult:
         """Read a result written by :meth:`save` (``directory`` or its ``result.npz``)."""
         directory = Path(directory)
         path = directory if directory.suffix == ".npz" else directory / RESULT_NPZ
@@ -212,7 +220,9 @@ class RefinementResult:
         )
         sequences = {}
         for prefix in ("refined", "initial"):
-            kwargs = {k: arrays[f"{prefix}/{k}"] for k in _SEQUENCE_ARRAYS + _SEQUENCE_OPTIONAL if f"{prefix}/{k}" in arrays}
+            kwargs = {
+                k: arrays[f"{prefix}/{k}"] for k in _SEQUENCE_ARRAYS + _SEQUENCE_OPTIONAL if f"{prefix}/{k}" in arrays
+            }
             try:
                 sequences[prefix] = Sequence(object=obj, **header[prefix], **kwargs)
             except (TypeError, KeyError) as exc:
@@ -242,4 +252,3 @@ def contact_map_from_distance(distance: np.ndarray, z: float, p0: float) -> np.n
 
     logit = -np.log(1.0 / p0 - 1.0)
     return expit(np.asarray(distance, dtype=np.float64) * (-6.0 / z) + logit).mean(axis=0)
-

@@ -27,7 +27,9 @@ def make_batches(num_frames: int, batch_frames: int) -> list[_Batch]:
     out = []
     for i, start in enumerate(range(0, num_frames, batch_frames)):
         stop = min(start + batch_frames, num_frames)
-        out.append(_Batch(i, np.arange(start, stop), start - 1 if start > 0 else None, stop if stop < num_frames else None))
+        out.append(
+            _Batch(i, np.arange(start, stop), start - 1 if start > 0 else None, stop if stop < num_frames else None)
+        )
     return out
 
 
@@ -50,6 +52,7 @@ def segment_vertex_index(model: HandModel, segments: str) -> np.ndarray:
 #: The largest seed a refinement takes (32 bits: what numpy's and torch's generators
 #: are seeded from without surprises, and what ``hpr run``'s per-grasp seeds stay under).
 MAX_SEED = 2**32 - 1
+
 
 def resolve_device(spec: str | torch.device) -> torch.device:
     """The torch device ``spec`` names, checked to exist here.

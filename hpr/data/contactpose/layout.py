@@ -52,7 +52,9 @@ def pose_to_matrix(pose: Any, where: str) -> np.ndarray:
     except (TypeError, ValueError):
         raise HprError(f"{where}: pose values are not numbers") from None
     if t.shape != (3,) or q.shape != (4,):
-        raise HprError(f"{where}: translation must have 3 values and rotation 4 (w, x, y, z); got {t.shape} and {q.shape}")
+        raise HprError(
+            f"{where}: translation must have 3 values and rotation 4 (w, x, y, z); got {t.shape} and {q.shape}"
+        )
     if not (np.all(np.isfinite(t)) and np.all(np.isfinite(q))):
         raise HprError(f"{where}: pose has non-finite values")
     norm = float(np.linalg.norm(q))
@@ -95,7 +97,12 @@ def parse_grasp_dir(grasp_dir: Path) -> tuple[str, int | None, str | None, str]:
     grasp_dir = Path(grasp_dir)
     match = SESSION_PATTERN.match(grasp_dir.parent.name)
     if match:
-        return grasp_name(match.group(1), match.group(2), grasp_dir.name), int(match.group(1)), match.group(2), grasp_dir.name
+        return (
+            grasp_name(match.group(1), match.group(2), grasp_dir.name),
+            int(match.group(1)),
+            match.group(2),
+            grasp_dir.name,
+        )
     return f"{grasp_dir.parent.name}_{grasp_dir.name}", None, None, grasp_dir.name
 
 
@@ -131,7 +138,10 @@ def metadata_problems(data: dict) -> list[str]:
     if "ncomps" in data and not (_is_int(data["ncomps"]) and 1 <= data["ncomps"] <= MAX_NCOMPS):
         problems.append(f"'ncomps' must be an integer in 1..{MAX_NCOMPS}, not {_describe(data['ncomps'])}")
     if "fps" in data and not (_is_number(data["fps"]) and FPS_RANGE[0] <= data["fps"] <= FPS_RANGE[1]):
-        problems.append(f"'fps' must be a number in {FPS_RANGE[0]:g}..{FPS_RANGE[1]:g} (frames per second), not {_describe(data['fps'])}")
+        problems.append(
+            f"'fps' must be a number in {FPS_RANGE[0]:g}..{FPS_RANGE[1]:g} (frames per second), "
+            f"not {_describe(data['fps'])}"
+        )
     if "gravity" in data:
         g = data["gravity"]
         if not (isinstance(g, list) and len(g) == 3 and all(_is_number(x) for x in g)):
@@ -148,7 +158,9 @@ def metadata_problems(data: dict) -> list[str]:
         low, high = PLAUSIBLE_MASS_KG
         for name, mass in masses.items():
             if not (_is_number(mass) and low <= mass <= high):
-                problems.append(f"'object_masses' of {name!r:.40} is {_describe(mass)}, not a mass in {low:g}..{high:g} kg")
+                problems.append(
+                    f"'object_masses' of {name!r:.40} is {_describe(mass)}, not a mass in {low:g}..{high:g} kg"
+                )
     if "generator" in data and not isinstance(data["generator"], dict):
         problems.append(f"'generator' must be an object, not {_describe(data['generator'])}")
     return problems
@@ -186,7 +198,9 @@ def find_dataset_metadata(grasp_dir: Path, *, validate: bool = True) -> tuple[Pa
             try:
                 data = json.loads(path.read_text())
             except (ValueError, OSError) as exc:  # ValueError: JSONDecodeError, UnicodeDecodeError, huge integers
-                raise HprError(f"data-set metadata {path} is not readable JSON ({' '.join(str(exc).split())[:160]})") from None
+                raise HprError(
+                    f"data-set metadata {path} is not readable JSON ({' '.join(str(exc).split())[:160]})"
+                ) from None
             found = data.get("format") if isinstance(data, dict) else None
             if found != DATASET_FORMAT:
                 raise HprError(f"data-set metadata {path} has format {found!r}, expected {DATASET_FORMAT!r}")
@@ -206,7 +220,9 @@ def find_object_model(grasp_dir: Path, object_name: str, models_dir: str | Path 
     if models_dir is not None:
         candidates = [Path(models_dir) / f"{object_name}.ply"]
     else:
-        candidates = [r / MODELS_SUBDIR / f"{object_name}.ply" for r in (grasp_dir.parent.parent.parent, grasp_dir.parent.parent)]
+        candidates = [
+            r / MODELS_SUBDIR / f"{object_name}.ply" for r in (grasp_dir.parent.parent.parent, grasp_dir.parent.parent)
+        ]
     for path in candidates:
         if path.is_file():
             return path

@@ -89,11 +89,16 @@ def read_contact_ply(path: Path, grasp: str) -> tuple[np.ndarray, np.ndarray]:
     else:
         raise HprError(f"grasp {grasp}: contact map {path.name} has no vertex colours")
     if values.shape[0] != vertices.shape[0]:
-        raise HprError(f"grasp {grasp}: contact map {path.name} has {values.shape[0]} colours for {vertices.shape[0]} vertices")
+        raise HprError(
+            f"grasp {grasp}: contact map {path.name} has {values.shape[0]} colours for {vertices.shape[0]} vertices"
+        )
     if not np.all(np.isfinite(values)):
         raise HprError(f"grasp {grasp}: contact map {path.name} has non-finite colours")
     if values.min() < 0.0 or values.max() > 1.0:
-        raise HprError(f"grasp {grasp}: contact map {path.name} has colours outside [0, 1] ({values.min():.3g}..{values.max():.3g})")
+        raise HprError(
+            f"grasp {grasp}: contact map {path.name} has colours outside [0, 1] "
+            f"({values.min():.3g}..{values.max():.3g})"
+        )
     return vertices, values
 
 

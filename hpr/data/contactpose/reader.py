@@ -25,7 +25,13 @@ from hpr.data.contactpose.layout import (
     read_json,
 )
 from hpr.data.contactpose.ply import contactpose_texture_proc, read_contact_ply
-from hpr.data.hand_frames import hand_params_to_matrix, layer_joints21, matrix_to_hand_params, rigid_inverse, wrist_joint
+from hpr.data.hand_frames import (
+    hand_params_to_matrix,
+    layer_joints21,
+    matrix_to_hand_params,
+    rigid_inverse,
+    wrist_joint,
+)
 from hpr.errors import HprError
 from hpr.geometry.rotations import matrix_to_axis_angle_np
 
@@ -121,7 +127,9 @@ def parse_hand(hand: dict, fit: Any, hTo: list[list[Any]], index: int, grasp: st
         for i, pair in enumerate(hTo):
             if pair[index] is None:
                 raise HprError(f"{where} is moving but frame {i} has no hTo for it")
-            oTh[i] = rigid_inverse(pose_to_matrix(pair[index], f"grasp {grasp}: {ANNOTATIONS_FILE} frame {i} hTo[{index}]"))
+            oTh[i] = rigid_inverse(
+                pose_to_matrix(pair[index], f"grasp {grasp}: {ANNOTATIONS_FILE} frame {i} hTo[{index}]")
+            )
     else:
         oTh = np.broadcast_to(np.eye(4), (len(hTo), 4, 4)).copy()
     return ContactPoseHand(True, moving, joints, pose, betas, hTm, oTh)
@@ -138,16 +146,23 @@ def read_gt_force(path: Path, num_frames: int, grasp: str) -> np.ndarray:
     data = read_json(path, grasp)
     where = f"grasp {grasp}: {path.name}"
     if not isinstance(data, dict) or data.get("format") != GT_FORCE_FORMAT:
-        raise HprError(f"{where} has format {data.get('format') if isinstance(data, dict) else None!r}, expected {GT_FORCE_FORMAT!r}")
+        raise HprError(
+            f"{where} has format {data.get('format') if isinstance(data, dict) else None!r}, "
+            f"expected {GT_FORCE_FORMAT!r}"
+        )
     force = _array(data.get("force"), None, "force", where)
     if force.ndim != 2 or force.shape[1] != 3:
         raise HprError(f"{where}: force has shape {force.shape}, expected (T, 3)")
     if force.shape[0] != num_frames:
-        raise HprError(f"{where} has {force.shape[0]} frames but {ANNOTATIONS_FILE} has {num_frames} (frame-count mismatch)")
+        raise HprError(
+            f"{where} has {force.shape[0]} frames but {ANNOTATIONS_FILE} has {num_frames} (frame-count mismatch)"
+        )
     return force
 
 
-def resolve_hand_model(meta: dict, *, hand_model=None, mano_dir: str | Path | None = None, side: str = "right", grasp: str = ""):
+def resolve_hand_model(
+    meta: dict, *, hand_model=None, mano_dir: str | Path | None = None, side: str = "right", grasp: str = ""
+):
     """The hand model of a grasp: ``hand_model`` if given, else ``mano_dir``, else the
     data set's metadata (``"builtin"``). Returns (model, reference string)."""
     from hpr.hand.loading import load_hand_model
@@ -160,8 +175,12 @@ def resolve_hand_model(meta: dict, *, hand_model=None, mano_dir: str | Path | No
     if named == "builtin":
         return load_hand_model("builtin", side=side), "builtin"
     if named:
-        raise HprError(f"grasp {grasp}: its data set was made with hand model {named!r}; pass --mano-dir with those MANO files")
-    raise HprError(f"grasp {grasp}: ContactPose's fits use MANO; pass --mano-dir with your MANO_RIGHT.pkl/MANO_LEFT.pkl")
+        raise HprError(
+            f"grasp {grasp}: its data set was made with hand model {named!r}; pass --mano-dir with those MANO files"
+        )
+    raise HprError(
+        f"grasp {grasp}: ContactPose's fits use MANO; pass --mano-dir with your MANO_RIGHT.pkl/MANO_LEFT.pkl"
+    )
 
 
 def read_contactpose_grasp(
@@ -246,7 +265,10 @@ def read_contactpose_grasp(
     model, model_ref = resolve_hand_model(meta, hand_model=hand_model, mano_dir=mano_dir, side=side, grasp=name)
     pca = hand.pose[3:]
     if pca.shape[0] > model.hands_components.shape[0]:
-        raise HprError(f"grasp {name}: {fits_path.name} has {pca.shape[0]} PCA values, the hand model only {model.hands_components.shape[0]}")
+        raise HprError(
+            f"grasp {name}: {fits_path.name} has {pca.shape[0]} PCA values, "
+            f"the hand model only {model.hands_components.shape[0]}"
+        )
 
     wTo = rigid_inverse(oTw)
     j0 = wrist_joint(model, hand.betas)
@@ -292,7 +314,10 @@ def read_contactpose_grasp(
         gt_force = read_gt_force(grasp_dir / GT_FORCE_FILE, num_frames, name)
 
     rot_o = matrix_to_axis_angle_np(wTo[:, :3, :3])
-    hands_valid = [read_flag(h, "valid", f"grasp {name}: {ANNOTATIONS_FILE} {('left', 'right')[i]} hand") for i, h in enumerate(hands)]
+    hands_valid = [
+        read_flag(h, "valid", f"grasp {name}: {ANNOTATIONS_FILE} {('left', 'right')[i]} hand")
+        for i, h in enumerate(hands)
+    ]
     seq_meta = {
         "source": "contactpose",
         "grasp_dir": str(grasp_dir),
@@ -305,7 +330,9 @@ def read_contactpose_grasp(
         "gt_joints_from": gt_joints_from,
         "contact_processing": mode if gt_contact is not None else None,
         "object_mass": "metadata" if mass is not None else "default density",
-        "gravity_from": "argument" if gravity is not None else ("metadata" if "gravity" in meta else "OptiTrack Y-up convention"),
+        "gravity_from": "argument"
+        if gravity is not None
+        else ("metadata" if "gravity" in meta else "OptiTrack Y-up convention"),
         "dataset_metadata": str(meta_path) if meta_path else None,
     }
     return Sequence(

@@ -21,7 +21,14 @@ from hpr.data.contactpose.layout import (
     update_dataset_metadata,
 )
 from hpr.data.contactpose.ply import write_ply
-from hpr.data.hand_frames import hand_params_to_matrix, layer_joints21, matrix_to_hand_params, pose_matrices, rigid_inverse, wrist_joint
+from hpr.data.hand_frames import (
+    hand_params_to_matrix,
+    layer_joints21,
+    matrix_to_hand_params,
+    pose_matrices,
+    rigid_inverse,
+    wrist_joint,
+)
 from hpr.errors import HprError
 
 
@@ -32,7 +39,11 @@ def _identity_pose() -> dict:
 def _placeholder_cameras() -> dict:
     # No images exist for generated grasps; the cameras are marked invalid but keep
     # ContactPose's structure (intrinsics of a Kinect v2 colour stream).
-    cam = {"valid": False, "K": {"fx": 1066.0, "fy": 1066.0, "cx": 960.0, "cy": 540.0, "width": 1920, "height": 1080}, "wTc": _identity_pose()}
+    cam = {
+        "valid": False,
+        "K": {"fx": 1066.0, "fy": 1066.0, "cx": 960.0, "cy": 540.0, "width": 1920, "height": 1080},
+        "wTc": _identity_pose(),
+    }
     return {name: json.loads(json.dumps(cam)) for name in CAMERA_NAMES}
 
 
@@ -104,7 +115,10 @@ def write_contactpose_grasp(
         raise HprError(f"grasp session full{participant}_{intent}: participant must be an integer and intent a word")
     where = f"grasp {grasp_name(participant, intent, object_name)}"
     if sequence.pose_space != "pca" or sequence.per_frame_pose:
-        raise HprError(f"{where}: ContactPose stores one PCA finger pose per grasp; the sequence has a {'per-frame' if sequence.per_frame_pose else sequence.pose_space} pose")
+        raise HprError(
+            f"{where}: ContactPose stores one PCA finger pose per grasp; "
+            f"the sequence has a {'per-frame' if sequence.per_frame_pose else sequence.pose_space} pose"
+        )
     if sequence.flat_hand_mean:
         raise HprError(f"{where}: ContactPose's fits use flat_hand_mean = False")
     index = HAND_INDEX[sequence.side]
@@ -140,9 +154,14 @@ def write_contactpose_grasp(
         frames.append({"oTw": matrix_to_pose(oTw[t]), "hTo": pair, "object_pose_optimized": True})
     hands = [{"valid": False, "moving": False, "joints": None}, {"valid": False, "moving": False, "joints": None}]
     hands[index] = {"valid": True, "moving": bool(moving), "joints": joints.tolist()}
-    write_json_atomic(grasp_dir / ANNOTATIONS_FILE, {"frames": frames, "hands": hands, "cameras": _placeholder_cameras()})
+    write_json_atomic(
+        grasp_dir / ANNOTATIONS_FILE, {"frames": frames, "hands": hands, "cameras": _placeholder_cameras()}
+    )
 
-    fits = [{"valid": False, "pose": [0.0] * (3 + sequence.ncomps), "betas": [0.0] * 10, "mTc": _identity_pose()} for _ in range(2)]
+    fits = [
+        {"valid": False, "pose": [0.0] * (3 + sequence.ncomps), "betas": [0.0] * 10, "mTc": _identity_pose()}
+        for _ in range(2)
+    ]
     fits[index] = {
         "valid": True,
         "pose": np.concatenate([go_0, sequence.hand_pose]).tolist(),

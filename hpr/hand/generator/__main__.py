@@ -12,7 +12,9 @@ from hpr.hand.generator.build import generate_builtin_hand
 
 def main(argv: list[str] | None = None) -> int:
     """Generate the built-in hand and write it to ``--out``; returns the exit status."""
-    parser = argparse.ArgumentParser(prog="python -m hpr.hand.generator", description=hpr.hand.generator.__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(
+        prog="python -m hpr.hand.generator", description=hpr.hand.generator.__doc__.splitlines()[0]
+    )
     parser.add_argument("--out", type=Path, required=True, help="output .npz (e.g. hpr/hand/data/builtin_right.npz)")
     parser.add_argument("--seed", type=int, default=0, help="seed of the pose corpus (default 0)")
     args = parser.parse_args(argv)

@@ -33,7 +33,14 @@ class BuiltinHandConfig:
     """
 
     #: Ranges of the numbers that are not [0, inf) (hpr.config.check_ranges).
-    RANGES: ClassVar[dict[str, str]] = {"hand_length": "(0, inf)", "grid_step": "(0, inf)", "edge_per_radius": "(0, inf)", "min_edge": "(0, inf)", "max_edge": "(0, inf)", "max_influences": "[1, inf)"}
+    RANGES: ClassVar[dict[str, str]] = {
+        "hand_length": "(0, inf)",
+        "grid_step": "(0, inf)",
+        "edge_per_radius": "(0, inf)",
+        "min_edge": "(0, inf)",
+        "max_edge": "(0, inf)",
+        "max_influences": "[1, inf)",
+    }
 
     hand_length: float = REFERENCE_HAND_LENGTH
     grid_step: float = 0.002
@@ -43,4 +50,3 @@ class BuiltinHandConfig:
     remesh_iterations: int = 8
     weight_smoothing_steps: int = 4
     max_influences: int = 4
-

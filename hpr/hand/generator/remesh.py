@@ -10,12 +10,14 @@ functions. Every operation keeps a closed, consistently oriented 2-manifold.
 from __future__ import annotations
 
 import math
-from typing import Callable
+from collections.abc import Callable
 
 import numpy as np
 
 
-def marching_cubes_mesh(field: Callable[[np.ndarray], np.ndarray], lo: np.ndarray, hi: np.ndarray, step: float) -> tuple[np.ndarray, np.ndarray]:
+def marching_cubes_mesh(
+    field: Callable[[np.ndarray], np.ndarray], lo: np.ndarray, hi: np.ndarray, step: float
+) -> tuple[np.ndarray, np.ndarray]:
     """Triangulate the zero level of ``field`` inside the box ``[lo, hi]``.
 
     Parameters
@@ -286,4 +288,3 @@ class Remesher:
             self.smooth_and_project()
         verts, faces, _ = self.arrays()
         return verts, faces
-
