@@ -353,7 +353,7 @@ def _make(objects, out, cfg, model, label, replay_cfg, synth, say, progress) -> 
 
     from hpr.data.contactpose import update_dataset_metadata, write_contactpose_grasp
     from hpr.geometry.sdf import ObjectSDF
-    from hpr.io import write_text_atomic
+    from hpr.io import write_csv_atomic
 
     made: list[MadeGrasp] = []
     reports: list[ObjectReport] = []
@@ -426,14 +426,8 @@ def _make(objects, out, cfg, model, label, replay_cfg, synth, say, progress) -> 
             },
         },
     )
-    write_text_atomic(
-        out / BENCH_SUMMARY_CSV,
-        pd.DataFrame([asdict(m) for m in made], columns=_columns(MadeGrasp)).to_csv(index=False),
-    )
-    write_text_atomic(
-        out / OBJECTS_CSV,
-        pd.DataFrame([asdict(r) for r in reports], columns=_columns(ObjectReport)).to_csv(index=False),
-    )
+    write_csv_atomic(out / BENCH_SUMMARY_CSV, pd.DataFrame([asdict(m) for m in made], columns=_columns(MadeGrasp)))
+    write_csv_atomic(out / OBJECTS_CSV, pd.DataFrame([asdict(r) for r in reports], columns=_columns(ObjectReport)))
     result = BenchResult(made, reports, out, cfg.grasps_per_object, time.perf_counter() - start)
     short = result.incomplete
     if short:
