@@ -27,9 +27,10 @@ import pickle
 import shutil
 import signal
 import warnings
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 import numpy as np
 from hypothesis import strategies as st
@@ -260,7 +261,17 @@ def _fresh(folder: Path) -> Path:
 
 
 # MANO pickle ------------------------------------------------------------------
-_MANO_KEYS = ("v_template", "shapedirs", "posedirs", "J_regressor", "weights", "kintree_table", "f", "hands_components", "hands_mean")
+_MANO_KEYS = (
+    "v_template",
+    "shapedirs",
+    "posedirs",
+    "J_regressor",
+    "weights",
+    "kintree_table",
+    "f",
+    "hands_components",
+    "hands_mean",
+)
 
 
 def _build_mano(folder: Path):
@@ -382,13 +393,17 @@ def _build_contactpose(folder: Path):
 
     model = make_tiny_hand_model()
     root = folder / "base"
-    grasp = write_contactpose_grasp(root, 2, "use", "ball", grasp_sequence(model, num_frames=4), model, hand_model_name="builtin")
+    grasp = write_contactpose_grasp(
+        root, 2, "use", "ball", grasp_sequence(model, num_frames=4), model, hand_model_name="builtin"
+    )
     files = {name: (grasp / name).resolve().read_bytes() for name in _CP_JSON + _CP_BINARY}
     return {"model": model, "root": root, "files": files, "grasp": grasp.relative_to(root)}
 
 
 def _contactpose_cases(fixture):
-    json_case = st.tuples(st.just("json"), st.sampled_from(_CP_JSON), st.lists(json_damage, min_size=1, max_size=3).map(tuple))
+    json_case = st.tuples(
+        st.just("json"), st.sampled_from(_CP_JSON), st.lists(json_damage, min_size=1, max_size=3).map(tuple)
+    )
     raw_case = st.tuples(st.just("raw"), st.sampled_from(_CP_JSON + _CP_BINARY), byte_cases.map(lambda c: c[1]))
     drop_case = st.tuples(st.just("remove"), st.sampled_from(_CP_JSON + _CP_BINARY))
     return st.one_of(json_case, raw_case, drop_case)
@@ -409,6 +424,7 @@ def _read_contactpose(fixture, case, folder: Path):
         target.write_bytes(damage_bytes(fixture["files"][case[1]], case[2]))
     else:
         target.unlink()
+
     def read():
         # The checker must report every problem without raising; the listing must not crash.
         check_grasp(grasp)
@@ -467,7 +483,9 @@ def _read_mesh(fixture, case, folder: Path):
                 # trimesh's own complaints about the damaged arrays are not hpr's.
                 warnings.simplefilter("ignore")
                 mesh = trimesh.Trimesh(arrays["vertices"], arrays["faces"], process=False, validate=False)
-                mesh.export(path, file_type="ply", encoding="ascii" if fmt == "ascii.ply" else "binary") if "ply" in fmt else mesh.export(path)
+                mesh.export(
+                    path, file_type="ply", encoding="ascii" if fmt == "ascii.ply" else "binary"
+                ) if "ply" in fmt else mesh.export(path)
         except (ValueError, TypeError, IndexError, KeyError, AttributeError, OverflowError):
             # trimesh cannot write such arrays: nothing for hpr to read.
             return lambda: None

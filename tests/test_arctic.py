@@ -80,7 +80,9 @@ def top_rotation(angles: np.ndarray, axis=(0.0, 0.0, -1.0)) -> np.ndarray:
     return rodrigues(np.asarray(angles, dtype=np.float64)[:, None] * np.asarray(axis))
 
 
-def expected_object_points(params: dict, points_mm: np.ndarray, *, top: bool, axis=(0.0, 0.0, -1.0), millimetres: bool = True) -> np.ndarray:
+def expected_object_points(
+    params: dict, points_mm: np.ndarray, *, top: bool, axis=(0.0, 0.0, -1.0), millimetres: bool = True
+) -> np.ndarray:
     """Template points (mm) posed by ARCTIC's object_tensors.py: the top part turned
     about -z by the articulation, then the object's rotation, then its translation."""
     obj = params["object"].astype(np.float64)
@@ -95,7 +97,10 @@ def expected_object_points(params: dict, points_mm: np.ndarray, *, top: bool, ax
 def posed_object(seq: Sequence) -> np.ndarray:
     from hpr.geometry.rotations import axis_angle_to_matrix_np
 
-    return np.einsum("tij,vj->tvi", axis_angle_to_matrix_np(seq.object_rotvec), seq.object.vertices) + seq.object_transl[:, None]
+    return (
+        np.einsum("tij,vj->tvi", axis_angle_to_matrix_np(seq.object_rotvec), seq.object.vertices)
+        + seq.object_transl[:, None]
+    )
 
 
 @pytest.fixture(scope="module")
@@ -122,7 +127,10 @@ def test_the_object_is_posed_as_arctic_does_in_metres(tmp_path, models):
     params = random_arctic_params(2)
     mano_file = write_arctic_sequence(tmp_path, params)
     models_dir = tmp_path / "meta" / "object_vtemplates" / "box"
-    top_mm, bottom_mm = (np.asarray(__import__("trimesh").load(models_dir / f, process=False).vertices) for f in ("top.obj", "bottom.obj"))
+    top_mm, bottom_mm = (
+        np.asarray(__import__("trimesh").load(models_dir / f, process=False).vertices)
+        for f in ("top.obj", "bottom.obj")
+    )
     median = float(np.median(params["object"][:, 0].astype(np.float64)))
 
     bottom = read_arctic_sequence(mano_file, hand_model=models["right"], object_part="bottom")
@@ -130,7 +138,9 @@ def test_the_object_is_posed_as_arctic_does_in_metres(tmp_path, models):
     top = read_arctic_sequence(mano_file, hand_model=models["right"], object_part="top")
     assert np.abs(posed_object(top) - expected_object_points(params, top_mm, top=True)).max() < 1e-6
     # The wrong articulation axis (+z, as "about z" reads) is off by millimetres.
-    assert np.abs(posed_object(top) - expected_object_points(params, top_mm, top=True, axis=(0.0, 0.0, 1.0))).max() > 1e-3
+    assert (
+        np.abs(posed_object(top) - expected_object_points(params, top_mm, top=True, axis=(0.0, 0.0, 1.0))).max() > 1e-3
+    )
 
     whole = read_arctic_sequence(mano_file, hand_model=models["right"])
     assert whole.meta["articulation_rad"] == pytest.approx(median)
@@ -146,7 +156,9 @@ def test_the_object_is_posed_as_arctic_does_in_metres(tmp_path, models):
 @pytest.mark.parametrize("variant", ["flat_hand_mean", "object_millimetres"])
 def test_a_switched_convention_is_detected(tmp_path, models, variant):
     params = random_arctic_params(3)
-    seq = read_arctic_sequence(write_arctic_sequence(tmp_path, params), hand_model=models["right"], object_part="bottom")
+    seq = read_arctic_sequence(
+        write_arctic_sequence(tmp_path, params), hand_model=models["right"], object_part="bottom"
+    )
     if variant == "flat_hand_mean":
         wrong = expected_hand(models["right"], params, flat_hand_mean=True)
         assert np.abs(hpr_vertices(models["right"], seq) - wrong).max() > 1e-3
@@ -177,7 +189,9 @@ def test_left_hand_from_mano_files_keeps_the_shipped_shapedirs(tmp_path):
     truth = expected_hand(shipped, params, "left")
     assert np.abs(hpr_vertices(shipped, seq) - truth).max() < 1e-5
     assert np.abs(hpr_vertices(fixed, seq) - truth).max() > 1e-3
-    fixed_seq = read_arctic_sequence(tmp_path / "raw_seqs" / SUBJECT / f"{SEQ}.mano.npy", side="left", mano_dir=mano_dir, left_shapedirs="fixed")
+    fixed_seq = read_arctic_sequence(
+        tmp_path / "raw_seqs" / SUBJECT / f"{SEQ}.mano.npy", side="left", mano_dir=mano_dir, left_shapedirs="fixed"
+    )
     assert "fix applied" in fixed_seq.meta["left_shapedirs"]
 
 
@@ -282,7 +296,11 @@ def test_check_and_format_detection(tmp_path):
 
     mano_file = write_arctic_sequence(tmp_path, random_arctic_params(8, 4))
     assert check_arctic_sequence(mano_file, hand_model=make_tiny_hand_model()) == []
-    assert is_arctic_sequence(mano_file) and not is_arctic_sequence(mano_file.parent) and not is_arctic_sequence(tmp_path / "x.mano.npy")
+    assert (
+        is_arctic_sequence(mano_file)
+        and not is_arctic_sequence(mano_file.parent)
+        and not is_arctic_sequence(tmp_path / "x.mano.npy")
+    )
     assert detect_format(mano_file) == "arctic"
     assert check_arctic_sequence(tmp_path)[0].endswith(".object.npy)")
     (tmp_path / "meta" / "object_vtemplates" / "box" / "top.obj").unlink()
@@ -300,7 +318,9 @@ def test_saves_loads_and_refines(tmp_path):
     from hpr.config import load_config
     from hpr.refine import RefineConfig, Refiner
 
-    cfg = load_config(RefineConfig, None, ["schedule.epochs=2", "schedule.batch_frames=15", "schedule.object_samples=200"])
+    cfg = load_config(
+        RefineConfig, None, ["schedule.epochs=2", "schedule.batch_frames=15", "schedule.object_samples=200"]
+    )
     torch.manual_seed(0)
     result = Refiner(back, cfg, hand_model=model).run()
     assert np.all(np.isfinite(result.hand_joints)) and result.hand_joints.shape == (NUM_FRAMES, 21, 3)
@@ -313,7 +333,9 @@ def test_the_cli_picks_the_hand_and_the_part(tmp_path, capsys):
     out = tmp_path / "s.npz"
     assert main(["data", "convert", str(mano_file), "--out", str(out)]) == 2  # the lid moves
     assert "read one part" in capsys.readouterr().err and not out.exists()
-    assert main(["data", "convert", str(mano_file), "--side", "left", "--object-part", "bottom", "--out", str(out)]) == 0
+    assert (
+        main(["data", "convert", str(mano_file), "--side", "left", "--object-part", "bottom", "--out", str(out)]) == 0
+    )
     back = Sequence.load(out)
     assert back.side == "left" and back.meta["object_part"] == "bottom" and back.name == "s01_box_grab_01_left"
     assert main(["data", "convert", str(mano_file), "--view", "1", "--out", str(tmp_path / "x.npz")]) == 2

@@ -12,10 +12,9 @@ import os
 from datetime import timedelta
 
 import pytest
+from fuzz_strategies import READERS, run_case
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
-
-from fuzz_strategies import READERS, run_case
 
 #: Cases per reader in `make test` (the whole file stays well under 30 s).
 EXAMPLES = int(os.environ.get("HPR_FUZZ_EXAMPLES", "50"))

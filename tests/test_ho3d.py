@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 import torch
 from conftest import make_tiny_hand_model
-from test_dexycb import offset_model, mano_forward_np, rodrigues, sphere, write_obj
+from test_dexycb import mano_forward_np, offset_model, rodrigues, sphere, write_obj
 
 from hpr.data.ho3d import check_ho3d_sequence, is_ho3d_sequence, read_ho3d_sequence
 from hpr.data.sequence import Sequence
@@ -70,7 +70,9 @@ def write_ho3d_sequence(root: Path, params: dict, *, split: str = "train", name:
     return seq
 
 
-def expected_hand(model, params: dict, frames=slice(None), *, flip: bool = True, flat_hand_mean: bool = True) -> np.ndarray:
+def expected_hand(
+    model, params: dict, frames=slice(None), *, flip: bool = True, flat_hand_mean: bool = True
+) -> np.ndarray:
     """HO-3D's convention: full pose as is (flat_hand_mean=True), OpenGL camera frame,
     then the toolkit's flip to OpenCV (or a wrong variant)."""
     full = params["handPose"][frames].copy()
@@ -109,7 +111,9 @@ def test_round_trip_matches_independent_mano(tmp_path, model):
 
 
 def test_gravity_is_given_in_the_opengl_frame(tmp_path, model):
-    seq = read_ho3d_sequence(write_ho3d_sequence(tmp_path, random_ho3d_params(1, 5)), hand_model=model, gravity=[0.0, 0.0, -9.81], fps=25)
+    seq = read_ho3d_sequence(
+        write_ho3d_sequence(tmp_path, random_ho3d_params(1, 5)), hand_model=model, gravity=[0.0, 0.0, -9.81], fps=25
+    )
     np.testing.assert_allclose(seq.gravity, [0.0, 0.0, 9.81])
     assert seq.fps == 25.0 and seq.meta["fps_source"] == "given by the caller"
 
@@ -228,7 +232,9 @@ def test_saves_loads_and_refines(tmp_path):
     from hpr.config import load_config
     from hpr.refine import RefineConfig, Refiner
 
-    cfg = load_config(RefineConfig, None, ["schedule.epochs=2", "schedule.batch_frames=15", "schedule.object_samples=200"])
+    cfg = load_config(
+        RefineConfig, None, ["schedule.epochs=2", "schedule.batch_frames=15", "schedule.object_samples=200"]
+    )
     torch.manual_seed(0)
     result = Refiner(back, cfg, hand_model=model).run()
     assert np.all(np.isfinite(result.hand_joints)) and result.hand_joints.shape == (NUM_FRAMES, 21, 3)

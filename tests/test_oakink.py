@@ -44,7 +44,10 @@ def random_oakink_params(seed: int, num_frames: int = NUM_FRAMES) -> dict:
     obj[:, :3, :3] = rodrigues(rng.normal(size=3) + 0.01 * t * rng.normal(size=3))
     obj[:, :3, 3] = np.array([0.0, 0.05, 0.6]) + 0.002 * t * rng.normal(size=3)
     return {
-        "quats": np.concatenate([quat_wxyz(rodrigues(wrist_world))[:, None], quat_wxyz(rodrigues(fingers.reshape(num_frames, 15, 3)))], axis=1),
+        "quats": np.concatenate(
+            [quat_wxyz(rodrigues(wrist_world))[:, None], quat_wxyz(rodrigues(fingers.reshape(num_frames, 15, 3)))],
+            axis=1,
+        ),
         "betas": rng.normal(size=10),
         "root": np.array([0.2, 0.0, 0.55]) + 0.002 * t * rng.normal(size=3),  # camera frame, beside the object
         "extr": extr,
@@ -140,7 +143,10 @@ def hpr_vertices(model, seq: Sequence) -> np.ndarray:
 def posed_object(seq: Sequence) -> np.ndarray:
     from hpr.geometry.rotations import axis_angle_to_matrix_np
 
-    return np.einsum("tij,vj->tvi", axis_angle_to_matrix_np(seq.object_rotvec), seq.object.vertices) + seq.object_transl[:, None]
+    return (
+        np.einsum("tij,vj->tvi", axis_angle_to_matrix_np(seq.object_rotvec), seq.object.vertices)
+        + seq.object_transl[:, None]
+    )
 
 
 def test_round_trip_matches_the_toolkits_viewer(tmp_path, model):
@@ -181,7 +187,9 @@ def test_gaps_are_trimmed_or_refused_and_options(tmp_path, model):
     assert seq.fps == 25.0 and seq.meta["fps_source"] == "given by the caller"
     with pytest.raises(HprError, match=r"counted from frame 0: 1 frame\(s\) without"):
         read_oakink_sequence(seq_dir, hand_model=model, invalid_frames="error")
-    with pytest.raises(HprError, match=r"no anno/general_info/A01001_0001_0000__2021-09-26-19-59-58__0__<frame>__2\.pkl"):
+    with pytest.raises(
+        HprError, match=r"no anno/general_info/A01001_0001_0000__2021-09-26-19-59-58__0__<frame>__2\.pkl"
+    ):
         read_oakink_sequence(seq_dir, hand_model=model, view=2)
     for option in ({"view": 7}, {"subject": 2}, {"gravity": "down"}):
         with pytest.raises(HprError):
@@ -282,7 +290,9 @@ def test_a_damaged_dtype_state_is_refused_not_a_crash(tmp_path):
     with pytest.raises(HprError, match="numpy dtype's pickled state"):
         read_oakink_pickle(path, "OakInk obj_transf file")
     shared = tmp_path / "shared.pkl"  # a BUILD on numpy's own float32 dtype (copy=False)
-    shared.write_bytes(b"\x80\x02cnumpy\ndtype\nX\x02\x00\x00\x00f4\x89\x89\x87R(K\x03X\x01\x00\x00\x00>NNNJ\xff\xff\xff\xffJ\xff\xff\xff\xffK\x00tb.")
+    shared.write_bytes(
+        b"\x80\x02cnumpy\ndtype\nX\x02\x00\x00\x00f4\x89\x89\x87R(K\x03X\x01\x00\x00\x00>NNNJ\xff\xff\xff\xffJ\xff\xff\xff\xffK\x00tb."
+    )
     assert read_oakink_pickle(shared, "test") == np.dtype(">f4") and np.dtype("f4").byteorder == "="
 
 
@@ -306,7 +316,9 @@ def test_saves_loads_and_refines(tmp_path):
     from hpr.config import load_config
     from hpr.refine import RefineConfig, Refiner
 
-    cfg = load_config(RefineConfig, None, ["schedule.epochs=2", "schedule.batch_frames=15", "schedule.object_samples=200"])
+    cfg = load_config(
+        RefineConfig, None, ["schedule.epochs=2", "schedule.batch_frames=15", "schedule.object_samples=200"]
+    )
     torch.manual_seed(0)
     result = Refiner(back, cfg, hand_model=model).run()
     assert np.all(np.isfinite(result.hand_joints)) and result.hand_joints.shape == (NUM_FRAMES, 21, 3)

@@ -20,7 +20,7 @@ pickle; the toolkit loads it with ``allow_pickle=True``): ``right`` and ``left``
 with ``rot`` (F, 3), ``pose`` (F, 45), ``trans`` (F, 3), ``shape`` (10,) (the toolkit's
 loader repeats it per frame; a (F, 10) array is accepted too) and ``fitting_err``. A
 pickle is a program: hpr reads the ``.npy`` header itself and the pickle that follows
-with its restricted unpickler (:func:`hpr.data.pickles.read_data_pickle`: numpy arrays
+with its restricted unpickler (:func:`hpr.restricted_pickle.read_restricted`: numpy arrays
 and plain containers only), never with ``allow_pickle=True``.
 ``<seq>.object.npy`` is a plain float array, read without pickles (an object-array
 file is read through the same restricted unpickler).
@@ -87,9 +87,9 @@ from typing import Any
 import numpy as np
 
 from hpr.data.dexycb import GRAVITY_MAGNITUDE, LEFT_SHAPEDIRS, resolve_side_model
-from hpr.data.pickles import read_data_pickle
 from hpr.data.sequence import Sequence
 from hpr.errors import HprError
+from hpr.restricted_pickle import read_restricted
 
 MANO_SUFFIX = ".mano.npy"
 OBJECT_SUFFIX = ".object.npy"
@@ -166,7 +166,7 @@ def read_npy(path: Path, what: str) -> Any:
         detail = " ".join(str(exc).split())[:120]
         raise HprError(f"{what} {path} is not a readable .npy file ({detail})") from None
     if dtype.hasobject:
-        data = read_data_pickle(raw[stream.tell() :], path, what)
+        data = read_restricted(raw[stream.tell() :], path=path, what=what)
         if isinstance(data, np.ndarray) and data.dtype.hasobject and data.shape == ():
             return data.item()
         return data
@@ -365,7 +365,10 @@ def read_arctic_sequence(
     else:
         obj_rotvec = obj[:, 1:4].copy()
     if gravity is None:
-        g, gravity_source = np.array([0.0, 0.0, -GRAVITY_MAGNITUDE]), "ARCTIC world z axis is up (inferred from mocap_viewer.py)"
+        g, gravity_source = (
+            np.array([0.0, 0.0, -GRAVITY_MAGNITUDE]),
+            "ARCTIC world z axis is up (inferred from mocap_viewer.py)",
+        )
     else:
         try:
             g = np.asarray(gravity, dtype=np.float64).reshape(3)
@@ -427,7 +430,9 @@ def check_arctic_sequence(path: str | Path, **reader_options) -> list[str]:
     except HprError as exc:
         problems.append(str(exc))
     try:
-        obj = read_object_file(object_file, frames) if frames is not None else read_npy(object_file, "ARCTIC object file")
+        obj = (
+            read_object_file(object_file, frames) if frames is not None else read_npy(object_file, "ARCTIC object file")
+        )
         if frames is None:
             _numbers(obj, OBJECT_VALUES, "object pose", f"ARCTIC object file {object_file}", None)
     except HprError as exc:

@@ -14,7 +14,7 @@ Each ``meta/*.pkl`` (latin-1 pickle of a dict) holds ``handPose`` (48: 3 global 
 finger axis-angle), ``handTrans`` (3), ``handBeta`` (10), ``objRot`` (Rodrigues
 vector, 3), ``objTrans`` (3), ``objName``, ``camMat`` (3x3), and more that hpr does not
 read. A pickle is a program: the files are read with hpr's restricted unpickler
-(:func:`hpr.hand.mano_pickle.read_restricted_pickle`), never with :mod:`pickle`.
+(:func:`hpr.restricted_pickle.read_restricted`), never with :mod:`pickle`.
 
 Conventions implemented here:
 
@@ -58,7 +58,6 @@ from typing import Any
 
 import numpy as np
 
-from hpr.data.hand_frames import wrist_joint
 from hpr.data.dexycb import (
     GRAVITY_MAGNITUDE,
     MODEL_FILE,
@@ -68,6 +67,7 @@ from hpr.data.dexycb import (
     resolve_side_model,
     select_frames,
 )
+from hpr.data.hand_frames import wrist_joint
 from hpr.data.sequence import Sequence
 from hpr.errors import HprError
 
@@ -95,14 +95,11 @@ def is_ho3d_sequence(path: str | Path) -> bool:
 
 def read_meta_pickle(path: Path) -> dict:
     """One frame's ``meta/*.pkl`` through the restricted unpickler, as a dict."""
-    from hpr.hand.mano_pickle import read_restricted_pickle
+    from hpr.hand.mano_pickle import MANO_NAMES
+    from hpr.restricted_pickle import read_restricted
 
-    try:
-        data = read_restricted_pickle(path)
-    except HprError as exc:
-        # The unpickler's messages speak of MANO files; these are HO-3D's.
-        text = str(exc).replace("a MANO file", "an HO-3D meta file").replace("a MANO pickle", "a pickle")
-        raise HprError(text.replace("MANO file", "HO-3D meta file")) from None
+    # MANO's names (chumpy, sparse stand-ins) stay admitted, as they were for these files.
+    data = read_restricted(path, what="HO-3D meta file", article="an", names=MANO_NAMES)
     if not isinstance(data, dict):
         raise HprError(f"HO-3D meta file {path} holds a {type(data).__name__}, not a dictionary")
     return data
@@ -218,20 +215,29 @@ def read_ho3d_sequence(
     hand_pose, betas_all = stack("handPose"), stack("handBeta")
     betas = betas_all.mean(axis=0)
     if gravity is None:
-        g_gl, gravity_source = np.array(DEFAULT_GRAVITY_OPENGL), "default: the camera's down axis (upright camera assumed, as DeepSimHO)"
+        g_gl, gravity_source = (
+            np.array(DEFAULT_GRAVITY_OPENGL),
+            "default: the camera's down axis (upright camera assumed, as DeepSimHO)",
+        )
     else:
         try:
             g_gl = np.asarray(gravity, dtype=np.float64).reshape(3)
         except (TypeError, ValueError):
-            raise HprError(f"gravity must be 3 numbers (m/s^2, HO-3D's OpenGL camera frame), not {gravity!r:.40}") from None
+            raise HprError(
+                f"gravity must be 3 numbers (m/s^2, HO-3D's OpenGL camera frame), not {gravity!r:.40}"
+            ) from None
         gravity_source = "given by the caller (OpenGL camera frame), flipped to OpenCV"
 
     model, model_ref, _ = resolve_side_model(hand_model, mano_dir, "right")
     go, tr = change_hand_frame(OPENGL_TO_OPENCV, hand_pose[:, :3], stack("handTrans"), wrist_joint(model, betas))
     from hpr.geometry.rotations import axis_angle_to_matrix_np
 
-    obj_rotvec, obj_transl = change_object_frame(OPENGL_TO_OPENCV, axis_angle_to_matrix_np(stack("objRot")), stack("objTrans"))
-    mesh = load_model_mesh(models_dir / names[0] / MODEL_FILE, names[0], object_mass, object_density, f"HO-3D sequence {seq_dir}")
+    obj_rotvec, obj_transl = change_object_frame(
+        OPENGL_TO_OPENCV, axis_angle_to_matrix_np(stack("objRot")), stack("objTrans")
+    )
+    mesh = load_model_mesh(
+        models_dir / names[0] / MODEL_FILE, names[0], object_mass, object_density, f"HO-3D sequence {seq_dir}"
+    )
     cam = next((f["camMat"] for f in kept if "camMat" in f), None)
     return Sequence(
         name=f"{seq_dir.parent.name}_{seq_dir.name}",

@@ -23,7 +23,7 @@ number (``OakInkImageSequence`` in ``oikit/oi_image/oi_image.py``). ``<obj_id>``
 torch tensors (the toolkit calls ``.numpy()`` and ``.matmul`` on their values): hpr
 reads them with its restricted unpickler, extended by torch's tensor rebuild only (the
 storage bytes go through ``torch.load(weights_only=True)``;
-:func:`hpr.data.pickles.read_data_pickle`); nothing else loads.
+:func:`hpr.restricted_pickle.read_restricted`); nothing else loads.
 
 Conventions implemented here:
 
@@ -71,9 +71,9 @@ from typing import Any
 import numpy as np
 
 from hpr.data.dexycb import GRAVITY_MAGNITUDE, resolve_side_model, select_frames
-from hpr.data.pickles import read_data_pickle
 from hpr.data.sequence import Sequence
 from hpr.errors import HprError
+from hpr.restricted_pickle import read_restricted
 
 OAKINK_FPS = 30.0
 STREAM_DIR = "stream_release_v2"
@@ -95,14 +95,14 @@ ROTATION_TOLERANCE = 1e-3
 
 def read_oakink_pickle(path: Path, what: str) -> Any:
     """One annotation pickle: numpy arrays, plain containers and CPU tensors (as numpy),
-    through :func:`hpr.data.pickles.read_data_pickle`."""
+    through :func:`hpr.restricted_pickle.read_restricted`."""
     if not path.is_file():
         raise HprError(f"{what} {path} is missing")
     try:
         raw = path.read_bytes()
     except OSError as exc:
         raise HprError(f"{what} {path} cannot be read ({exc.strerror or exc})") from None
-    return read_data_pickle(raw, path, what, torch=True)
+    return read_restricted(raw, path=path, what=what, torch=True)
 
 
 # ------------------------------------------------------------------------ layout
@@ -110,7 +110,9 @@ def is_oakink_sequence(path: str | Path) -> bool:
     """True if ``path`` is ``.../image/stream_release_v2/<seq_id>/<ts>`` beside an
     ``anno/general_info`` folder (nothing is parsed)."""
     path = Path(path)
-    return path.is_dir() and path.parent.parent.name == STREAM_DIR and (path.parents[2] / ANNO_DIR / GENERAL_INFO).is_dir()
+    return (
+        path.is_dir() and path.parent.parent.name == STREAM_DIR and (path.parents[2] / ANNO_DIR / GENERAL_INFO).is_dir()
+    )
 
 
 def image_root(seq_dir: Path) -> Path:
@@ -149,8 +151,14 @@ def _matrix(value: Any, shape: tuple[int, ...], key: str, where: str) -> np.ndar
 def _rigid(value: Any, key: str, where: str) -> np.ndarray:
     m = _matrix(value, (4, 4), key, where)
     r = m[:3, :3]
-    if np.abs(r @ r.T - np.eye(3)).max() > ROTATION_TOLERANCE or np.linalg.det(r) < 0 or np.abs(m[3] - [0, 0, 0, 1]).max() > 1e-9:
-        raise HprError(f"{where}: field '{key}' is not a rigid transform (rotation not orthonormal, or last row not 0 0 0 1)")
+    if (
+        np.abs(r @ r.T - np.eye(3)).max() > ROTATION_TOLERANCE
+        or np.linalg.det(r) < 0
+        or np.abs(m[3] - [0, 0, 0, 1]).max() > 1e-9
+    ):
+        raise HprError(
+            f"{where}: field '{key}' is not a rigid transform (rotation not orthonormal, or last row not 0 0 0 1)"
+        )
     return m
 
 
@@ -175,18 +183,25 @@ def read_frame(anno: Path, file_id: str) -> dict[str, np.ndarray]:
     quats = _matrix(hand["hand_pose"], (16, 4), "hand_anno.hand_pose", where)
     norms = np.linalg.norm(quats, axis=1)
     if np.abs(norms - 1.0).max() > QUATERNION_TOLERANCE:
-        raise HprError(f"{where}: field 'hand_anno.hand_pose' holds quaternions of norm {norms.min():.3g}..{norms.max():.3g}, not 1")
+        raise HprError(
+            f"{where}: field 'hand_anno.hand_pose' holds quaternions of norm "
+            f"{norms.min():.3g}..{norms.max():.3g}, not 1"
+        )
     out = {
         "quats": quats / norms[:, None],
         "betas": _matrix(hand["hand_shape"], (10,), "hand_anno.hand_shape", where),
         "cam_extr": _rigid(info["cam_extr"], "cam_extr", where),
-        "hand_tsl": _matrix(hand["hand_tsl"], (3,), "hand_anno.hand_tsl", where) if hand.get("hand_tsl") is not None else None,
+        "hand_tsl": _matrix(hand["hand_tsl"], (3,), "hand_anno.hand_tsl", where)
+        if hand.get("hand_tsl") is not None
+        else None,
     }
     joints_path = anno / HAND_JOINTS / f"{file_id}.pkl"
     joints = read_oakink_pickle(joints_path, "OakInk hand_j file")
     out["root"] = _matrix(joints, (21, 3), "joints", f"OakInk hand_j file {joints_path}")[0]
     transf_path = anno / OBJECT_TRANSF / f"{file_id}.pkl"
-    out["obj"] = _rigid(read_oakink_pickle(transf_path, "OakInk obj_transf file"), "T_c_o", f"OakInk obj_transf file {transf_path}")
+    out["obj"] = _rigid(
+        read_oakink_pickle(transf_path, "OakInk obj_transf file"), "T_c_o", f"OakInk obj_transf file {transf_path}"
+    )
     return out
 
 
@@ -202,7 +217,9 @@ def load_centred_object(path: Path, name: str, mass, density, what: str):
 
     if not path.is_file():
         raise HprError(f"{what}: object model {path.with_suffix('.obj')} (or .ply) is missing (pass models_dir=)")
-    mesh = load_object_mesh(path, units="m", mass=1.0 if mass is None and density is None else mass, density=density, name=name)
+    mesh = load_object_mesh(
+        path, units="m", mass=1.0 if mass is None and density is None else mass, density=density, name=name
+    )
     centre = (mesh.vertices.min(axis=0) + mesh.vertices.max(axis=0)) / 2
     return object_from_arrays(name, mesh.vertices - centre, mesh.faces, mass=mass, density=density, source=str(path))
 
@@ -261,7 +278,9 @@ def read_oakink_sequence(
     """
     seq_dir = Path(path)
     if not is_oakink_sequence(seq_dir):
-        raise HprError(f"OakInk sequence {seq_dir} is not a {STREAM_DIR}/<seq_id>/<ts> folder beside {ANNO_DIR}/{GENERAL_INFO}")
+        raise HprError(
+            f"OakInk sequence {seq_dir} is not a {STREAM_DIR}/<seq_id>/<ts> folder beside {ANNO_DIR}/{GENERAL_INFO}"
+        )
     if view not in VIEWS or isinstance(view, bool):
         raise HprError(f"view must be a camera number 0..3, not {view!r}")
     if subject not in (0, 1) or isinstance(subject, bool):
@@ -276,10 +295,14 @@ def read_oakink_sequence(
     first = ids[0][0]
     span = ids[-1][0] - first + 1
     if span > MAX_FRAME_SPAN:
-        raise HprError(f"{where}: frame numbers {first}..{ids[-1][0]} span over {MAX_FRAME_SPAN} frames (misnamed files?)")
+        raise HprError(
+            f"{where}: frame numbers {first}..{ids[-1][0]} span over {MAX_FRAME_SPAN} frames (misnamed files?)"
+        )
     valid = np.zeros(span, dtype=bool)
     valid[[n - first for n, _ in ids]] = True
-    start, stop = select_frames(valid, invalid_frames, f"{where} (view {view}, subject {subject}): frames counted from frame {first}")
+    start, stop = select_frames(
+        valid, invalid_frames, f"{where} (view {view}, subject {subject}): frames counted from frame {first}"
+    )
     by_number = dict(ids)
     kept = [read_frame(anno, by_number[first + k]) for k in range(start, stop)]
 
@@ -297,11 +320,18 @@ def read_oakink_sequence(
     roots = np.stack([f["root"] for f in kept])
     transl = roots - wrist_joint(model, betas)
     obj = np.stack([f["obj"] for f in kept])
-    tsl = [(f["cam_extr"][:3, :3] @ f["hand_tsl"] + f["cam_extr"][:3, 3], f["root"]) for f in kept if f["hand_tsl"] is not None]
+    tsl = [
+        (f["cam_extr"][:3, :3] @ f["hand_tsl"] + f["cam_extr"][:3, 3], f["root"])
+        for f in kept
+        if f["hand_tsl"] is not None
+    ]
     tsl_offset = max((float(np.linalg.norm(a - b)) for a, b in tsl), default=None)
 
     if gravity is None:
-        g, gravity_source = np.array(DEFAULT_GRAVITY_CAMERA), "default: the camera's down axis (upright camera assumed, as for HO-3D)"
+        g, gravity_source = (
+            np.array(DEFAULT_GRAVITY_CAMERA),
+            "default: the camera's down axis (upright camera assumed, as for HO-3D)",
+        )
     else:
         try:
             g = np.asarray(gravity, dtype=np.float64).reshape(3)
@@ -341,7 +371,8 @@ def read_oakink_sequence(
             "betas_max_deviation": float(np.abs(betas_all - betas).max()),
             "hand_tsl_root_offset_m": tsl_offset,
             "camera_extrinsics": kept[0]["cam_extr"].tolist(),
-            "mano_convention": "16 quaternions (w first) -> axis-angle, flat_hand_mean=True, root at hand_j[0]; kept as hpr axis_angle/True",
+            "mano_convention": "16 quaternions (w first) -> axis-angle, flat_hand_mean=True, root at hand_j[0]; "
+            "kept as hpr axis_angle/True",
         },
     )
 
@@ -355,7 +386,10 @@ def check_oakink_sequence(path: str | Path, **reader_options) -> list[str]:
     """
     seq_dir = Path(path)
     if not is_oakink_sequence(seq_dir):
-        return [f"{seq_dir} is not an OakInk sequence folder (needs {STREAM_DIR}/<seq_id>/<ts> beside {ANNO_DIR}/{GENERAL_INFO})"]
+        return [
+            f"{seq_dir} is not an OakInk sequence folder "
+            f"(needs {STREAM_DIR}/<seq_id>/<ts> beside {ANNO_DIR}/{GENERAL_INFO})"
+        ]
     anno = image_root(seq_dir) / ANNO_DIR
     problems = []
     view, subject = reader_options.get("view", 0), reader_options.get("subject", 0)

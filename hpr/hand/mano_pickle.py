@@ -3,22 +3,16 @@
 MANO's files (Romero et al. 2017, https://mano.is.tue.mpg.de) are Python-2 pickles:
 a dict of numpy arrays, a ``scipy.sparse`` csc ``J_regressor`` and, for
 ``shapedirs`` (sometimes other keys), ``chumpy.ch.Ch`` objects. chumpy no longer
-installs on Python 3.11 with numpy >= 1.24, and a pickle is a program: unpickling
-calls whatever callables the file names. :class:`RestrictedUnpickler` therefore
-resolves only the names on a short allow-list (numpy array and dtype
-reconstruction, csc/csr sparse matrices, ``copy_reg._reconstructor``,
-``object``/``set``) and maps every ``chumpy.*`` class to :class:`ChumpyStandIn`, an
-inert record of the object's pickled state whose ``x``/``r`` give its array. Any
-other name (``os.system``, ``builtins.eval``, ``subprocess.Popen``...) stops the
-load with :class:`~hpr.errors.HprError` before anything is called.
-
-Every admitted callable is wrapped so that it only builds data: the sparse
-matrices and chumpy objects become stand-ins (scipy's own classes never see the
-file's state, and their private attribute names have changed across versions), and
-the wrappers check their argument types. Besides the names a Python-2 file uses,
-the list holds the two that Python 3 writes when someone re-pickles the
-arrays (``_codecs.encode`` for bytes at protocol <= 2, restricted to latin-1 strings;
-``numpy._core.numeric._frombuffer`` at protocol 5).
+installs on Python 3.11 with numpy >= 1.24, and a pickle is a program. This module
+holds MANO's part of reading them: :class:`ChumpyStandIn` and :class:`SparseStandIn`,
+inert records of the pickled state that replace every ``chumpy.*`` class and the
+csc/csr matrices (scipy's own classes never see the file's state, and their private
+attribute names have changed across versions); :data:`MANO_NAMES`, which plugs them
+into hpr's one restricted unpickler (:mod:`hpr.restricted_pickle`: numpy arrays and
+plain containers only; any other name, ``os.system``, ``builtins.eval``..., stops the
+load with :class:`~hpr.errors.HprError` before anything is called);
+:func:`read_restricted_pickle`; and :func:`load_mano_pickle`, which checks the
+arrays and converts them into a :class:`~hpr.hand.model.HandModel`.
 
 The left-hand shapedirs fix
 ---------------------------
@@ -52,16 +46,14 @@ when it nearly equals the right model's. hpr decides from the left file alone
 
 from __future__ import annotations
 
-import io
 import logging
-import pickle
-import re
 from pathlib import Path
 
 import numpy as np
 
 from hpr.errors import HprError
 from hpr.hand.model import MANO_PARENTS, MANO_TIP_VERTEX_IDS, HandModel, integer_array
+from hpr.restricted_pickle import ExtraNames, error_line, read_restricted, register_stand_ins
 
 log = logging.getLogger(__name__)
 
@@ -213,149 +205,25 @@ class _CsrStandIn(SparseStandIn):
     format = "csr"
 
 
-# --------------------------------------------------------------------------- allow-list
+# --------------------------------------------------------------------------- MANO names
 
-# The real functions, found without importing numpy's private or deprecated modules.
-_NP_RECONSTRUCT = np.empty(0).__reduce__()[0]
-_NP_SCALAR = np.float64(0).__reduce__()[0]
-
-
-def _safe_reconstruct(subtype, shape, dtype):
-    """numpy's ``_reconstruct``, for plain ndarrays only, and only the empty placeholder
-    numpy pickles (shape ``(0,)``; the real shape and data follow in the state), so a
-    file cannot make it allocate from a shape it invents."""
-    if subtype is not np.ndarray:
-        raise TypeError(f"_reconstruct of {subtype!r}, expected numpy.ndarray")
-    if not isinstance(shape, tuple) or not all(isinstance(n, int) and 0 <= n <= 1 for n in shape):
-        raise ValueError(f"_reconstruct of shape {shape!r:.60}, expected numpy's placeholder (0,)")
-    return _NP_RECONSTRUCT(subtype, shape, dtype)
-
-
-def _safe_scalar(dtype, *data):
-    """numpy's ``scalar`` (a numpy scalar from its dtype and raw bytes)."""
-    if not isinstance(dtype, np.dtype):
-        raise TypeError(f"scalar of {type(dtype).__name__}, expected a numpy dtype")
-    return _NP_SCALAR(dtype, *data)
-
-
-def _safe_frombuffer(buf, dtype, shape, order):
-    """What numpy's protocol-5 ``_frombuffer`` does, written out (a copy, so writable)."""
-    if not isinstance(dtype, np.dtype) or dtype.hasobject:
-        raise TypeError("_frombuffer needs a numeric numpy dtype")
-    if order not in ("C", "F"):
-        raise ValueError(f"_frombuffer order {order!r}")
-    flat = np.frombuffer(memoryview(buf), dtype=dtype)
-    if order == "F":
-        return flat.reshape(tuple(shape)[::-1]).T.copy()
-    return flat.reshape(tuple(shape)).copy()
-
-
-def _safe_latin1_encode(text, encoding="latin1", *rest):
-    """``_codecs.encode`` as Python 3 uses it for bytes at protocol <= 2, nothing more."""
-    if not isinstance(text, str) or str(encoding).lower().replace("-", "") != "latin1" or rest:
-        raise TypeError("only _codecs.encode(str, 'latin1') is allowed")
-    return text.encode("latin1")
-
-
-def _safe_reconstructor(cls, base, state):
-    """``copy_reg._reconstructor`` (protocol 0/1 objects), for the stand-ins only."""
-    if not (isinstance(cls, type) and issubclass(cls, (ChumpyStandIn, SparseStandIn))) or base is not object:
-        raise TypeError(f"_reconstructor of {cls!r} from {base!r}")
-    if state is not None:
-        raise TypeError("_reconstructor with a base state")
-    return cls.__new__(cls)
-
-
-class _DataOnly:
-    """An allow-listed callable. It refuses a pickle BUILD, so a file cannot set
-    attributes (defaults, ``__dict__``) on the shared functions behind the list."""
-
-    __slots__ = ("_fn",)
-
-    def __init__(self, fn) -> None:
-        object.__setattr__(self, "_fn", fn)
-
-    def __call__(self, *args, **kwargs):
-        return self._fn(*args, **kwargs)
-
-    def __setstate__(self, state) -> None:
-        raise TypeError("an allowed function takes no pickled state")
-
-    def __repr__(self) -> str:
-        return f"<allowed {self._fn.__name__}>"
-
-
-_ALLOWED: dict[str, object] = {}
-for _mod in ("numpy.core.multiarray", "numpy._core.multiarray"):
-    _ALLOWED[f"{_mod}._reconstruct"] = _DataOnly(_safe_reconstruct)
-    _ALLOWED[f"{_mod}.scalar"] = _DataOnly(_safe_scalar)
-for _mod in ("numpy.core.numeric", "numpy._core.numeric"):
-    _ALLOWED[f"{_mod}._frombuffer"] = _DataOnly(_safe_frombuffer)
-# Classes: numpy's and the builtins' refuse new attributes; the stand-ins define
-# __setstate__, so a BUILD aimed at the class itself fails.
-_ALLOWED["numpy.ndarray"] = np.ndarray
-_ALLOWED["numpy.dtype"] = np.dtype
+_SPARSE: dict[str, type] = {}
 for _mod in ("scipy.sparse", "scipy.sparse.csc", "scipy.sparse._csc", "scipy.sparse.csr", "scipy.sparse._csr"):
     _kind = _mod.rsplit(".", 1)[-1].lstrip("_")
     if _kind in ("sparse", "csc"):
-        _ALLOWED[f"{_mod}.csc_matrix"] = _CscStandIn
+        _SPARSE[f"{_mod}.csc_matrix"] = _CscStandIn
     if _kind in ("sparse", "csr"):
-        _ALLOWED[f"{_mod}.csr_matrix"] = _CsrStandIn
-for _mod in ("copy_reg", "copyreg"):
-    _ALLOWED[f"{_mod}._reconstructor"] = _DataOnly(_safe_reconstructor)
-for _mod in ("__builtin__", "builtins"):
-    # object: the base class _reconstructor names; set: chumpy's Ch pickles its
-    # ``_dirty_vars`` as a set. Both only hold data.
-    _ALLOWED[f"{_mod}.object"] = object
-    _ALLOWED[f"{_mod}.set"] = set
-    _ALLOWED[f"{_mod}.frozenset"] = frozenset
-_ALLOWED["_codecs.encode"] = _DataOnly(_safe_latin1_encode)
+        _SPARSE[f"{_mod}.csr_matrix"] = _CsrStandIn
 
-_IDENTIFIER = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
-
-
-class RestrictedUnpickler(pickle._Unpickler):
-    """A pickle unpickler that resolves only MANO's data types.
-
-    Parameters
-    ----------
-    file : binary file object
-        The pickle stream.
-    path : str or Path
-        The file's name, for error messages.
-
-    Notes
-    -----
-    Reads Python-2 pickles with ``encoding="latin1"`` (numpy's own advice for
-    Python-2 array pickles). ``find_class`` gets the names as written in the file
-    (``copy_reg``, ``__builtin__``), so both spellings are on the allow-list.
-
-    It extends the pure-Python unpickler, not the C one: the C unpickler sizes its memo
-    table from the indices in the file, so ``LONG_BINPUT 0x0fffffff`` (six bytes) makes
-    it allocate and clear 4 GiB; the Python one keeps the memo in a dict. A MANO file
-    is a few hundred opcodes around large byte strings, so it loads as fast.
-    """
-
-    def __init__(self, file, path: str | Path) -> None:
-        super().__init__(file, encoding="latin1")
-        self.path = Path(path)
-
-    def find_class(self, module: str, name: str):
-        full = f"{module}.{name}"
-        if full in _ALLOWED:
-            return _ALLOWED[full]
-        if (module == "chumpy" or module.startswith("chumpy.")) and _IDENTIFIER.match(name):
-            return _chumpy_stand_in(module, name)
-        raise HprError(
-            f"refused to load {self.path}: it references {full}, which is not allowed in a MANO file"
-        )
-
-    def persistent_load(self, pid):
-        raise HprError(f"refused to load {self.path}: it uses persistent ids, which a MANO file does not")
+#: What a MANO file may reference beyond the core allow-list: scipy's csc/csr matrices
+#: and every chumpy class, all as stand-ins (the stand-ins define ``__setstate__``, so a
+#: BUILD aimed at the class itself fails).
+MANO_NAMES = ExtraNames(names=_SPARSE, modules={"chumpy": _chumpy_stand_in})
+register_stand_ins(ChumpyStandIn, SparseStandIn)
 
 
 def read_restricted_pickle(path: str | Path) -> object:
-    """Unpickle ``path`` with :class:`RestrictedUnpickler`; every failure is an HprError.
+    """Unpickle the MANO file ``path`` with hpr's restricted unpickler and :data:`MANO_NAMES`.
 
     Parameters
     ----------
@@ -366,34 +234,14 @@ def read_restricted_pickle(path: str | Path) -> object:
     -------
     object
         The unpickled object, chumpy and sparse objects replaced by stand-ins.
+
+    Raises
+    ------
+    HprError
+        Missing, empty, truncated or damaged file, or a reference to anything else:
+        one line naming the file.
     """
-    path = Path(path)
-    if not path.exists():
-        raise HprError(f"MANO file {path} does not exist")
-    if not path.is_file():
-        raise HprError(f"MANO file {path} is not a file")
-    try:
-        raw = path.read_bytes()
-    except OSError as exc:
-        raise HprError(f"cannot read MANO file {path}: {exc.strerror or exc}") from None
-    if not raw:
-        raise HprError(f"MANO file {path} is empty")
-    try:
-        return RestrictedUnpickler(io.BytesIO(raw), path).load()
-    except HprError:
-        raise
-    except EOFError:
-        raise HprError(f"MANO file {path} is truncated (the pickle ends early)") from None
-    except Exception as exc:  # a corrupt pickle can fail in any of a dozen ways
-        detail = _one_line(exc)
-        if "truncated" in detail:
-            raise HprError(f"MANO file {path} is truncated ({detail})") from None
-        raise HprError(f"MANO file {path} is not a readable MANO pickle ({detail})") from None
-
-
-def _one_line(exc: BaseException) -> str:
-    text = " ".join(str(exc).split())
-    return f"{type(exc).__name__}: {text}"[:200] if text else type(exc).__name__
+    return read_restricted(path, what="MANO file", pickle_name="MANO pickle", names=MANO_NAMES)
 
 
 # --------------------------------------------------------------------------- conversion
@@ -421,7 +269,7 @@ def _to_array(value, key: str, path: Path, shape: tuple[int, ...]) -> np.ndarray
                 raise HprError(f"MANO file {path}: '{key}' has shape {tuple(nested)}, expected {shape}")
         arr = np.asarray(value)
     except (TypeError, ValueError, RecursionError) as exc:
-        raise HprError(f"MANO file {path}: '{key}' is unusable: {_one_line(exc)}") from None
+        raise HprError(f"MANO file {path}: '{key}' is unusable: {error_line(exc)}") from None
     if arr.dtype.kind not in "biuf":
         raise HprError(f"MANO file {path}: '{key}' holds {arr.dtype} data, expected numbers")
     return arr
@@ -587,7 +435,9 @@ def load_mano_pickle(
             log.warning(
                 "%s: left-hand shapedirs check is uncertain (score %.3f); %s the x component. "
                 "Pass fix_left_shapedirs=True/False to decide.",
-                path, score, "negating" if fix else "keeping",
+                path,
+                score,
+                "negating" if fix else "keeping",
             )
         if fix:
             log.info("%s: left-hand shapedirs were not mirrored (score %.3f); negating x", path, score)
