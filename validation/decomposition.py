@@ -2,7 +2,7 @@
 
 MuJoCo collides a mesh through its convex hull, so a concave object (a mug, a bowl)
 must be split into convex pieces. CoACD (Wei et al., SIGGRAPH 2022) does that well but
-slowly: 8 to 150 s per 8k-vertex YCB scan on this project's CPU (facts.md section 5).
+slowly (seconds to minutes per YCB scan).
 Each decomposition is therefore stored under a key made of a hash of the mesh arrays
 and every parameter that changes the result, so a mesh is decomposed once per machine.
 

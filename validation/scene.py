@@ -22,8 +22,8 @@ contact defaults) and adds, with MuJoCo's ``MjSpec``:
   and never collide with each other (contype/conaffinity in the template).
 
 Mocap bodies cannot push: they have no velocity degrees of freedom, so pads on them
-squeeze but cannot lift; dynamic bodies welded to mocap targets can (facts.md
-section 4, MuJoCo's modelling guide).
+squeeze but cannot lift; dynamic bodies welded to mocap targets can (MuJoCo's
+modelling guide).
 """
 
 from __future__ import annotations
@@ -387,7 +387,7 @@ def build_scene(sequence, hand: HandModel, config: SceneConfig | None = None, *,
         weld.name1 = f"target_{name}"
         weld.name2 = name
         # anchor 0 and identity relpose: the body sits exactly on its target
-        # (MjSpec's default anchor is (0, 1, 0), facts.md section 4).
+        # (MjSpec's default anchor is (0, 1, 0)).
         weld.data = np.array([0, 0, 0, 0, 0, 0, 1, 0, 0, 0, torquescale, 0], dtype=np.float64)
         body_names.append(name)
         body_joints.append([p.joint for p in members])

@@ -1,8 +1,7 @@
 """ARCTIC on disk: read one ``raw_seqs`` sequence into a :class:`~hpr.data.sequence.Sequence`.
 
 Facts below come from the official toolkit ``zc-alexfan/arctic`` (files named per
-item) as gathered in ``shared/notes/datasets.md`` and checked against that repository;
-"inferred" marks what the toolkit does not say outright. The code is hpr's own.
+item), checked against that repository; "inferred" marks what the toolkit does not say outright. The code is hpr's own.
 
 Layout (``docs/data/data_doc.md``)::
 

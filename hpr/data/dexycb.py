@@ -1,7 +1,6 @@
 """DexYCB on disk: read one sequence folder into a :class:`~hpr.data.sequence.Sequence`.
 
-Facts below come from NVlabs' ``dex-ycb-toolkit`` (files named per item) as gathered
-in ``shared/notes/datasets.md``; "inferred" marks what the toolkit does not say
+Facts below come from NVlabs' ``dex-ycb-toolkit`` (files named per item); "inferred" marks what the toolkit does not say
 outright. The code is hpr's own.
 
 Layout (``dex_ycb_toolkit/sequence_loader.py``)::

@@ -1,8 +1,7 @@
 """HO-3D (v2 and v3) on disk: read one sequence folder into a :class:`~hpr.data.sequence.Sequence`.
 
 Facts below come from the official toolkit ``shreyashampali/ho3d`` (files named per
-item) as gathered in ``shared/notes/datasets.md``; "inferred" marks what the toolkit
-does not say outright. The code is hpr's own.
+item); "inferred" marks what the toolkit does not say outright. The code is hpr's own.
 
 Layout::
 

@@ -1,9 +1,8 @@
 """OakInk-Image on disk: read one sequence (one camera view) into a
 :class:`~hpr.data.sequence.Sequence`.
 
-Facts below come from the official toolkit ``oakink/OakInk`` (files named per item) as
-gathered in ``shared/notes/datasets.md`` and checked against that repository;
-"inferred" marks what the toolkit does not say outright. The code is hpr's own.
+Facts below come from the official toolkit ``oakink/OakInk`` (files named per item),
+checked against that repository; "inferred" marks what the toolkit does not say outright. The code is hpr's own.
 
 Layout (``docs/datasets.md``; ``<id>`` = ``<seq_id>__<ts>__<subject>__<frame>__<cam>``)::
 

@@ -48,7 +48,7 @@ from hpr.geometry.triangles import face_soa, squared_distance_soa
 from hpr.io import atomic_path
 
 #: Bump when the grid's meaning or file layout changes, to invalidate caches.
-SDF_FORMAT_VERSION = 2  # 2: grids built since the structure-of-arrays kernel (3611802); older caches are stale
+SDF_FORMAT_VERSION = 2  # 2: grids built by the structure-of-arrays kernel; older caches are stale
 
 # (node, triangle) pairs evaluated at once while rasterising the band.
 _PAIR_BUDGET = 1 << 21

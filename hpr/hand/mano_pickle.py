@@ -57,7 +57,7 @@ from hpr.restricted_pickle import ExtraNames, error_line, read_restricted, regis
 
 log = logging.getLogger(__name__)
 
-#: MANO's keys and their shapes (facts.md section 3). Other keys (hands_coeffs, J,
+#: MANO's keys and their shapes (as smplx and manopth read them). Other keys (hands_coeffs, J,
 #: bs_style, bs_type) are read when present but not needed.
 MANO_SHAPES: dict[str, tuple[int, ...]] = {
     "v_template": (778, 3),
