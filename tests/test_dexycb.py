@@ -446,7 +446,7 @@ def test_the_cli_converts_checks_refines_and_validates_a_dexycb_folder(tmp_path,
     assert "no problems" in capsys.readouterr().out
     # The left hand is found from meta.yml before reading, so the built-in left model is used.
     fast = ["--set", "schedule.batch_frames=16", "--set", "schedule.object_samples=200"]
-    assert main(["refine", str(folder), "--out", str(tmp_path / "r"), "--epochs", "2", "--quiet", *fast]) == 0
+    assert main(["refine", str(folder), "--out", str(tmp_path / "r"), "--epochs", "5", "--quiet", *fast]) == 0
     assert (tmp_path / "r" / "result.npz").is_file()
     assert main(["data", "convert", str(folder), "--format", "ho3d", "--out", str(tmp_path / "x.npz")]) == 2
     assert not (tmp_path / "x.npz").exists()

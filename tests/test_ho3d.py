@@ -250,7 +250,7 @@ def test_the_cli_converts_checks_refines_and_validates_an_ho3d_folder(tmp_path, 
     np.testing.assert_allclose(back.gravity, [0.0, 9.8, 0.0])
     assert main(["data", "check", str(folder)]) == 0
     fast = ["--set", "schedule.batch_frames=15", "--set", "schedule.object_samples=200"]
-    assert main(["refine", str(folder), "--out", str(tmp_path / "r"), "--epochs", "2", "--quiet", *fast]) == 0
+    assert main(["refine", str(folder), "--out", str(tmp_path / "r"), "--epochs", "5", "--quiet", *fast]) == 0
     assert (tmp_path / "r" / "result.npz").is_file()
     # And MuJoCo replays it (the random fixture hand need not hold the object).
     monkeypatch.setenv("HPR_CACHE_DIR", str(tmp_path / "cache"))
