@@ -364,3 +364,15 @@ def test_the_cli_converts_checks_refines_and_validates_an_arctic_sequence(tmp_pa
 
     row = pd.read_csv(tmp_path / "v" / "validation.csv").iloc[0]
     assert row["status"] == "ok" and row["verdict"] in ("held", "held_by_penetration", "dropped")
+
+
+@pytest.mark.parametrize("field", ["pose", "shape"])
+def test_a_signalling_nan_is_refused_in_one_line(tmp_path, field):
+    # Fuzzing found it: casting a float32 signalling NaN to float64 raises numpy's
+    # "invalid value encountered in cast", a RuntimeWarning (an error in this suite).
+    params = random_arctic_params(11)
+    values = np.array(params["hands"]["right"][field], dtype=np.float32)
+    values.reshape(-1).view(np.uint32)[0] = 0x7FA00000
+    params["hands"]["right"][field] = values
+    with pytest.raises(HprError, match=f"field 'right.{field}' has non-finite values"):
+        read_arctic_sequence(write_arctic_sequence(tmp_path, params), hand_model=load_hand_model("builtin"))

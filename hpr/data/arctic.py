@@ -184,7 +184,10 @@ def _numbers(value: Any, size: int, key: str, where: str, num_frames: int | None
     if isinstance(value, (str, bytes, dict)) or value is None:
         raise HprError(f"{where}: field '{key}' is not numeric ({type(value).__name__})")
     try:
-        arr = np.asarray(value, dtype=np.float64)
+        # A damaged file's values may not convert (NaN into a float from an odd type):
+        # numpy's cast warnings are silenced here, and the finiteness check below refuses them.
+        with np.errstate(all="ignore"):
+            arr = np.asarray(value, dtype=np.float64)
     except (TypeError, ValueError):
         raise HprError(f"{where}: field '{key}' is not numeric ({type(value).__name__})") from None
     if arr.ndim != 2 or arr.shape[1] != size or (num_frames is not None and arr.shape[0] != num_frames):
@@ -218,7 +221,8 @@ def read_mano_file(path: Path, side: str) -> dict[str, Any]:
     if "shape" not in hand:
         raise HprError(f"{where}: hand '{side}' lacks the field 'shape'")
     try:
-        shape = np.asarray(hand["shape"], dtype=np.float64)
+        with np.errstate(all="ignore"):  # as in _numbers: non-finite values are refused below
+            shape = np.asarray(hand["shape"], dtype=np.float64)
     except (TypeError, ValueError):
         raise HprError(f"{where}: field '{side}.shape' is not numeric ({type(hand['shape']).__name__})") from None
     if shape.shape not in ((10,), (frames, 10)):

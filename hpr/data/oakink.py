@@ -136,7 +136,10 @@ def _matrix(value: Any, shape: tuple[int, ...], key: str, where: str) -> np.ndar
     if value is None or isinstance(value, (str, bytes, dict)):
         raise HprError(f"{where}: field '{key}' is not numeric ({type(value).__name__})")
     try:
-        arr = np.asarray(value, dtype=np.float64)
+        # A damaged file's values may not convert cleanly: numpy's cast warnings are
+        # silenced here, and the finiteness check below refuses what they warn about.
+        with np.errstate(all="ignore"):
+            arr = np.asarray(value, dtype=np.float64)
     except (TypeError, ValueError):
         raise HprError(f"{where}: field '{key}' is not numeric ({type(value).__name__})") from None
     if arr.size != int(np.prod(shape)):
