@@ -26,15 +26,14 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from hpr.data.loading import iter_dataset, load_grasp
 from hpr.geometry.distances import MeshTopology, signed_distance
 from hpr.geometry.rotations import axis_angle_to_matrix_np
-from hpr.hand.generator.skeleton import CHAINS, TIP_ORDER
 from hpr.hand.layer import pose_sequence_hand
 from hpr.hand.loading import load_hand_model
-from hpr.hand.model import OPENPOSE_ORDER
+from hpr.hand.model import DIGIT_JOINTS, DIGIT_NAMES, OPENPOSE_ORDER
 
 
 def finger_joints21(digit: str) -> np.ndarray:
     """OpenPose joints (of 21) of one digit: its three joints and its tip."""
-    native = [*CHAINS[digit], 16 + TIP_ORDER.index(digit)]  # the layer appends the tips in TIP_ORDER
+    native = [*DIGIT_JOINTS[digit], 16 + DIGIT_NAMES.index(digit)]  # the layer appends the tips in DIGIT_NAMES
     return np.array([int(np.flatnonzero(OPENPOSE_ORDER == j)[0]) for j in native])
 
 
@@ -62,7 +61,7 @@ def main(argv=None) -> int:
                 MeshTopology(obj.faces, num_vertices=obj.num_vertices),
             ).distance.numpy()
         err = np.linalg.norm(pose_sequence_hand(model, noisy, [0]).joints21.numpy()[0] - truth.gt_joints[0], axis=1)
-        free = [digit for digit in TIP_ORDER if d[owner == CHAINS[digit][-1]].min() > args.gap]
+        free = [digit for digit in DIGIT_NAMES if d[owner == DIGIT_JOINTS[digit][-1]].min() > args.gap]
         share = sum(err[finger_joints21(digit)].sum() for digit in free) / err.size
         total.append(err.mean())
         unseen.append(share)

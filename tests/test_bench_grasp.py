@@ -12,12 +12,12 @@ from hpr.bench.grasp import GraspConfig
 from hpr.bench.hand_frame import HandFrame, frame_rotation, layer_translation
 from hpr.bench.hand_samples import HandSamples
 from hpr.bench.object_distance import ObjectDistance
-from hpr.bench.preshapes import DIGITS
 from hpr.bench.synthesis import GraspSynthesizer, _hull_distance
 from hpr.errors import HprError
 from hpr.geometry.distances import MeshTopology, fill_holes, signed_distance, signed_distance_bruteforce
 from hpr.hand.layer import HandLayer
 from hpr.hand.loading import load_hand_model
+from hpr.hand.model import DIGIT_NAMES
 
 
 def cylinder_mesh(radius=0.025, height=0.12, edge=0.004):
@@ -228,7 +228,7 @@ def test_power_grasps_of_a_cylinder_meet_the_contact_and_penetration_rules(hand,
         assert -d_obj.min() <= cfg.max_penetration + 1e-6
         assert g.hand_penetration == pytest.approx(max(0.0, -d_hand.min()), abs=2e-5)
         assert g.object_penetration == pytest.approx(max(0.0, -d_obj.min()), abs=2e-5)
-        touching = [f for f, d in zip(DIGITS, per_finger) if d <= cfg.contact_tolerance]
+        touching = [f for f, d in zip(DIGIT_NAMES, per_finger) if d <= cfg.contact_tolerance]
         assert "thumb" in touching and len(touching) >= 3
         # MuJoCo needs some squeeze: the grasp is not merely touching.
         assert max(-d_hand.min(), -d_obj.min()) >= 0.0003

@@ -7,10 +7,10 @@ import pytest
 import torch
 
 from hpr.hand.generator import generate_builtin_hand
-from hpr.hand.generator.skeleton import CHAINS, TIP_ORDER, build_skeleton
+from hpr.hand.generator.skeleton import build_skeleton
 from hpr.hand.layer import HandLayer
 from hpr.hand.loading import builtin_model_path, load_hand_model
-from hpr.hand.model import MANO_PARENTS, HandModel
+from hpr.hand.model import DIGIT_JOINTS, DIGIT_NAMES, MANO_PARENTS, HandModel
 from hpr.hand.poses import DIGIT_POSE_ROWS, angles_to_axis_angle, named_pose
 from hpr.hand.quality import (
     face_joint_rotations,
@@ -72,8 +72,8 @@ def test_skinning_weights_are_normalised_and_sparse(model):
     assert (w > 0).sum(axis=1).max() <= 4
     # Each joint drives some vertices, and a digit's last joint owns its fingertip.
     assert np.all(np.bincount(np.argmax(w, axis=1), minlength=16) > 0)
-    for digit, vid in zip(TIP_ORDER, model.tip_vertex_ids):
-        assert np.argmax(w[vid]) == CHAINS[digit][2]
+    for digit, vid in zip(DIGIT_NAMES, model.tip_vertex_ids):
+        assert np.argmax(w[vid]) == DIGIT_JOINTS[digit][2]
 
 
 def test_weights_are_smooth_over_edges(model):
@@ -174,7 +174,7 @@ def test_thumb_base_moves_to_its_limits_cleanly(model, layer, dof, degrees):
 
 def test_flexion_curls_towards_the_palm(model, layer):
     flat = _pose(layer, np.zeros(45)).vertices[0].numpy()[model.tip_vertex_ids]
-    for i, digit in enumerate(TIP_ORDER):
+    for i, digit in enumerate(DIGIT_NAMES):
         bent = _pose(layer, _flexion(model, DIGIT_POSE_ROWS[digit][1:], 30.0)).vertices[0].numpy()[model.tip_vertex_ids]
         assert bent[i, 1] < flat[i, 1] - 0.005, digit  # tips move palmwards (-y)
 

@@ -8,10 +8,11 @@ import torch
 from scipy.spatial.transform import Rotation
 
 from hpr.errors import HprError
-from hpr.hand.generator.skeleton import TIP_ORDER, build_skeleton
+from hpr.hand.generator.skeleton import build_skeleton
 from hpr.hand.layer import HandLayer
 from hpr.hand.loading import load_hand_model
 from hpr.hand.mirror import mirror_hand_model, mirror_rotvecs
+from hpr.hand.model import DIGIT_NAMES
 from hpr.hand.poses import (
     DIGIT_POSE_ROWS,
     LONG_FINGERS,
@@ -48,7 +49,7 @@ def test_axes_are_right_handed_orthonormal_frames(model):
     )
     np.testing.assert_allclose(np.linalg.det(axes), 1.0, atol=1e-12)
     sk = build_skeleton()
-    tips = np.stack([sk.tips[d] for d in TIP_ORDER])
+    tips = np.stack([sk.tips[d] for d in DIGIT_NAMES])
     np.testing.assert_allclose(estimate_joint_axes(sk.joints, "right", tips), axes, atol=1e-12)
     # Twist axes follow the bones; finger flexion axes are roughly the hand's -z.
     for name, rows in DIGIT_POSE_ROWS.items():
@@ -129,7 +130,7 @@ def test_named_poses_mirror_to_the_left_hand(model):
         np.testing.assert_allclose(vl, vr * [-1.0, 1.0, 1.0], atol=1e-12)
     # Axes estimated from a mirrored skeleton agree with the mirrored model's.
     sk = build_skeleton()
-    tips = np.stack([sk.tips[d] for d in TIP_ORDER]) * [-1.0, 1.0, 1.0]
+    tips = np.stack([sk.tips[d] for d in DIGIT_NAMES]) * [-1.0, 1.0, 1.0]
     np.testing.assert_allclose(
         estimate_joint_axes(sk.joints * [-1.0, 1.0, 1.0], "left", tips), left.joint_axes, atol=1e-12
     )

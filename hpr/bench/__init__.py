@@ -4,8 +4,8 @@ Grasps (:mod:`hpr.bench.synthesis` describes the stages):
 
 - :mod:`hpr.bench.grasp`: what a grasp is: :class:`~hpr.bench.grasp.GraspConfig`
   (synthesis parameters) and :class:`~hpr.bench.grasp.Grasp` (one result).
-- :mod:`hpr.bench.preshapes`: the grasp types (:data:`~hpr.bench.preshapes.PRESHAPES`)
-  and the five digits' names and MANO joints (:data:`~hpr.bench.preshapes.DIGITS`).
+- :mod:`hpr.bench.preshapes`: the grasp types (:data:`~hpr.bench.preshapes.PRESHAPES`);
+  every per-digit array follows :data:`hpr.hand.model.DIGIT_NAMES` (thumb first).
 - :mod:`hpr.bench.hand_frame`: where a hand's palm is, and the wrist rotation and
   translation that put it somewhere.
 - :mod:`hpr.bench.hand_samples`: dense samples of the hand's skin and their distances.

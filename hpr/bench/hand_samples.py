@@ -2,7 +2,7 @@
 
 :class:`HandSamples` puts points on the hand's surface at most about 2 mm apart, each
 a fixed combination of vertices (so it follows any pose), labelled with its digit
-(:data:`~hpr.bench.preshapes.DIGITS`, 5 the palm) and MANO segment;
+(:data:`~hpr.hand.model.DIGIT_NAMES`, 5 the palm) and MANO segment;
 :func:`finger_minimum` reduces per-sample distances to one per digit and the palm.
 """
 
@@ -11,8 +11,7 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-from hpr.bench.preshapes import DIGIT_MANO_JOINTS, DIGITS
-from hpr.hand.model import HandModel
+from hpr.hand.model import DIGIT_JOINTS, DIGIT_NAMES, HandModel
 
 
 class HandSamples:
@@ -75,8 +74,8 @@ class HandSamples:
         skin = np.einsum("sk,skj->sj", w, np.asarray(model.weights)[idx])
         owner = skin.argmax(1)
         finger = np.full(idx.shape[0], 5, dtype=np.int64)
-        for k, name in enumerate(DIGITS):
-            finger[np.isin(owner, DIGIT_MANO_JOINTS[name])] = k
+        for k, name in enumerate(DIGIT_NAMES):
+            finger[np.isin(owner, DIGIT_JOINTS[name])] = k
         pos = np.einsum("sk,skc->sc", w, v[idx])
         reach = np.where(w > 0, np.linalg.norm(v[idx] - pos[:, None], axis=-1), 0.0).max(1)
         self.index = torch.as_tensor(idx)

@@ -3,9 +3,9 @@
 :data:`PRESHAPES` holds the pre-shapes (an open and a closed hand per grasp type, how
 it is placed, which digits close; :mod:`hpr.bench.synthesis`, step 1).
 :class:`PreShapeTable` is one of them sampled along the closing progress ``t``.
-:data:`DIGITS` and :data:`DIGIT_MANO_JOINTS` name the five digits, thumb first, in the
-order of every per-digit array of :mod:`hpr.bench` (a digit's number is its position
-in :data:`DIGITS`; 5 is the palm).
+:data:`hpr.hand.model.DIGIT_NAMES` (the five digits, thumb first) is the order of
+every per-digit array of :mod:`hpr.bench` (a digit's number is its position in it; 5
+is the palm).
 """
 
 from __future__ import annotations
@@ -15,18 +15,9 @@ from dataclasses import dataclass, field
 import numpy as np
 import torch
 
-#: Native MANO joints (0 the wrist .. 15) of each digit, base to tip, thumb first.
-#: Not the rows of the (15, 3) finger-joint arrays, which
-#: :data:`hpr.hand.poses.DIGIT_POSE_ROWS` gives.
-DIGIT_MANO_JOINTS = {
-    "thumb": (13, 14, 15),
-    "index": (1, 2, 3),
-    "middle": (4, 5, 6),
-    "ring": (10, 11, 12),
-    "pinky": (7, 8, 9),
-}
-#: The five digits, thumb first (:data:`hpr.hand.poses.LONG_FINGERS` is the four fingers).
-DIGITS = tuple(DIGIT_MANO_JOINTS)
+# The digits and their native MANO joints: hpr.hand.model's constants (not the rows of
+# the (15, 3) finger-joint arrays, which hpr.hand.poses.DIGIT_POSE_ROWS gives).
+from hpr.hand.model import DIGIT_NAMES
 
 
 @dataclass(frozen=True)
@@ -57,7 +48,7 @@ class PreShape:
     placement: str
     open_deg: dict
     closed_deg: dict
-    closing: tuple = DIGITS
+    closing: tuple = DIGIT_NAMES
     opposing: tuple = ()
     width_range: tuple = (0.015, 0.10)
 

@@ -82,9 +82,9 @@ from hpr.bench.hand_samples import HandSamples, finger_minimum
 from hpr.bench.object_distance import ObjectDistance
 from hpr.bench.placement import GraspPlacement
 from hpr.bench.polish import GraspPolish, JointLimitPrior
-from hpr.bench.preshapes import DIGIT_MANO_JOINTS, DIGITS, PRESHAPES, PreShape, PreShapeTable
+from hpr.bench.preshapes import PRESHAPES, PreShape, PreShapeTable
 from hpr.hand.layer import HandLayer
-from hpr.hand.model import HandModel
+from hpr.hand.model import DIGIT_JOINTS, DIGIT_NAMES, HandModel
 from hpr.objects.mesh import ObjectMesh
 
 
@@ -123,11 +123,11 @@ class GraspSynthesizer(GraspPlacement, GraspPolish):
         self.owner = weights.argmax(1)
         vf = np.full(weights.shape[0], 5, dtype=np.int64)
         driver = np.full(weights.shape[0], 5, dtype=np.int64)
-        per_finger = np.stack([weights[:, list(DIGIT_MANO_JOINTS[f])].sum(1) for f in DIGITS], 1)  # (V, 5)
+        per_finger = np.stack([weights[:, list(DIGIT_JOINTS[f])].sum(1) for f in DIGIT_NAMES], 1)  # (V, 5)
         moved = per_finger.max(1) > 1e-6
         driver[moved] = per_finger[moved].argmax(1)
-        for k, name in enumerate(DIGITS):
-            vf[np.isin(self.owner, DIGIT_MANO_JOINTS[name])] = k
+        for k, name in enumerate(DIGIT_NAMES):
+            vf[np.isin(self.owner, DIGIT_JOINTS[name])] = k
         driver[vf < 5] = vf[vf < 5]
         self.vertex_finger = torch.as_tensor(vf)
         self.driver = torch.as_tensor(driver)
@@ -168,7 +168,7 @@ class GraspSynthesizer(GraspPlacement, GraspPolish):
         lim = np.asarray(self.model.joint_limits) if self.model.joint_limits is not None else None
         t = np.linspace(0.0, 1.0, grid)
         poses = np.zeros((5, grid, 45))
-        for k, finger in enumerate(DIGITS):
+        for k, finger in enumerate(DIGIT_NAMES):
             rows = list(ROWS[finger])
             ang = np.zeros((grid, 15, 3))
             target = hi if finger in shape.closing else lo
@@ -204,7 +204,7 @@ class GraspSynthesizer(GraspPlacement, GraspPolish):
 
     def _pads(self, shape: PreShape, verts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Rest-frame thumb and opposing-finger pad points, where they first meet when closing."""
-        distal = {f: np.flatnonzero(self.owner == DIGIT_MANO_JOINTS[f][2]) for f in DIGITS}
+        distal = {f: np.flatnonzero(self.owner == DIGIT_JOINTS[f][2]) for f in DIGIT_NAMES}
         best = None
         for g in range(verts.shape[0]):
             th = verts[g, distal["thumb"]]
@@ -268,7 +268,7 @@ class GraspSynthesizer(GraspPlacement, GraspPolish):
         """
         cfg = self.cfg
         b = len(rot)
-        closing = torch.tensor([f in table.shape.closing for f in DIGITS])
+        closing = torch.tensor([f in table.shape.closing for f in DIGIT_NAMES])
         t = torch.zeros(b, 5, dtype=self.dtype)
         step = torch.full((b, 5), cfg.close_step, dtype=self.dtype)
         active = closing.expand(b, 5).clone()
@@ -438,7 +438,7 @@ class GraspSynthesizer(GraspPlacement, GraspPolish):
         checks = self.exact_check(dist, obj, go, tr, coef)
         grasps = []
         for c, g, t_, k, (m, hand_pen, obj_pen) in zip(chosen, go, tr, coef, checks):
-            touching = tuple(f for f, dd in zip(DIGITS, m[:5]) if dd <= cfg.contact_tolerance)
+            touching = tuple(f for f, dd in zip(DIGIT_NAMES, m[:5]) if dd <= cfg.contact_tolerance)
             others = [f for f in touching if f != "thumb"]
             accepted = (
                 "thumb" in touching

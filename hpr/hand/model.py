@@ -45,6 +45,18 @@ from hpr.errors import HprError
 #: Parent of each native joint (MANO's kintree_table row 0).
 MANO_PARENTS = np.array([-1, 0, 1, 2, 0, 4, 5, 0, 7, 8, 0, 10, 11, 0, 13, 14])
 
+#: MANO's native joints of each digit, base to distal, the digits thumb first (the
+#: order of the fingertip vertices and of the layer's five tip joints).
+DIGIT_JOINTS: dict[str, tuple[int, int, int]] = {
+    "thumb": (13, 14, 15),
+    "index": (1, 2, 3),
+    "middle": (4, 5, 6),
+    "ring": (10, 11, 12),
+    "pinky": (7, 8, 9),
+}
+#: The five digits, thumb first.
+DIGIT_NAMES: tuple[str, ...] = tuple(DIGIT_JOINTS)
+
 #: Native joint names, in MANO's order.
 JOINT_NAMES = (
     "wrist",

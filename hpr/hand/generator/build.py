@@ -6,9 +6,9 @@ import numpy as np
 
 from hpr.hand.generator.config import BuiltinHandConfig
 from hpr.hand.generator.rigging import joint_regressor, shape_directions, skinning_weights, tip_vertex_ids
-from hpr.hand.generator.skeleton import TIP_ORDER, build_skeleton
+from hpr.hand.generator.skeleton import build_skeleton
 from hpr.hand.generator.skin import HandField, mesh_hand_surface
-from hpr.hand.model import MANO_PARENTS, HandModel
+from hpr.hand.model import DIGIT_NAMES, MANO_PARENTS, HandModel
 from hpr.hand.poses import angles_to_axis_angle, build_pose_corpus, estimate_joint_axes, joint_limits, pose_pca
 from hpr.hand.quality import self_intersections, surface_report
 
@@ -42,7 +42,7 @@ def generate_builtin_hand(seed: int = 0, config: BuiltinHandConfig | None = None
     weights = skinning_weights(verts, faces, fld, cfg)
     regressor = joint_regressor(verts, sk.joints)
     tips = tip_vertex_ids(verts, fld)
-    axes = estimate_joint_axes(sk.joints, "right", np.stack([sk.tips[d] for d in TIP_ORDER]))
+    axes = estimate_joint_axes(sk.joints, "right", np.stack([sk.tips[d] for d in DIGIT_NAMES]))
     corpus = angles_to_axis_angle(build_pose_corpus(seed=seed), axes)
     pca = pose_pca(corpus)
     return HandModel(

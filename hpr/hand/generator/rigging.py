@@ -10,8 +10,8 @@ from __future__ import annotations
 import numpy as np
 
 from hpr.hand.generator.config import BuiltinHandConfig
-from hpr.hand.generator.skeleton import CHAINS, TIP_ORDER
 from hpr.hand.generator.skin import HandField, rowdot, segment_distance
+from hpr.hand.model import DIGIT_JOINTS, DIGIT_NAMES
 
 #: Half-width of the skinning ramp at each joint of a chain, in multiples of the skin
 #: radius there (MCP/CMC, PIP/MCP, DIP/IP). Narrower ramps fold the inner skin at
@@ -108,7 +108,7 @@ def _chain_weights(verts: np.ndarray, fld: HandField, digit: str) -> np.ndarray:
         # At the knuckle the inner skin is the palm's, farther from the joint.
         half[0] = MCP_RAMP_WIDTH * sk.scale
     c = [_smoothstep((arc - at[i]) / (2.0 * half[i]) + 0.5) for i in range(3)]
-    j1, j2, j3 = CHAINS[digit]
+    j1, j2, j3 = DIGIT_JOINTS[digit]
     w = np.zeros((len(verts), 16))
     w[:, 0] = 1.0 - c[0]
     w[:, j1] = c[0] * (1.0 - c[1])
@@ -128,15 +128,15 @@ def skinning_weights(verts: np.ndarray, faces: np.ndarray, fld: HandField, cfg: 
     """
     sk = fld.sk
     q = region_membership(verts, fld)
-    chains = {digit: _chain_weights(verts, fld, digit) for digit in TIP_ORDER}
+    chains = {digit: _chain_weights(verts, fld, digit) for digit in DIGIT_NAMES}
     # Palm vertices near the knuckles follow the ramp of the finger in front of them
     # (by distance to its axis line), so the palmar pad bends with a flexed finger.
-    fingers = [d for d in TIP_ORDER if d != "thumb"]
+    fingers = [d for d in DIGIT_NAMES if d != "thumb"]
     lateral = np.stack([_line_distance(verts, sk.chain_points(d)[:2]) for d in fingers], axis=1)
     nu = np.exp(-(lateral - lateral.min(axis=1, keepdims=True)) / (PALM_FINGER_TEMPERATURE * sk.scale))
     nu /= nu.sum(axis=1, keepdims=True)
     w = q[:, :1] * sum(nu[:, i : i + 1] * chains[d] for i, d in enumerate(fingers))
-    for k, digit in enumerate(TIP_ORDER, start=1):
+    for k, digit in enumerate(DIGIT_NAMES, start=1):
         w += q[:, k : k + 1] * chains[digit]
     adj, deg = _vertex_adjacency(len(verts), faces)
     for _ in range(cfg.weight_smoothing_steps):
@@ -186,7 +186,7 @@ def tip_vertex_ids(verts: np.ndarray, fld: HandField) -> np.ndarray:
     """(5,) int: the vertex farthest along each digit's last segment (thumb .. pinky)."""
     q = region_membership(verts, fld)
     ids = []
-    for k, digit in enumerate(TIP_ORDER, start=1):
+    for k, digit in enumerate(DIGIT_NAMES, start=1):
         pts = fld.sk.chain_points(digit)
         d = pts[3] - pts[2]
         score = rowdot(verts - pts[2], d / np.linalg.norm(d))
@@ -208,8 +208,8 @@ def shape_factor_fields(verts: np.ndarray, fld: HandField) -> dict[str, np.ndarr
     sk = fld.sk
     q = region_membership(verts, fld)
     n = len(verts)
-    mcp = {d: sk.chain_points(d)[0] for d in TIP_ORDER}
-    fingers = [d for d in TIP_ORDER if d != "thumb"]
+    mcp = {d: sk.chain_points(d)[0] for d in DIGIT_NAMES}
+    fingers = [d for d in DIGIT_NAMES if d != "thumb"]
     line_z = np.array([mcp[d][2] for d in fingers])
     line_x = np.array([mcp[d][0] for d in fingers])
     order = np.argsort(line_z)
@@ -221,7 +221,7 @@ def shape_factor_fields(verts: np.ndarray, fld: HandField) -> dict[str, np.ndarr
     fields["palm_length"][:, 0] += palm[:, 0] * np.clip(verts[:, 0], 0.0, mcp_x_at)
     fields["palm_breadth"][:, 2] += palm[:, 0] * verts[:, 2]
     fields["thickness"][:, 1] += palm[:, 0] * verts[:, 1]
-    for k, digit in enumerate(TIP_ORDER, start=1):
+    for k, digit in enumerate(DIGIT_NAMES, start=1):
         qd = q[:, k]
         base = mcp[digit]
         pts = sk.chain_points(digit)

@@ -11,18 +11,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from hpr.hand.model import DIGIT_JOINTS
+
 #: Hand length of the reference geometry below (wrist joint to middle fingertip), m.
 REFERENCE_HAND_LENGTH = 0.185
-
-#: Finger chains in MANO's joint numbering, and the order of ``tip_vertex_ids``.
-CHAINS = {
-    "thumb": (13, 14, 15),
-    "index": (1, 2, 3),
-    "middle": (4, 5, 6),
-    "ring": (10, 11, 12),
-    "pinky": (7, 8, 9),
-}
-TIP_ORDER = ("thumb", "index", "middle", "ring", "pinky")
 
 
 @dataclass(frozen=True)
@@ -61,7 +53,7 @@ class DigitSpec:
 #: 0.30/0.21/0.12/0.09), the finger phalanges scaled together so that wrist to middle fingertip is 185 mm with the MCP
 #: joint 87 mm from the wrist; the distal segment includes the pulp. Radii follow adult
 #: finger breadths (about 20 mm at the proximal phalanx of the middle finger).
-DIGITS = {
+DIGIT_SPECS = {
     "index": DigitSpec((0.0842, 0.0030, -0.0290), (-6.0, -6.0, -6.0), (0.0, 0.0, 0.0),
                        (0.0437, 0.0237, 0.0218), (0.0098, 0.0088, 0.0079, 0.0071)),
     "middle": DigitSpec((0.0870, 0.0030, -0.0085), (-1.0, -1.0, -1.0), (0.0, 0.0, 0.0),
@@ -101,7 +93,7 @@ class Skeleton:
 
     def chain_points(self, digit: str) -> np.ndarray:
         """(4, 3) float: the three joints of a digit and its fingertip."""
-        return np.vstack([self.joints[list(CHAINS[digit])], self.tips[digit][None]])
+        return np.vstack([self.joints[list(DIGIT_JOINTS[digit])], self.tips[digit][None]])
 
 
 def _direction(yaw_deg: float, pitch_deg: float) -> np.ndarray:
@@ -120,11 +112,11 @@ def build_skeleton(hand_length: float = REFERENCE_HAND_LENGTH) -> Skeleton:
     s = hand_length / REFERENCE_HAND_LENGTH
     joints = np.zeros((16, 3))
     tips, radii, flatten = {}, {}, {}
-    for digit, spec in DIGITS.items():
+    for digit, spec in DIGIT_SPECS.items():
         points = [np.asarray(spec.base, dtype=np.float64)]
         for yaw, pitch, length in zip(spec.yaw_deg, spec.pitch_deg, spec.lengths):
             points.append(points[-1] + length * _direction(yaw, pitch))
-        for j, p in zip(CHAINS[digit], points[:3]):
+        for j, p in zip(DIGIT_JOINTS[digit], points[:3]):
             joints[j] = p * s
         tips[digit] = points[3] * s
         radii[digit] = np.asarray(spec.radii) * s

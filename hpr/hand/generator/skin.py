@@ -14,7 +14,8 @@ import numpy as np
 
 from hpr.hand.generator.config import BuiltinHandConfig
 from hpr.hand.generator.remesh import Remesher, marching_cubes_mesh
-from hpr.hand.generator.skeleton import TIP_ORDER, Skeleton
+from hpr.hand.generator.skeleton import Skeleton
+from hpr.hand.model import DIGIT_NAMES
 
 #: Palm outline in the y = 0 plane, (x, z) metres, counter-clockwise seen from +y.
 PALM_OUTLINE = (
@@ -103,12 +104,12 @@ class HandField:
         self.palm_poly = np.asarray(PALM_OUTLINE) * s
         self.palm_radius = (0.0125 * s, 0.0040 * s, 0.070 * s)  # base, extra at wrist, taper length
         self.wrist = (np.array([-0.010, 0.0, 0.0]) * s, np.array([0.010, 0.0, 0.0]) * s, 0.020 * s, 0.90, 1.35)
-        self.blends = {d: self.THUMB_BLEND * s if d == "thumb" else self.FINGER_BLEND * s for d in TIP_ORDER}
+        self.blends = {d: self.THUMB_BLEND * s if d == "thumb" else self.FINGER_BLEND * s for d in DIGIT_NAMES}
         self.wrist_blend = self.WRIST_BLEND * s
         self.segment_blend = self.SEGMENT_BLEND * s
         self.far = 0.02 * s
         self.digit_boxes = {}
-        for d in TIP_ORDER:
+        for d in DIGIT_NAMES:
             pts = skeleton.chain_points(d)
             grow = float(skeleton.radii[d].max()) + self.far
             self.digit_boxes[d] = (pts.min(axis=0) - grow, pts.max(axis=0) + grow)
@@ -149,7 +150,7 @@ class HandField:
         p = np.atleast_2d(np.asarray(p, dtype=np.float64))
         out = np.full((len(p), 6), self.far)
         out[:, 0] = self.palm(p)
-        for k, d in enumerate(TIP_ORDER, start=1):
+        for k, d in enumerate(DIGIT_NAMES, start=1):
             lo, hi = self.digit_boxes[d]
             sel = np.nonzero(np.all((p >= lo) & (p <= hi), axis=1))[0]
             if len(sel):
@@ -160,7 +161,7 @@ class HandField:
         """(n,) float: the field at points (n, 3)."""
         r = self.regions(p)
         out = np.full(r.shape[0], np.inf)
-        for k, d in enumerate(TIP_ORDER, start=1):
+        for k, d in enumerate(DIGIT_NAMES, start=1):
             # Blend each digit with the palm only, so neighbouring fingers stay apart.
             out = np.minimum(out, _smin(r[:, 0], r[:, k], self.blends[d]))
         return out
@@ -190,7 +191,7 @@ class HandField:
         out = np.empty(p.shape[0])
         base, extra, taper = self.palm_radius
         out[near == 0] = base + 0.5 * extra
-        for k, d in enumerate(TIP_ORDER, start=1):
+        for k, d in enumerate(DIGIT_NAMES, start=1):
             sel = near == k
             if not sel.any():
                 continue
@@ -208,7 +209,7 @@ class HandField:
 
     def bounds(self, margin: float) -> tuple[np.ndarray, np.ndarray]:
         pts = [np.column_stack([self.palm_poly[:, 0], np.zeros(len(self.palm_poly)), self.palm_poly[:, 1]])]
-        pts += [self.sk.chain_points(d) for d in TIP_ORDER]
+        pts += [self.sk.chain_points(d) for d in DIGIT_NAMES]
         a, b, r, fy, fz = self.wrist
         pts.append(np.vstack([a, b]))
         allp = np.vstack(pts)
