@@ -41,7 +41,7 @@ from hpr.data.contactpose import (
     read_gt_force,
     resolve_hand_model,
 )
-from hpr.data.loading import SEQUENCE_FORMATS, grasps_root
+from hpr.data.loading import SEQUENCE_FORMATS, grasps_root, one_sequence_format
 from hpr.errors import HprError
 
 #: Frame numbers listed per problem before "and N more".
@@ -434,21 +434,10 @@ def check_dataset(
     -------
     DatasetCheck
     """
-    from hpr.data.arctic import is_arctic_sequence
-    from hpr.data.dexycb import is_dexycb_sequence
-    from hpr.data.ho3d import is_ho3d_sequence
-    from hpr.data.oakink import is_oakink_sequence
-
     root = Path(root)
     fmt = format
     if fmt == "auto":
-        detected = (
-            ("dexycb", is_dexycb_sequence),
-            ("ho3d", is_ho3d_sequence),
-            ("arctic", is_arctic_sequence),
-            ("oakink", is_oakink_sequence),
-        )
-        fmt = next((name for name, test in detected if test(root)), "contactpose")
+        fmt = one_sequence_format(root) or "contactpose"
     if fmt in SEQUENCE_FORMATS:
         return _check_sequence_folder(root, fmt, models_dir=models_dir, mano_dir=mano_dir, hand_model=hand_model)
     if fmt not in ("contactpose", "sequence"):

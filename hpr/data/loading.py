@@ -145,6 +145,23 @@ DATA_FORMATS = ("auto", "sequence", "contactpose", "dexycb", "ho3d", "arctic", "
 SEQUENCE_FORMATS = ("dexycb", "ho3d", "arctic", "oakink")
 
 
+def one_sequence_format(path: str | Path) -> str | None:
+    """Which of :data:`SEQUENCE_FORMATS` ``path`` is laid out in, from its file names
+    alone (cheap); None for any other path."""
+    from hpr.data.arctic import is_arctic_sequence
+    from hpr.data.dexycb import is_dexycb_sequence
+    from hpr.data.ho3d import is_ho3d_sequence
+    from hpr.data.oakink import is_oakink_sequence
+
+    tests = {
+        "arctic": is_arctic_sequence,
+        "dexycb": is_dexycb_sequence,
+        "ho3d": is_ho3d_sequence,
+        "oakink": is_oakink_sequence,
+    }
+    return next((name for name, is_format in tests.items() if is_format(path)), None)
+
+
 def detect_format(path: str | Path) -> str:
     """Which reader a SEQUENCE argument needs, from its file names alone (cheap).
 
@@ -153,24 +170,14 @@ def detect_format(path: str | Path) -> str:
     HprError
         A folder none of the readers recognises.
     """
-    from hpr.data.arctic import is_arctic_sequence
-    from hpr.data.dexycb import is_dexycb_sequence
-    from hpr.data.ho3d import is_ho3d_sequence
-    from hpr.data.oakink import is_oakink_sequence
-
     path = Path(path)
-    if is_arctic_sequence(path):
-        return "arctic"
+    if path.is_dir() and (path / ANNOTATIONS_FILE).is_file():
+        return "contactpose"
+    fmt = one_sequence_format(path)
+    if fmt is not None:
+        return fmt
     if not path.is_dir():
         return "sequence"
-    if (path / ANNOTATIONS_FILE).is_file():
-        return "contactpose"
-    if is_dexycb_sequence(path):
-        return "dexycb"
-    if is_ho3d_sequence(path):
-        return "ho3d"
-    if is_oakink_sequence(path):
-        return "oakink"
     raise HprError(
         f"{path} is not a ContactPose grasp folder (no {ANNOTATIONS_FILE}), nor a DexYCB sequence "
         "(meta.yml and pose.npz), an HO-3D sequence (meta/*.pkl) or an OakInk-Image sequence "
