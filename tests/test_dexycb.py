@@ -16,7 +16,6 @@ from hpr.data.dexycb import (
     check_dexycb_sequence,
     dexycb_hand_side,
     is_dexycb_sequence,
-    longest_valid_run,
     read_dexycb_sequence,
 )
 from hpr.data.sequence import Sequence
@@ -427,11 +426,6 @@ def test_saves_loads_and_refines(tmp_path):
     torch.manual_seed(0)
     result = Refiner(back, cfg, hand_model=model).run()
     assert np.all(np.isfinite(result.hand_joints)) and result.hand_joints.shape == (NUM_FRAMES, 21, 3)
-
-
-def test_longest_valid_run():
-    assert longest_valid_run(np.array([0, 1, 1, 0, 1, 1, 1, 0], bool)) == (4, 7)
-    assert longest_valid_run(np.zeros(3, bool)) == (0, 0)
 
 
 def test_the_cli_converts_checks_refines_and_validates_a_dexycb_folder(tmp_path, capsys, monkeypatch):

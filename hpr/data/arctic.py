@@ -85,7 +85,7 @@ from typing import Any
 
 import numpy as np
 
-from hpr.data.dexycb import GRAVITY_MAGNITUDE, LEFT_SHAPEDIRS, resolve_side_model
+from hpr.data.reader_support import GRAVITY_MAGNITUDE, LEFT_SHAPEDIRS, gravity_or_default, resolve_side_model
 from hpr.data.sequence import Sequence
 from hpr.errors import HprError
 from hpr.restricted_pickle import read_restricted
@@ -367,17 +367,13 @@ def read_arctic_sequence(
         obj_rotvec = matrix_to_axis_angle_np(axis_angle_to_matrix_np(obj[:, 1:4]) @ articulation_matrices(angles))
     else:
         obj_rotvec = obj[:, 1:4].copy()
-    if gravity is None:
-        g, gravity_source = (
-            np.array([0.0, 0.0, -GRAVITY_MAGNITUDE]),
-            "ARCTIC world z axis is up (inferred from mocap_viewer.py)",
-        )
-    else:
-        try:
-            g = np.asarray(gravity, dtype=np.float64).reshape(3)
-        except (TypeError, ValueError):
-            raise HprError(f"gravity must be 3 numbers (m/s^2, ARCTIC's world frame), not {gravity!r:.40}") from None
-        gravity_source = "given by the caller"
+    g, gravity_source = gravity_or_default(
+        gravity,
+        (0.0, 0.0, -GRAVITY_MAGNITUDE),
+        "ARCTIC world z axis is up (inferred from mocap_viewer.py)",
+        frame="ARCTIC's world frame",
+        given_source="given by the caller",
+    )
 
     _, model_ref, shapedirs_note = resolve_side_model(hand_model, mano_dir, side, left_shapedirs)
     name = object_name(mano_file)

@@ -75,7 +75,15 @@ from typing import Any
 import numpy as np
 
 from hpr.data.contactpose import QUATERNION_NORM_TOLERANCE
-from hpr.data.hand_frames import hand_params_to_matrix, matrix_to_hand_params, rigid_inverse, wrist_joint
+from hpr.data.hand_frames import rigid_inverse, wrist_joint
+from hpr.data.reader_support import (
+    GRAVITY_MAGNITUDE,
+    change_hand_frame,
+    change_object_frame,
+    load_model_mesh,
+    resolve_side_model,
+    select_frames,
+)
 from hpr.data.sequence import Sequence
 from hpr.data.yaml_subset import read_yaml
 from hpr.errors import HprError
@@ -88,7 +96,6 @@ DEXYCB_FPS = 30.0
 #: Values per hand and frame in ``pose_m``: 3 global rotation + 45 PCA + 3 translation.
 POSE_M_SIZE = 51
 DEXYCB_NCOMPS = 45
-GRAVITY_MAGNITUDE = 9.8
 #: ``pose_y`` of a frame without an object pose (identity quaternion, zero translation).
 UNANNOTATED_OBJECT_POSE = np.array([0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0])
 #: The toolkit's YCB classes (``layers/ycb_layer.py``); index = YCB id.
@@ -101,8 +108,6 @@ YCB_CLASSES = (
     "061_foam_brick",
 )  # fmt: skip
 WORLD_FRAMES = ("apriltag", "master")
-INVALID_FRAME_POLICIES = ("trim", "error")
-LEFT_SHAPEDIRS = ("as_annotated", "fixed")
 
 
 # -------------------------------------------------------------------------- helpers
@@ -171,99 +176,6 @@ def quat_xyzw_to_matrix(quat: np.ndarray, where: str) -> np.ndarray:
             f"(first at frame {int(bad[0])}: {norm.reshape(-1)[bad[0]]:.4g})"
         )
     return quat_wxyz_to_matrix_np(q[..., [3, 0, 1, 2]])
-
-
-def longest_valid_run(valid: np.ndarray) -> tuple[int, int]:
-    """(start, stop) of the longest run of True in a (T,) bool array; (0, 0) if none."""
-    best, start = (0, 0), None
-    for t, ok in enumerate(list(np.asarray(valid, dtype=bool)) + [False]):
-        if ok and start is None:
-            start = t
-        elif not ok and start is not None:
-            if t - start > best[1] - best[0]:
-                best = (start, t)
-            start = None
-    return best
-
-
-def select_frames(valid: np.ndarray, policy: str, where: str) -> tuple[int, int]:
-    """The frames to keep under an ``invalid_frames`` policy ("trim" or "error")."""
-    if policy not in INVALID_FRAME_POLICIES:
-        raise HprError(f"invalid_frames must be one of {', '.join(INVALID_FRAME_POLICIES)}, not {policy!r}")
-    missing = np.flatnonzero(~valid)
-    if policy == "error" and missing.size:
-        shown = ", ".join(str(int(f)) for f in missing[:5])
-        raise HprError(
-            f"{where}: {missing.size} frame(s) without hand or object annotation "
-            f"({shown}{', ...' if missing.size > 5 else ''})"
-        )
-    start, stop = longest_valid_run(valid)
-    if stop - start < 3:
-        raise HprError(f"{where}: only {stop - start} consecutive annotated frame(s); at least 3 are needed")
-    return start, stop
-
-
-def resolve_side_model(hand_model, mano_dir, side: str, left_shapedirs: str = "fixed") -> tuple[Any, str, str]:
-    """The hand model for ``side``: ``hand_model`` if given, else MANO from ``mano_dir``,
-    else the built-in hand. Returns (model, name for ``Sequence.hand_model``, a note on
-    the left-hand shapedirs for ``meta``)."""
-    from hpr.hand.loading import load_hand_model
-
-    if left_shapedirs not in LEFT_SHAPEDIRS:
-        raise HprError(f"left_shapedirs must be one of {', '.join(LEFT_SHAPEDIRS)}, not {left_shapedirs!r}")
-    if hand_model is not None:
-        if hand_model.side != side:
-            raise HprError(f"the sequence's hand is a {side} hand but the hand model given is a {hand_model.side} hand")
-        note = "hand model given by the caller, used as is" if side == "left" else "n/a (right hand)"
-        return hand_model, str(getattr(hand_model, "source", "") or "custom"), note
-    if mano_dir is None:
-        note = "built-in hand (exact mirror, no shapedirs issue)" if side == "left" else "n/a (right hand)"
-        return load_hand_model("builtin", side=side), "builtin", note
-    path = Path(mano_dir)
-    if side == "left":
-        file = path / "MANO_LEFT.pkl" if path.is_dir() else path
-        if not file.exists():
-            raise HprError(f"hand model {file} does not exist")
-        fix = left_shapedirs == "fixed"
-        note = "hpr's fix applied (x negated)" if fix else "as shipped (x not mirrored), as the annotation used"
-        return load_hand_model(file, side="left", fix_left_shapedirs=fix), str(mano_dir), note
-    return load_hand_model(path, side=side), str(mano_dir), "n/a (right hand)"
-
-
-def change_hand_frame(transform: np.ndarray, global_orient: np.ndarray, transl: np.ndarray, wrist: np.ndarray):
-    """Hand-layer parameters after a rigid change of frame (see the module docstring).
-
-    Parameters
-    ----------
-    transform : (4, 4) float
-        Maps points of the data's frame to the new frame.
-    global_orient, transl : (T, 3) float
-        Axis-angle (rad) and translation (m) in the data's frame.
-    wrist : (3,) float
-        Rest wrist joint ``J0`` of the shaped template, metres.
-
-    Returns
-    -------
-    global_orient, transl : (T, 3) float
-    """
-    return matrix_to_hand_params(transform @ hand_params_to_matrix(global_orient, transl, wrist), wrist)
-
-
-def change_object_frame(transform: np.ndarray, rotation: np.ndarray, transl: np.ndarray):
-    """Object-to-frame poses (T, 3, 3), (T, 3) -> axis-angle and translation (T, 3) in the new frame."""
-    from hpr.geometry.rotations import matrix_to_axis_angle_np
-
-    rot = np.einsum("ij,tjk->tik", transform[:3, :3], rotation)
-    return matrix_to_axis_angle_np(rot), transl @ transform[:3, :3].T + transform[:3, 3]
-
-
-def load_model_mesh(path: Path, name: str, mass: float | None, density: float | None, what: str):
-    """A YCB model (metres) through :func:`hpr.objects.loader.load_object_mesh`."""
-    from hpr.objects.loader import load_object_mesh
-
-    if not path.is_file():
-        raise HprError(f"{what}: object model {path} is missing (pass models_dir=)")
-    return load_object_mesh(path, units="m", mass=mass, density=density, name=name)
 
 
 # -------------------------------------------------------------------------- reading

@@ -57,16 +57,17 @@ from typing import Any
 
 import numpy as np
 
-from hpr.data.dexycb import (
+from hpr.data.dexycb import MODEL_FILE
+from hpr.data.hand_frames import wrist_joint
+from hpr.data.reader_support import (
     GRAVITY_MAGNITUDE,
-    MODEL_FILE,
     change_hand_frame,
     change_object_frame,
+    gravity_or_default,
     load_model_mesh,
     resolve_side_model,
     select_frames,
 )
-from hpr.data.hand_frames import wrist_joint
 from hpr.data.sequence import Sequence
 from hpr.errors import HprError
 
@@ -213,19 +214,13 @@ def read_ho3d_sequence(
 
     hand_pose, betas_all = stack("handPose"), stack("handBeta")
     betas = betas_all.mean(axis=0)
-    if gravity is None:
-        g_gl, gravity_source = (
-            np.array(DEFAULT_GRAVITY_OPENGL),
-            "default: the camera's down axis (upright camera assumed, as DeepSimHO)",
-        )
-    else:
-        try:
-            g_gl = np.asarray(gravity, dtype=np.float64).reshape(3)
-        except (TypeError, ValueError):
-            raise HprError(
-                f"gravity must be 3 numbers (m/s^2, HO-3D's OpenGL camera frame), not {gravity!r:.40}"
-            ) from None
-        gravity_source = "given by the caller (OpenGL camera frame), flipped to OpenCV"
+    g_gl, gravity_source = gravity_or_default(
+        gravity,
+        DEFAULT_GRAVITY_OPENGL,
+        "default: the camera's down axis (upright camera assumed, as DeepSimHO)",
+        frame="HO-3D's OpenGL camera frame",
+        given_source="given by the caller (OpenGL camera frame), flipped to OpenCV",
+    )
 
     model, model_ref, _ = resolve_side_model(hand_model, mano_dir, "right")
     go, tr = change_hand_frame(OPENGL_TO_OPENCV, hand_pose[:, :3], stack("handTrans"), wrist_joint(model, betas))

@@ -69,7 +69,7 @@ from typing import Any
 
 import numpy as np
 
-from hpr.data.dexycb import GRAVITY_MAGNITUDE, resolve_side_model, select_frames
+from hpr.data.reader_support import GRAVITY_MAGNITUDE, gravity_or_default, resolve_side_model, select_frames
 from hpr.data.sequence import Sequence
 from hpr.errors import HprError
 from hpr.restricted_pickle import read_restricted
@@ -329,17 +329,13 @@ def read_oakink_sequence(
     ]
     tsl_offset = max((float(np.linalg.norm(a - b)) for a, b in tsl), default=None)
 
-    if gravity is None:
-        g, gravity_source = (
-            np.array(DEFAULT_GRAVITY_CAMERA),
-            "default: the camera's down axis (upright camera assumed, as for HO-3D)",
-        )
-    else:
-        try:
-            g = np.asarray(gravity, dtype=np.float64).reshape(3)
-        except (TypeError, ValueError):
-            raise HprError(f"gravity must be 3 numbers (m/s^2, the camera frame), not {gravity!r:.40}") from None
-        gravity_source = "given by the caller (camera frame)"
+    g, gravity_source = gravity_or_default(
+        gravity,
+        DEFAULT_GRAVITY_CAMERA,
+        "default: the camera's down axis (upright camera assumed, as for HO-3D)",
+        frame="the camera frame",
+        given_source="given by the caller (camera frame)",
+    )
     obj_id = seq_id.split("_")[0]
     mesh = load_centred_object(object_model_path(models_dir, obj_id), obj_id, object_mass, object_density, where)
     return Sequence(
