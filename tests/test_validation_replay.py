@@ -133,7 +133,7 @@ def test_replay_is_faster_than_real_time(cache):
 def test_contact_reader_matches_mj_contact_force(cone, cache):
     import mujoco
 
-    from validation.replay import _ContactReader
+    from validation.replay import ContactReader
 
     hand, seq = pinch_grasp()
     scene = _scene(hand, seq, cache)
@@ -141,7 +141,7 @@ def test_contact_reader_matches_mj_contact_force(cone, cache):
     data = scene.make_data()
     for _ in range(20):
         mujoco.mj_step(scene.model, data)
-    pos, force, depth, geoms = _ContactReader(scene).read_all(data)
+    pos, force, depth, geoms = ContactReader(scene).read_all(data)
     assert len(depth) == data.ncon > 0
     buf = np.zeros(6)
     expected = []

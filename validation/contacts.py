@@ -47,7 +47,7 @@ class FrameContacts:
     object_mat: np.ndarray = field(default_factory=lambda: np.eye(3))
 
 
-class _ContactReader:
+class ContactReader:
     """Hand-object contacts of the current state, force on the object in world frame."""
 
     def __init__(self, scene) -> None:

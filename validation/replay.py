@@ -31,7 +31,7 @@ import numpy as np
 
 from hpr.errors import HprError
 from hpr.geometry.rotations import axis_angle_to_matrix_np
-from validation.contacts import FrameContacts, _ContactReader
+from validation.contacts import ContactReader, FrameContacts
 from validation.sim_warnings import blew_up
 
 
@@ -363,7 +363,7 @@ def initial_penetration(scene, sequence, posed=None, config: ReplayConfig | None
     traj = interpolate(scene, sequence, posed, config)
     data = scene.make_data()
     _set_initial_state(scene, data, traj, with_velocity=False)
-    _, _, depth = _ContactReader(scene).read(data)
+    _, _, depth = ContactReader(scene).read(data)
     return float(depth.max()) if depth.size else 0.0
 
 
@@ -407,7 +407,7 @@ def replay(scene, sequence, config: ReplayConfig | None = None, *, posed=None) -
 
     data = mujoco.MjData(model)
     _set_initial_state(scene, data, traj, config.initial_velocity)
-    reader = _ContactReader(scene)
+    reader = ContactReader(scene)
     oid = scene.object_body_id
     hand_ids = scene.hand_body_ids
     mocap = scene.mocap_ids

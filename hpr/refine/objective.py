@@ -17,7 +17,7 @@ from hpr.geometry.rotations import axis_angle_to_matrix
 from hpr.refine import energy as E
 from hpr.refine.contact import object_in_hand_frame, reference_distances
 from hpr.refine.force_field import contact_probability, cutoff_distance, decompose_forces
-from hpr.refine.setup import _Batch
+from hpr.refine.setup import Batch
 
 
 class BatchObjective:
@@ -33,7 +33,7 @@ class BatchObjective:
             rows.append(t.detach() if detach else t)
         return torch.stack(rows)
 
-    def _pose_ext(self, batch: _Batch, detach: bool = False):
+    def _pose_ext(self, batch: Batch, detach: bool = False):
         """Object and hand poses of the batch with its context frames (constants).
 
         Returns
@@ -70,7 +70,7 @@ class BatchObjective:
         t_hand = self.t0_hand[ext] + torch.cat(parts_hx)
         return ext, r_obj, x_obj, r_hand, t_hand, (1 if batch.before is not None else 0)
 
-    def _finger(self, batch: _Batch, detach: bool = False) -> torch.Tensor:
+    def _finger(self, batch: Batch, detach: bool = False) -> torch.Tensor:
         """(1, P) shared or (b, P) per-frame finger pose of the batch."""
         if self.cfg.per_frame_finger_pose:
             f = self.finger[batch.index]
@@ -78,11 +78,11 @@ class BatchObjective:
             f = self.finger[0][None]
         return f.detach() if detach else f
 
-    def _hand_local(self, batch: _Batch, detach: bool = False):
+    def _hand_local(self, batch: Batch, detach: bool = False):
         """Local hand (global pose zero): layer output for (1 or b) finger poses."""
         return self.layer(hand_pose=self._finger(batch, detach), betas=self.betas)
 
-    def _hand_world(self, batch: _Batch, detach: bool = False):
+    def _hand_world(self, batch: Batch, detach: bool = False):
         """(b, V, 3) world hand vertices of the batch, and the local layer output."""
         out = self._hand_local(batch, detach)
         _, _, _, r_hand, t_hand, off = self._pose_ext(batch, detach)
@@ -113,7 +113,7 @@ class BatchObjective:
             return None
         return torch.randperm(v, generator=self.generator)[:k].sort().values.to(self.device)
 
-    def energy(self, batch: _Batch, z: float) -> dict[str, torch.Tensor]:
+    def energy(self, batch: Batch, z: float) -> dict[str, torch.Tensor]:
         """Weighted energy terms of one batch at contact width ``z`` (differentiable).
 
         Three groups, in this order: the hand's terms (:meth:`_hand_terms`), the
@@ -137,7 +137,7 @@ class BatchObjective:
         self._motion_terms(ext, off, r_obj_e, x_obj_e, r_hand_e, t_hand_e, contact_force, torque, terms)
         return {k: terms[k] for k in E.TERM_NAMES}
 
-    def _hand_terms(self, batch: _Batch, frames_t, local, r_obj, x_obj, r_hand, t_hand) -> dict[str, torch.Tensor]:
+    def _hand_terms(self, batch: Batch, frames_t, local, r_obj, x_obj, r_hand, t_hand) -> dict[str, torch.Tensor]:
         """Hand-to-object: attraction and the hand's analogues of the penetration and
         deviation terms (weighted), for the batch's (b,) frames."""
         p, w = self.cfg.physics, self.cfg.weights
@@ -174,7 +174,7 @@ class BatchObjective:
         terms["hand_deviation"] = w.hand_deviation * dev
         return terms
 
-    def _contact_distances(self, batch: _Batch, z: float, c, e, hand_closed, ids) -> list[tuple]:
+    def _contact_distances(self, batch: Batch, z: float, c, e, hand_closed, ids) -> list[tuple]:
         """Distances of the sampled object vertices ``ids`` to the hand, as chunks
         ``(frames, vertex_ids, distance)``.
 
@@ -195,7 +195,7 @@ class BatchObjective:
         ]
 
     def _contact_terms(
-        self, batch: _Batch, z: float, frames_t, local, r_obj, x_obj, r_hand, t_hand, ids, terms
+        self, batch: Batch, z: float, frames_t, local, r_obj, x_obj, r_hand, t_hand, ids, terms
     ) -> tuple:
         """Object-to-hand distances, contact probability, forces: adds the weighted
         ``force_reg`` and ``penetration`` terms to ``terms``.

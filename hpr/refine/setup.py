@@ -13,14 +13,14 @@ from hpr.hand.model import HandModel
 
 
 @dataclass
-class _Batch:
+class Batch:
     index: int
     frames: np.ndarray  # (b,) global frame numbers
     before: int | None  # frame entering the finite differences as a constant
     after: int | None
 
 
-def make_batches(num_frames: int, batch_frames: int) -> list[_Batch]:
+def make_batches(num_frames: int, batch_frames: int) -> list[Batch]:
     """Consecutive batches of ``batch_frames`` frames (the last may be shorter)."""
     if batch_frames < 1:
         raise HprError(f"schedule.batch_frames must be at least 1, not {batch_frames}")
@@ -28,7 +28,7 @@ def make_batches(num_frames: int, batch_frames: int) -> list[_Batch]:
     for i, start in enumerate(range(0, num_frames, batch_frames)):
         stop = min(start + batch_frames, num_frames)
         out.append(
-            _Batch(i, np.arange(start, stop), start - 1 if start > 0 else None, stop if stop < num_frames else None)
+            Batch(i, np.arange(start, stop), start - 1 if start > 0 else None, stop if stop < num_frames else None)
         )
     return out
 
