@@ -104,6 +104,11 @@ class DatasetEvaluation:
     out_dir: Path
 
 
+def _succeeded(per_sequence):
+    """The rows of the per-sequence table that refined without an error."""
+    return per_sequence[per_sequence["error"] == ""] if "error" in per_sequence else per_sequence
+
+
 def summarise(per_sequence) -> Any:
     """The paper's Table 1 from the per-sequence table (rows Initial, Refined).
 
@@ -115,7 +120,7 @@ def summarise(per_sequence) -> Any:
     """
     import pandas as pd
 
-    ok = per_sequence[per_sequence["error"] == ""] if "error" in per_sequence else per_sequence
+    ok = _succeeded(per_sequence)
 
     def mean(column: str) -> float:  # tables written before a column existed lack it
         return float(ok[column].mean()) if column in ok else math.nan
@@ -148,7 +153,7 @@ def plot_histograms(per_sequence, path: str | Path) -> Path:
     """The paper's Fig. 3 of the per-sequence table (:func:`hpr.pipeline.plots.change_histograms`)."""
     from hpr.pipeline.plots import change_histograms
 
-    ok = per_sequence[per_sequence["error"] == ""] if "error" in per_sequence else per_sequence
+    ok = _succeeded(per_sequence)
     d_mpjpe = (ok["mpjpe_mm_refined"] - ok["mpjpe_mm_initial"]).to_numpy(dtype=np.float64)
     d_pr = (ok["pr_auc_pct_refined"] - ok["pr_auc_pct_initial"]).to_numpy(dtype=np.float64)
     return change_histograms(d_mpjpe, d_pr, path, counted="sequences")
