@@ -72,7 +72,11 @@ def test_only_the_frames_that_moved_too_far_are_searched_again():
         want = reference_distances(r.surface, closed, c, e, r.obj_vertices)
         for chunk in cache.distances(0, c, e, closed, ids, 0.01):
             got = chunk.distance.detach()
-            np.testing.assert_allclose(got.numpy(), want[chunk.frames][:, chunk.vertex_ids].numpy(), atol=1e-6)
+            if chunk.pairs:
+                expected = want[chunk.frames, chunk.vertex_ids]
+            else:
+                expected = want[chunk.frames][:, chunk.vertex_ids]
+            np.testing.assert_allclose(got.numpy(), expected.numpy(), atol=1e-6)
 
     check(c, e)
     assert cache.rebuilds == 1 and len(cache._groups[0]) == 2

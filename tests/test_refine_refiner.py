@@ -333,3 +333,38 @@ def test_refine_and_score_is_refine_plus_the_initial_and_refined_metrics(toy):
     assert "mpjpe_mm_initial" in scored.metrics and "mpjpe_mm_refined" in scored.metrics
     none, alone = refine_and_score(toy, cfg, seed=2, hand_model=MODEL, score_initial=False)
     assert none is None and "mpjpe_mm_refined" in alone.metrics and "mpjpe_mm_initial" not in alone.metrics
+
+
+def test_jittered_frames_are_one_pair_chunk_that_matches_the_reference(toy):
+    # Per-frame pose noise makes every frame a group of its own in the near-vertex
+    # cache; the fast path evaluates them together as (frame, vertex) pairs, whose
+    # energy terms and gradients must be the reference's.
+    from hpr.data.noise import apply_noise
+
+    noisy = apply_noise(_hand_into_box(toy, 0.002), "jitter", 0)
+    common = ["schedule.epochs=0", "schedule.batch_frames=4", "schedule.object_samples=300"]
+    fast = Refiner(noisy, _cfg(*common), hand_model=MODEL, seed=2)
+    ref = Refiner(noisy, _cfg(*common, "reference=true", "reference_search=bruteforce"), hand_model=MODEL, seed=2)
+    batch, z = fast.batches[0], 0.004
+    seen = []
+    original = fast.cache.distances
+
+    def spy(*args, **kwargs):
+        chunks = original(*args, **kwargs)
+        seen.extend(chunk.pairs for chunk in chunks)
+        return chunks
+
+    fast.cache.distances = spy
+    grads = []
+    for r in (fast, ref):
+        terms = r.energy(batch, z)
+        r.optimizer.zero_grad(set_to_none=True)
+        sum(terms.values()).backward()
+        grads.append((terms, r.finger[0].grad.clone(), r.hand_dx[0].grad.clone()))
+    assert seen == [True]
+    (t_fast, finger_fast, hand_fast), (t_ref, finger_ref, hand_ref) = grads
+    assert float(t_ref["penetration"].detach()) > 0
+    for name in ("penetration", "hand_penetration", "physics", "force_reg"):
+        np.testing.assert_allclose(float(t_fast[name].detach()), float(t_ref[name].detach()), rtol=2e-3, err_msg=name)
+    np.testing.assert_allclose(finger_fast.numpy(), finger_ref.numpy(), rtol=2e-3, atol=1e-6 * finger_ref.abs().max())
+    np.testing.assert_allclose(hand_fast.numpy(), hand_ref.numpy(), rtol=2e-3, atol=1e-6 * hand_ref.abs().max())

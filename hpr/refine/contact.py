@@ -14,7 +14,8 @@ Fast path, object to hand (:class:`NearVertexCache`), per batch:
    :func:`motion_bound` (object vertices relative to the hand, plus the hand's
    deformation) since the search exceeds twice ``fast.margin``, so that the far
    vertices stay provably beyond the cut-off (the signed distance is 1-Lipschitz).
-   Only the groups of frames past that bound are searched again.
+   Only the groups of frames past that bound are searched again; with a shared hand
+   mesh, all of them in one search.
 2. *Refresh* (occasional). Exact distances of the near vertices with those candidates,
    redone when the bound since the last refresh exceeds ``fast.margin``. A vertex whose
    refreshed distance minus the bound exceeds the current cut-off (where p_c <
@@ -27,7 +28,9 @@ Fast path, object to hand (:class:`NearVertexCache`), per batch:
    vertex rho from the hand, never above twice the tolerance; the gradient is the
    distance gradient); vertices within ``fast.exact_band`` of the hand get an exact
    evaluation at every frame instead. A static grasp is one set per batch, so most of
-   the exact work is per vertex, not per vertex and frame.
+   the exact work is per vertex, not per vertex and frame. Groups of a single frame
+   (jittered poses make every frame one) need no transfer: with a shared hand mesh
+   their vertices are evaluated together, as one list of (frame, vertex) pairs.
 
 Fast path, hand to object: :class:`hpr.refine.hand_penetration.HandPenetrationCache`.
 
@@ -77,19 +80,28 @@ class HandSurface:
 class DistanceChunk:
     """Signed distances of some object vertices at some frames of a batch.
 
+    Two forms: a grid (every vertex at every frame of the chunk) or a list of
+    (frame, vertex) pairs, which is how frames that share no evaluation (jittered poses)
+    are batched into one.
+
     Attributes
     ----------
-    frames : (b,) long tensor
-        Positions within the batch.
-    vertex_ids : (M,) long tensor
-        Object vertex indices.
-    distance : (b, M) tensor
+    frames : (b,) or (n,) long tensor
+        Positions within the batch: of the grid's rows, or of each pair.
+    vertex_ids : (M,) or (n,) long tensor
+        Object vertex indices: of the grid's columns, or of each pair.
+    distance : (b, M) or (n,) tensor
         Signed distance to the hand, positive outside (differentiable).
     """
 
     frames: torch.Tensor
     vertex_ids: torch.Tensor
     distance: torch.Tensor
+
+    @property
+    def pairs(self) -> bool:
+        """Whether the chunk is a list of (frame, vertex) pairs rather than a grid."""
+        return self.distance.dim() == 1
 
 
 def object_in_hand_frame(
@@ -146,9 +158,14 @@ def motion_bound(
     -------
     (b,) tensor, metres
     """
+    return rigid_motion_bound(c, e, c_ref, e_ref, center, radius) + (hand - hand_ref).norm(dim=-1).amax(dim=-1)
+
+
+def rigid_motion_bound(c, e, c_ref, e_ref, center: torch.Tensor, radius: float) -> torch.Tensor:
+    """The rigid part of :func:`motion_bound`: (b,) metres. ``c_ref, e_ref``: (3, 3), (3,)
+    or one per frame, (b, 3, 3), (b, 3)."""
     dc = c - c_ref
-    rigid = torch.linalg.matrix_norm(dc) * radius + (torch.einsum("bij,j->bi", dc, center) + (e - e_ref)).norm(dim=-1)
-    return rigid + (hand - hand_ref).norm(dim=-1).amax(dim=-1)
+    return torch.linalg.matrix_norm(dc) * radius + (torch.einsum("bij,j->bi", dc, center) + (e - e_ref)).norm(dim=-1)
 
 
 def _rows(hand: torch.Tensor, idx) -> torch.Tensor:
@@ -302,15 +319,29 @@ class NearVertexCache:
         self.rebuilds += 1
         # Far vertices must stay beyond the cut-off for up to 2 margins of motion.
         r_q = max(cutoff + 3.0 * self.margin, self.inside_radius)
+        topo = self.surface.topology
+        sets = _partition(c[frames], e[frames], _rows(hand, frames), self.center, self.radius, 0.5 * self.margin)
+        reps = [int(frames[rep]) for rep, _ in sets]
+        qs = [self.vertices @ c[rep].T + e[rep] for rep in reps]
+        if hand.shape[0] == 1:
+            # One hand mesh for every set (a shared finger pose): one search over all
+            # their points, which costs about what one set's does (jittered poses make
+            # every frame a set of its own).
+            mesh = hand[0]
+            flat = torch.cat(qs)
+            cand_all = find_candidates(flat, mesh, topo, k=self.k, max_distance=r_q)
+            dist_all = signed_distance_to_faces(flat, mesh, topo, cand_all[:, 0]).distance
+            n = self.vertices.shape[0]
+            found = [(cand_all[i * n : (i + 1) * n], dist_all[i * n : (i + 1) * n]) for i in range(len(reps))]
+        else:
+            found = []
+            for rep, q in zip(reps, qs):
+                cand = find_candidates(q, hand[rep], topo, k=self.k, max_distance=r_q)
+                found.append((cand, signed_distance_to_faces(q, hand[rep], topo, cand[:, 0]).distance))
         groups = []
-        for rep, members in _partition(
-            c[frames], e[frames], _rows(hand, frames), self.center, self.radius, 0.5 * self.margin
-        ):
-            rep, members = int(frames[rep]), frames[members]
-            q = self.vertices @ c[rep].T + e[rep]
+        for rep, (_, members), q, (cand, dist) in zip(reps, sets, qs, found):
+            members = frames[members]
             mesh = _row(hand, rep)
-            cand = find_candidates(q, mesh, self.surface.topology, k=self.k, max_distance=r_q)
-            dist = signed_distance_to_faces(q, mesh, self.surface.topology, cand[:, 0]).distance
             # Beyond r_q the search stops early and the sign is unproven, so test |d|; a
             # vertex deeper than r_q inside the hand would need a hand over 2 r_q thick.
             near = dist.abs() < r_q
@@ -382,34 +413,20 @@ class NearVertexCache:
                 # than twice the margin since, and its far set stays beyond the
                 # cut-off. Only the groups past that are searched again (with jittered
                 # poses each frame is a group of its own, and few move that far at once).
-                kept, stale = [], []
-                for g in groups:
-                    moved = float(
-                        motion_bound(
-                            c_d[g.frames],
-                            e_d[g.frames],
-                            _rows(hand_b, g.frames),
-                            g.c_search,
-                            g.e_search,
-                            g.hand_search,
-                            self.center,
-                            self.radius,
-                        ).max()
-                    )
-                    (stale if moved > 2.0 * self.margin or g.r_q - moved < cutoff + self.margin else kept).append(g)
-                if stale:
-                    groups = kept + self._rebuild(
-                        c_d, e_d, hand_b, cutoff, torch.cat([g.frames for g in stale]).sort().values
-                    )
+                moved = [float(b.max()) for b in self._bounds(groups, c_d, e_d, hand_b, since_search=True)]
+                stale = [m > 2.0 * self.margin or g.r_q - m < cutoff + self.margin for g, m in zip(groups, moved)]
+                if any(stale):
+                    again = torch.cat([g.frames for g, st in zip(groups, stale) if st]).sort().values
+                    kept = [g for g, st in zip(groups, stale) if not st]
+                    groups = kept + self._rebuild(c_d, e_d, hand_b, cutoff, again)
             self._groups[batch_id] = groups
-            bounds = []
-            for g in groups:
-                bound = self._bound(c_d[g.frames], e_d[g.frames], _rows(hand_b, g.frames), g)
-                if float(bound.max()) > self.margin:
+            bounds = self._bounds(groups, c_d, e_d, hand_b)
+            for i, g in enumerate(groups):
+                if float(bounds[i].max()) > self.margin:
                     self._refresh(g, c_d, e_d, hand_b)
-                    bound = self._bound(c_d[g.frames], e_d[g.frames], _rows(hand_b, g.frames), g)
-                bounds.append(bound)
+                    bounds[i] = self._bound(c_d[g.frames], e_d[g.frames], _rows(hand_b, g.frames), g)
         chunks = []
+        pairs = []  # single-frame groups, evaluated together as (frame, vertex) pairs
         for g, bound in zip(groups, bounds):
             with torch.no_grad():
                 slack = float(bound.max())
@@ -420,10 +437,38 @@ class NearVertexCache:
                 cand = g.cand[rows[ok], : self.step_k]
             if ids.numel() == 0:
                 continue
+            if g.frames.numel() == 1 and hand_local.dim() == 2:
+                pairs.append((g.frames.expand(ids.numel()), ids, cand))
+                continue
             q = torch.einsum("bij,mj->bmi", c[g.frames], self.vertices[ids]) + e[g.frames][:, None]  # (b_g, M, 3)
             dist = self._group_distances(q, c_d[g.frames], e_d[g.frames], hand_local, hand_b, g.frames, cand)
             chunks.append(DistanceChunk(g.frames, ids, dist))
+        if pairs:
+            frame, ids, cand = (torch.cat(x) for x in zip(*pairs))
+            q = torch.einsum("nij,nj->ni", c[frame], self.vertices[ids]) + e[frame]
+            dist = signed_distance(q, hand_local, self.surface.topology, candidates=cand).distance
+            self.exact_evaluations += dist.numel()
+            chunks.append(DistanceChunk(frame, ids, dist))
         return chunks
+
+    def _bounds(self, groups: list[_Group], c, e, hand, since_search: bool = False) -> list[torch.Tensor]:
+        """:func:`motion_bound` of each group's frames since its last refresh (or its
+        search), in one evaluation for all groups: [(b_g,) tensor per group]."""
+        frames = torch.cat([g.frames for g in groups])
+        sizes = [g.frames.numel() for g in groups]
+        owner = torch.repeat_interleave(torch.arange(len(groups), device=frames.device), torch.tensor(sizes))
+        if since_search:
+            refs = [(g.c_search, g.e_search, g.hand_search) for g in groups]
+        else:
+            refs = [(g.c, g.e, g.hand) for g in groups]
+        c_ref, e_ref, hand_ref = (torch.stack(x) for x in zip(*refs))
+        if hand.shape[0] == 1:
+            # One hand for every frame: its deformation term once per group.
+            deform = (hand - hand_ref).norm(dim=-1).amax(dim=-1)[owner]
+        else:
+            deform = (hand[frames] - hand_ref[owner]).norm(dim=-1).amax(dim=-1)
+        rigid = rigid_motion_bound(c[frames], e[frames], c_ref[owner], e_ref[owner], self.center, self.radius)
+        return list((rigid + deform).split(sizes))
 
     def _group_distances(self, q, c_d, e_d, hand_local, hand_b, frames, cand) -> torch.Tensor:
         """(b_g, M) distances of points q (b_g, M, 3) with candidates cand (M, K).

@@ -219,12 +219,12 @@ class BatchObjective:
         pen = contact_force.new_zeros(())
         scale = 1.0 / n_s if self.scale_mean else self.obj_vertices.shape[0] / n_s
         for fr, vid, d in chunks:
+            # A chunk is a (frames x vertices) grid or a list of (frame, vertex) pairs.
             f_n, f_s = self._forces(d, fr, vid, frames_t, r_obj, z)
             f = f_n + f_s
-            contact_force = contact_force.index_add(0, fr, scale * f.sum(1))
+            contact_force = contact_force.index_add(0, fr, scale * (f.sum(1) if d.dim() == 2 else f))
             if p.torque:
-                arm = torch.einsum("bij,mj->bmi", r_obj[fr], self.obj_vertices[vid] - self.com)
-                torque = torque.index_add(0, fr, scale * torch.cross(arm, f, dim=-1).sum(1))
+                torque = torque.index_add(0, fr, scale * self._moments(fr, vid, f, r_obj))
             force_reg = force_reg + E.force_reg_term(f_n, f_s)
             pen = pen + E.penetration_term(d, p.d_pen)
         terms["force_reg"] = w.force_reg * force_reg
@@ -283,11 +283,29 @@ class BatchObjective:
         a_cfg = self.cfg.attraction
         return E.attraction_term(closest, a_cfg.reach, a_cfg.target, a_cfg.falloff)
 
-    def _forces(self, d, fr, vid, frames_t, r_obj, z):
-        """Normal and friction forces (world) for chunk distances d (b_g, M)."""
+    def _forces(self, d, frame, vertex, frames_t, r_obj, z):
+        """Normal and friction forces (world) at object vertices and batch frames.
+
+        Either a grid, ``d`` (b_g, M) for frames ``frame`` (b_g,) (positions in the
+        batch) and vertices ``vertex`` (M,), or pairs, ``d``, ``frame`` and ``vertex``
+        all (n,). Returns f_n, f_s: (b_g, M, 3) or (n, 3) each.
+        """
         p = self.cfg.physics
         p_c = contact_probability(d, z, p.p0)
-        normals = torch.einsum("bij,mj->bmi", r_obj[fr], self.obj_normals[vid])
-        f_na, f_sa = self.net(self.obj_vertices[vid][None], self.times[frames_t[fr]][:, None])
-        bound = p.f_max if self.scale_mean else p.max_pressure * self.obj_area[vid]
+        if d.dim() == 2:
+            normals = torch.einsum("bij,mj->bmi", r_obj[frame], self.obj_normals[vertex])
+            f_na, f_sa = self.net(self.obj_vertices[vertex][None], self.times[frames_t[frame]][:, None])
+        else:
+            normals = torch.einsum("nij,nj->ni", r_obj[frame], self.obj_normals[vertex])
+            f_na, f_sa = self.net(self.obj_vertices[vertex], self.times[frames_t[frame]])
+        bound = p.f_max if self.scale_mean else p.max_pressure * self.obj_area[vertex]
         return decompose_forces(p_c, normals, f_na, f_sa, bound, p.mu_s)
+
+    def _moments(self, frame, vertex, f, r_obj) -> torch.Tensor:
+        """Moments about the centre of mass of forces ``f`` (grid or pairs, as in
+        :meth:`_forces`), summed per grid row: (b_g, 3) or (n, 3)."""
+        if f.dim() == 3:
+            arm = torch.einsum("bij,mj->bmi", r_obj[frame], self.obj_vertices[vertex] - self.com)
+            return torch.cross(arm, f, dim=-1).sum(1)
+        arm = torch.einsum("nij,nj->ni", r_obj[frame], self.obj_vertices[vertex] - self.com)
+        return torch.cross(arm, f, dim=-1)
