@@ -14,8 +14,7 @@ Fast path, object to hand (:class:`NearVertexCache`), per batch:
    :func:`motion_bound` (object vertices relative to the hand, plus the hand's
    deformation) since the search exceeds twice ``fast.margin``, so that the far
    vertices stay provably beyond the cut-off (the signed distance is 1-Lipschitz).
-   Only the groups of frames past that bound are searched again; with a shared hand
-   mesh, all of them in one search.
+   Only the groups of frames past that bound are searched again.
 2. *Refresh* (occasional). Exact distances of the near vertices with those candidates,
    redone when the bound since the last refresh exceeds ``fast.margin``. A vertex whose
    refreshed distance minus the bound exceeds the current cut-off (where p_c <
@@ -319,29 +318,18 @@ class NearVertexCache:
         self.rebuilds += 1
         # Far vertices must stay beyond the cut-off for up to 2 margins of motion.
         r_q = max(cutoff + 3.0 * self.margin, self.inside_radius)
-        topo = self.surface.topology
-        sets = _partition(c[frames], e[frames], _rows(hand, frames), self.center, self.radius, 0.5 * self.margin)
-        reps = [int(frames[rep]) for rep, _ in sets]
-        qs = [self.vertices @ c[rep].T + e[rep] for rep in reps]
-        if hand.shape[0] == 1:
-            # One hand mesh for every set (a shared finger pose): one search over all
-            # their points, which costs about what one set's does (jittered poses make
-            # every frame a set of its own).
-            mesh = hand[0]
-            flat = torch.cat(qs)
-            cand_all = find_candidates(flat, mesh, topo, k=self.k, max_distance=r_q)
-            dist_all = signed_distance_to_faces(flat, mesh, topo, cand_all[:, 0]).distance
-            n = self.vertices.shape[0]
-            found = [(cand_all[i * n : (i + 1) * n], dist_all[i * n : (i + 1) * n]) for i in range(len(reps))]
-        else:
-            found = []
-            for rep, q in zip(reps, qs):
-                cand = find_candidates(q, hand[rep], topo, k=self.k, max_distance=r_q)
-                found.append((cand, signed_distance_to_faces(q, hand[rep], topo, cand[:, 0]).distance))
         groups = []
-        for rep, (_, members), q, (cand, dist) in zip(reps, sets, qs, found):
-            members = frames[members]
+        for rep, members in _partition(
+            c[frames], e[frames], _rows(hand, frames), self.center, self.radius, 0.5 * self.margin
+        ):
+            rep, members = int(frames[rep]), frames[members]
+            q = self.vertices @ c[rep].T + e[rep]
             mesh = _row(hand, rep)
+            # One search per set. One call for all sets cost the same here (the search's
+            # cost is per point), and its rounding slack, taken over all the points,
+            # changes which near-tie faces fill the candidate lists.
+            cand = find_candidates(q, mesh, self.surface.topology, k=self.k, max_distance=r_q)
+            dist = signed_distance_to_faces(q, mesh, self.surface.topology, cand[:, 0]).distance
             # Beyond r_q the search stops early and the sign is unproven, so test |d|; a
             # vertex deeper than r_q inside the hand would need a hand over 2 r_q thick.
             near = dist.abs() < r_q
