@@ -157,7 +157,7 @@ def motion_bound(
     -------
     (b,) tensor, metres
     """
-    return rigid_motion_bound(c, e, c_ref, e_ref, center, radius) + (hand - hand_ref).norm(dim=-1).amax(dim=-1)
+    return rigid_motion_bound(c, e, c_ref, e_ref, center, radius) + deformation_bound(hand, hand_ref)
 
 
 def rigid_motion_bound(c, e, c_ref, e_ref, center: torch.Tensor, radius: float) -> torch.Tensor:
@@ -165,6 +165,12 @@ def rigid_motion_bound(c, e, c_ref, e_ref, center: torch.Tensor, radius: float) 
     or one per frame, (b, 3, 3), (b, 3)."""
     dc = c - c_ref
     return torch.linalg.matrix_norm(dc) * radius + (torch.einsum("bij,j->bi", dc, center) + (e - e_ref)).norm(dim=-1)
+
+
+def deformation_bound(hand: torch.Tensor, hand_ref: torch.Tensor) -> torch.Tensor:
+    """The hand's part of :func:`motion_bound`: the largest displacement of any of its
+    vertices, (b,) metres for hands (b or 1, V', 3) against (b, V', 3) or (V', 3)."""
+    return (hand - hand_ref).norm(dim=-1).amax(dim=-1)
 
 
 def _rows(hand: torch.Tensor, idx) -> torch.Tensor:
@@ -452,9 +458,9 @@ class NearVertexCache:
         c_ref, e_ref, hand_ref = (torch.stack(x) for x in zip(*refs))
         if hand.shape[0] == 1:
             # One hand for every frame: its deformation term once per group.
-            deform = (hand - hand_ref).norm(dim=-1).amax(dim=-1)[owner]
+            deform = deformation_bound(hand, hand_ref)[owner]
         else:
-            deform = (hand[frames] - hand_ref[owner]).norm(dim=-1).amax(dim=-1)
+            deform = deformation_bound(hand[frames], hand_ref[owner])
         rigid = rigid_motion_bound(c[frames], e[frames], c_ref[owner], e_ref[owner], self.center, self.radius)
         return list((rigid + deform).split(sizes))
 
