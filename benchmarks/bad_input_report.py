@@ -41,6 +41,12 @@ TIME_LIMIT = 240
 BACKGROUND: list[subprocess.Popen] = []
 
 
+def _bench_make_on_objs(w: Path) -> tuple[list[str], Path]:
+    """`hpr bench make` on the meshes of ``w/objs`` (25 frames, into ``w/o``), and its output folder."""
+    out = w / "o"
+    return [*HPR, "bench", "make", "--objects", str(w / "objs"), "--frames", "25", "--out", str(out), "--quiet"], out
+
+
 @dataclass
 class Case:
     """One row of the table: ``setup(work) -> (argv, watched folder or None)``."""
@@ -241,18 +247,7 @@ def cases(inp: Inputs) -> list[Case]:
         mesh.apply_scale(1000.0)
         (w / "objs").mkdir()
         mesh.export(w / "objs" / "013_apple.ply")
-        return [
-            *HPR,
-            "bench",
-            "make",
-            "--objects",
-            str(w / "objs"),
-            "--frames",
-            "25",
-            "--out",
-            str(w / "o"),
-            "--quiet",
-        ], w / "o"
+        return _bench_make_on_objs(w)
 
     out += [
         Case("units-mm-sequence", "sequence file whose object mesh is in millimetres", 2, mm_sequence),
@@ -453,18 +448,7 @@ def cases(inp: Inputs) -> list[Case]:
         big = trimesh.util.concatenate([grid, grid.copy().apply_translation([0.0, 0.0, 0.001])])
         (w / "objs").mkdir()
         big.export(w / "objs" / "big.ply")
-        return [
-            *HPR,
-            "bench",
-            "make",
-            "--objects",
-            str(w / "objs"),
-            "--frames",
-            "25",
-            "--out",
-            str(w / "o"),
-            "--quiet",
-        ], w / "o"
+        return _bench_make_on_objs(w)
 
     out += [
         Case("size-2m-faces", "`hpr bench make` on a 2.6-million-face mesh", 2, big_mesh),
