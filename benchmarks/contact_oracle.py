@@ -29,6 +29,10 @@ keeps what the geometry does not determine at the noisy estimate, and ``G`` is o
 - ``predicted``: ``segments`` with the set guessed from the noisy input itself, the
   segments whose closest vertex lies within ``--reach`` of the object: what such a
   prior actually sees.
+- ``penetration``: nothing about contact is known, only that no hand vertex may lie
+  deeper than the paper's allowance (``--allowance``, 2 mm):
+  ``sum_v relu(-(d(v) + allowance))^2``. The best that resolving penetration first (a
+  refiner's first stage, with the global poses exact) can do.
 
 ``d`` is the exact signed distance to the object (:func:`hpr.geometry.distances.signed_distance`),
 minimised by L-BFGS, for each ``lam`` of ``--weights``. It prints the MPJPE (21 joints,
@@ -60,7 +64,7 @@ from hpr.metrics import mpjpe
 
 
 def oracle_errors(
-    layer, truth, noisy, *, mode: str, weights, gap: float, reach: float = 0.01
+    layer, truth, noisy, *, mode: str, weights, gap: float, reach: float = 0.01, allowance: float = 0.002
 ) -> tuple[float, np.ndarray]:
     """MPJPE (metres, frame 0) of the noisy input, and of the oracle's finger pose per weight."""
     f64 = torch.float64
@@ -102,6 +106,8 @@ def oracle_errors(
         if mode in ("segments", "predicted"):
             closest = torch.full((chosen.numel(),), float("inf"), dtype=f64).scatter_reduce(0, owner, d, "amin")
             return (closest[chosen] ** 2).sum() + (torch.relu(-d) ** 2).sum()
+        if mode == "penetration":
+            return (torch.relu(-(d + allowance)) ** 2).sum()
         if mode == "contact":
             return (d[touching] ** 2).sum() + (torch.relu(-d[~touching]) ** 2).sum()
         deeper = torch.relu(d_gt[~touching].clamp(max=0.0) - d[~touching])
@@ -136,11 +142,16 @@ def main(argv=None) -> int:
     ap.add_argument("dataset")
     ap.add_argument("--noise", default="paper", help="a protocol that leaves the global poses exact (default paper)")
     ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--mode", choices=("contact", "distances", "segments", "predicted"), default="contact")
+    ap.add_argument(
+        "--mode", choices=("contact", "distances", "segments", "predicted", "penetration"), default="contact"
+    )
     ap.add_argument(
         "--reach", type=float, default=0.01, help="metres: --mode predicted's guess of contact (default 10 mm)"
     )
     ap.add_argument("--gap", type=float, default=0.002, help="metres: contact in the ground truth (default 2 mm)")
+    ap.add_argument(
+        "--allowance", type=float, default=0.002, help="metres: --mode penetration's allowed depth (default 2 mm)"
+    )
     ap.add_argument("--grasps", type=int, default=None, help="only the first N grasps")
     ap.add_argument(
         "--weights", type=float, nargs="+", default=[1e1, 1e2, 1e3, 1e4], help="the geometry weights lam to try"
@@ -162,7 +173,14 @@ def main(argv=None) -> int:
             dtype=torch.float64,
         )
         before, after = oracle_errors(
-            layer, truth, noisy, mode=args.mode, weights=args.weights, gap=args.gap, reach=args.reach
+            layer,
+            truth,
+            noisy,
+            mode=args.mode,
+            weights=args.weights,
+            gap=args.gap,
+            reach=args.reach,
+            allowance=args.allowance,
         )
         initial.append(before)
         refined.append(after)

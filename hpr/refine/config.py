@@ -213,6 +213,18 @@ class ScheduleConfig:
         30 mm to 2 mm).
     shuffle_batches : bool
         Visit the batches of an epoch in a random (seeded) order (hpr).
+    penetration_first : bool
+        Before the first epoch, move the shared finger pose to the nearest pose (in the
+        hand deviation's sense) whose hand lies no deeper than ``physics.d_pen`` in the
+        object, by L-BFGS with the global poses at the input's
+        (:mod:`hpr.refine.penetration_first`; hpr, off by default; needs a shared
+        finger pose). Adam's per-coefficient steps do not bring a deep fingertip out.
+    penetration_first_weight : float
+        Weight of that stage's squared hinge against its deviation (hpr: 1e3, the best
+        of 1e1 to 1e4 at frame 0 on benchmark v2's split 0, ``benchmarks/contact_oracle.py
+        --mode penetration``).
+    penetration_first_frames : int
+        Frames, spread over the sequence, whose penetration that stage removes (hpr: 4).
     """
 
     #: Ranges of the numbers that are not [0, inf) (hpr.config.check_ranges).
@@ -222,6 +234,7 @@ class ScheduleConfig:
         "object_samples": "[1, inf)",
         "z_start": "(0, inf)",
         "z_end": "(0, inf)",
+        "penetration_first_frames": "[1, inf)",
     }
 
     epochs: int = 300
@@ -231,6 +244,9 @@ class ScheduleConfig:
     z_start: float = 0.030
     z_end: float = 0.002
     shuffle_batches: bool = True
+    penetration_first: bool = False
+    penetration_first_weight: float = 1.0e3
+    penetration_first_frames: int = 4
 
 
 @dataclass

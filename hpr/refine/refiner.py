@@ -48,6 +48,7 @@ from hpr.refine.contact import (
 from hpr.refine.force_field import ForceField, contact_probability, z_schedule
 from hpr.refine.hand_penetration import HandPenetrationCache
 from hpr.refine.objective import BatchObjective
+from hpr.refine.penetration_first import finger_pose_out_of_object, frames_spread
 from hpr.refine.result import RefinementResult
 from hpr.refine.setup import MAX_SEED, make_batches, resolve_device, segment_vertex_index
 
@@ -135,6 +136,7 @@ class Refiner(BatchObjective):
         self._set_up_deviation_constants(pose)
         self._set_up_distances()
         self.scale_mean = cfg.physics.aggregate == "mean"
+        self._fingers_taken_out = False
         self.setup_s = time.perf_counter() - t0
 
     # ---------------------------------------------------------------- set-up
@@ -252,6 +254,20 @@ class Refiner(BatchObjective):
             world.append(self._to_world(given, self.r0_hand[fr], self.t0_hand[fr]))
         self.hand0_world = torch.cat(world)  # (T, V, 3)
 
+    def _take_fingers_out_of_object(self) -> None:
+        """The optional first stage (:mod:`hpr.refine.penetration_first`), at the start
+        of :meth:`run` so that :meth:`initial_state` stays the input's."""
+        self._fingers_taken_out = True
+        s = self.cfg.schedule
+        k = torch.as_tensor(frames_spread(self.num_frames, s.penetration_first_frames), device=self.device)
+        poses = (self.r0_hand[k], self.t0_hand[k], self.r0_obj[k], self.x0_obj[k], self.wrist)
+        theta = finger_pose_out_of_object(
+            self.layer, self.finger[0], self.betas, poses, self.sequence.object,
+            allowance=self.cfg.physics.d_pen, weight=s.penetration_first_weight,
+        )  # fmt: skip
+        with torch.no_grad():
+            self.finger[0].copy_(theta)
+
     def _set_up_distances(self) -> None:
         """How distances are found: the reference path's exact searches, or the fast
         path's caches of near vertices (object to hand, hand to object)."""
@@ -283,6 +299,10 @@ class Refiner(BatchObjective):
         cfg = self.cfg
         # Each number's own range (RANGES of the config classes); then what relates two.
         check_ranges(cfg)
+        if cfg.schedule.penetration_first and cfg.per_frame_finger_pose:
+            raise HprError(
+                "refine config: schedule.penetration_first needs a shared finger pose (per_frame_finger_pose)"
+            )
         if not cfg.fast.p_tol < cfg.physics.p0:
             raise HprError(f"refine config: fast.p_tol must be in (0, physics.p0), not {cfg.fast.p_tol}")
 
@@ -329,11 +349,14 @@ class Refiner(BatchObjective):
         cfg = self.cfg
         history = {k: [] for k in (*E.TERM_NAMES, "total")}
         epoch_s: list[float] = []
-        snapshot = self._snapshot()
         interrupted = False
         done = 0
         forward_s = backward_s = 0.0
         t_start = time.perf_counter()
+        if cfg.schedule.penetration_first and not self._fingers_taken_out:
+            self._take_fingers_out_of_object()
+        first_stage_s = time.perf_counter() - t_start
+        snapshot = self._snapshot()
         bar = None
         if progress:
             from tqdm import tqdm
@@ -393,6 +416,7 @@ class Refiner(BatchObjective):
         result.timings = {
             "setup_s": self.setup_s,
             "optimise_s": optimise_s,
+            "penetration_first_s": first_stage_s,
             "finalise_s": time.perf_counter() - tf,
             "total_s": self.setup_s + optimise_s + (time.perf_counter() - tf),
             "epoch_s": epoch_s,

@@ -1,0 +1,122 @@
+"""An optional first stage: the shared finger pose taken out of the object before the epochs.
+
+Why (``reports/refine_diagnosis.md``, "Deep starts"): a noisy finger pose can put a
+fingertip 15 to 25 mm inside the object. Adam moves each of the 15 PCA coefficients by
+about its learning rate per step, whatever the gradient's size, so on this coupled
+space it wanders: on benchmark v2's deepest start the thumb tip stayed 14 mm inside
+over 300 epochs while the coefficients' error doubled, even with the global poses
+frozen. A quasi-Newton solve of the same geometry (the paper's hand deviation plus a
+penetration hinge) takes the thumb out in a fraction of that travel. This stage runs
+that solve once, with the global poses at the input's; the epochs then start from its
+result. The deviation term of the epochs still pulls towards the input.
+
+The solve, over the finger pose theta (the sequence's pose space)::
+
+    min  sum_v |u_v(theta) - u_v(theta_0)|^2
+         + weight * mean_t sum_v relu(-(d(R_t u_v(theta) + t_t) + allowance))^2
+
+``u`` the hand's local vertices (with a shared finger pose, the world deviation of
+every frame equals the local one), ``d`` the exact signed distance to the object
+(positive outside) in a few frames spread over the sequence, ``allowance`` the paper's
+2 mm (``physics.d_pen``). L-BFGS with a strong Wolfe line search, restarted a few times,
+because the closest triangles change as the fingers move; float64 throughout.
+"""
+
+from __future__ import annotations
+
+import copy
+
+import numpy as np
+import torch
+
+from hpr.geometry.distances import MeshTopology, signed_distance
+from hpr.hand.layer import HandLayer
+from hpr.objects.mesh import ObjectMesh
+from hpr.refine.contact import object_in_hand_frame
+
+#: L-BFGS restarts and iterations per restart.
+RESTARTS = 3
+ITERATIONS = 100
+
+
+def frames_spread(num_frames: int, count: int) -> np.ndarray:
+    """``count`` frame indices spread evenly over ``num_frames`` (all if fewer), (k,) int."""
+    if count >= num_frames:
+        return np.arange(num_frames)
+    return np.unique(np.linspace(0, num_frames - 1, count).round().astype(int))
+
+
+def finger_pose_out_of_object(
+    layer: HandLayer,
+    finger: torch.Tensor,
+    betas: torch.Tensor,
+    poses: tuple[torch.Tensor, ...],
+    obj: ObjectMesh,
+    *,
+    allowance: float,
+    weight: float,
+) -> torch.Tensor:
+    """The finger pose nearest the given one whose hand lies no deeper than ``allowance``.
+
+    Parameters
+    ----------
+    layer : HandLayer
+    finger : (P,) tensor
+        The starting (input) finger pose.
+    betas : (10,) tensor
+    poses : tuple of tensors
+        The frames' hand rotations (k, 3, 3) and translations (k, 3), object rotations
+        (k, 3, 3) and translations (k, 3), and the rest wrist joint (3,), as in
+        :func:`hpr.refine.contact.object_in_hand_frame`.
+    obj : ObjectMesh
+    allowance : float
+        Metres of depth the hinge allows (the paper's ``d_pen``).
+    weight : float
+        Of the hinge against the deviation (both in metres^2).
+
+    Returns
+    -------
+    (P,) tensor, of ``finger``'s dtype, without gradient.
+    """
+    f64 = torch.float64
+    r_hand, t_hand, r_obj, x_obj, wrist = (p.detach().to(f64) for p in poses)
+    c, e = object_in_hand_frame(r_obj, x_obj, r_hand, t_hand, wrist)
+    a = c.transpose(-1, -2)  # the inverse: local hand point u -> object frame, a u + b
+    b = -torch.einsum("kij,kj->ki", a, e)
+    layer = layer if layer.v_template.dtype == f64 else copy.deepcopy(layer).to(f64)
+    betas = betas.detach().to(f64)
+    vertices = torch.as_tensor(obj.vertices, dtype=f64, device=finger.device)
+    topology = MeshTopology(obj.faces, num_vertices=obj.num_vertices)
+    theta0 = finger.detach().to(f64)
+    with torch.no_grad():
+        start = layer(hand_pose=theta0[None], betas=betas).vertices[0]
+
+    def hinge(u: torch.Tensor) -> torch.Tensor:
+        p = torch.einsum("kij,vj->kvi", a, u) + b[:, None]
+        d = signed_distance(p.reshape(-1, 3), vertices, topology).distance
+        return (torch.relu(-(d + allowance)) ** 2).sum() / a.shape[0]
+
+    with torch.no_grad():
+        if float(hinge(start)) == 0.0:
+            return finger.detach().clone()
+    theta = theta0.clone().requires_grad_(True)
+    opt = torch.optim.LBFGS(
+        [theta],
+        lr=1,
+        max_iter=ITERATIONS,
+        line_search_fn="strong_wolfe",
+        tolerance_grad=1e-12,
+        tolerance_change=1e-15,
+    )
+
+    def closure():
+        opt.zero_grad()
+        u = layer(hand_pose=theta[None], betas=betas).vertices[0]
+        # Scaled to about 1, so that L-BFGS's tolerances mean something in metres^2.
+        energy = 1e6 * (((u - start) ** 2).sum() + weight * hinge(u))
+        energy.backward()
+        return energy
+
+    for _ in range(RESTARTS):
+        opt.step(closure)
+    return theta.detach().to(finger.dtype)

@@ -1,0 +1,68 @@
+"""The optional first stage that takes the shared finger pose out of the object."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from conftest import make_tiny_hand_model
+
+from hpr.config import load_config
+from hpr.errors import HprError
+from hpr.metrics import penetration_depths
+from hpr.refine import RefineConfig, Refiner
+from hpr.refine.penetration_first import frames_spread
+from hpr.testing import toy_sequence
+
+MODEL = make_tiny_hand_model()
+
+
+@pytest.fixture(scope="module")
+def toy():
+    return toy_sequence(MODEL, num_frames=8, subdivisions=2)
+
+
+def _cfg(*overrides: str) -> RefineConfig:
+    return load_config(RefineConfig, None, ["schedule.epochs=0", *overrides])
+
+
+def _deepest_mm(result) -> float:
+    seq = result.sequence
+    depths = penetration_depths(
+        result.hand_vertices, MODEL.f, seq.object, object_rotvec=seq.object_rotvec, object_transl=seq.object_transl
+    )
+    return 1e3 * float(depths.hand_in_object.max())
+
+
+def test_frames_are_spread_over_the_sequence():
+    assert frames_spread(120, 4).tolist() == [0, 40, 79, 119]
+    assert frames_spread(3, 4).tolist() == [0, 1, 2]
+    assert frames_spread(10, 1).tolist() == [0]
+
+
+def test_a_deep_hand_is_taken_out_to_about_the_allowance_by_the_fingers_alone(toy):
+    # The whole hand 6 mm further into the box than the truth's 1 mm: 7 mm deep.
+    deep = toy.replace(hand_transl=toy.hand_transl + np.array([0.0, 0.006, 0.0]))
+    refiner = Refiner(deep, _cfg("schedule.penetration_first=true"), hand_model=MODEL)
+    initial = refiner.initial_state()
+    result = refiner.run()
+    assert _deepest_mm(initial) == pytest.approx(7.0, abs=0.05)  # the Initial row is still the input
+    assert _deepest_mm(result) < 2.5  # the 2 mm allowance, and the squared hinge's give
+    without = Refiner(deep, _cfg(), hand_model=MODEL).run()
+    assert _deepest_mm(without) == pytest.approx(7.0, abs=0.05)
+    # Only the finger pose moved: the global poses are the input's.
+    for key in ("hand_transl", "hand_global_orient", "object_transl", "object_rotvec"):
+        np.testing.assert_array_equal(getattr(result.sequence, key), getattr(without.sequence, key))
+    assert np.linalg.norm(result.sequence.hand_pose - deep.hand_pose) > 0.1
+
+
+def test_a_hand_within_the_allowance_is_left_exactly_as_it_is(toy):
+    result = Refiner(toy, _cfg("schedule.penetration_first=true"), hand_model=MODEL).run()
+    assert _deepest_mm(result) < 2.0
+    without = Refiner(toy, _cfg(), hand_model=MODEL).run()
+    np.testing.assert_array_equal(result.sequence.hand_pose, without.sequence.hand_pose)
+
+
+def test_the_stage_needs_a_shared_finger_pose(toy):
+    cfg = _cfg("schedule.penetration_first=true", "per_frame_finger_pose=true")
+    with pytest.raises(HprError, match="shared finger pose"):
+        Refiner(toy, cfg, hand_model=MODEL)
