@@ -1,0 +1,107 @@
+"""Where a grasp's hand lies inside its object: the deepest vertex of each hand segment.
+
+For each grasp (by its position in ``hpr.data.loading.iter_dataset(DATA)``'s order),
+prints the deepest hand-in-object penetration of every segment deeper than 0.5 mm
+(segments by each vertex's strongest skinning joint; exact distances to the object's
+triangles at every 20th frame), for the ground truth and the noisy input; with
+``--refine``, also for the refined sequence (``--preset``, ``--set`` as ``hpr refine``)
+and the finger pose's error (norm over its coefficients) before and after.
+
+Usage (repository root)::
+
+    python benchmarks/penetration_by_segment.py DATA [INDEX ...] [--noise calibrated] [--refine]
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+import numpy as np
+import torch
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from hpr.config import apply_overrides
+from hpr.data.loading import iter_dataset, load_grasp
+from hpr.geometry.distances import MeshDistanceField
+from hpr.geometry.rotations import axis_angle_to_matrix_np
+from hpr.hand.loading import load_hand_model
+from hpr.hand.model import DIGIT_JOINTS
+from hpr.metrics import mpjpe
+from hpr.record import hand_vertices_and_joints
+from hpr.refine.config import RefineConfig, preset_overrides
+from hpr.refine.refiner import Refiner
+
+
+def segment_names() -> list[str]:
+    """Segment names by MANO joint: the palm (the wrist's), then "thumb1" (proximal) to "pinky3" (distal)."""
+    names = ["palm"] + [""] * 15
+    for digit, joints in DIGIT_JOINTS.items():
+        for k, joint in enumerate(joints):
+            names[joint] = f"{digit}{k + 1}"
+    return names
+
+
+def deepest_by_segment(sequence, model, field, frames) -> tuple[float, dict[str, float]]:
+    """Deepest penetration (metres) overall and per segment deeper than 0.5 mm."""
+    vertices, _ = hand_vertices_and_joints(sequence, model, frames)
+    rot = axis_angle_to_matrix_np(sequence.object_rotvec[frames])
+    local = np.einsum("tji,tvj->tvi", rot, vertices - sequence.object_transl[frames][:, None])
+    inside = field.inside(local.reshape(-1, 3)).reshape(local.shape[:2])
+    depth = np.zeros(local.shape[:2])
+    if inside.any():
+        with torch.no_grad():
+            d = field.exact(torch.from_numpy(local[inside]).to(field.vertices.dtype)).distance.numpy()
+        depth[inside] = np.maximum(-d, 0.0)
+    deepest = depth.max(axis=0)
+    owner = model.segment_of_vertex
+    names = segment_names()
+    per_segment = {names[s]: float(deepest[owner == s].max()) for s in np.unique(owner)}
+    return float(depth.max()), {k: v for k, v in per_segment.items() if v > 5e-4}
+
+
+def _line(label: str, deepest: float, per_segment: dict[str, float]) -> str:
+    parts = " ".join(f"{k} {1e3 * v:.1f}" for k, v in per_segment.items())
+    return f"  {label:8s} deepest {1e3 * deepest:5.2f} mm; by segment (mm): {parts or '-'}"
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("dataset")
+    ap.add_argument("index", type=int, nargs="*", help="grasps (default: all)")
+    ap.add_argument("--noise", default="calibrated")
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--refine", action="store_true", help="also refine and report the refined hand")
+    ap.add_argument("--preset", default="contact")
+    ap.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
+    args = ap.parse_args(argv)
+    refs = iter_dataset(args.dataset)
+    model = load_hand_model("builtin")
+    for i in args.index or range(len(refs)):
+        truth = load_grasp(refs[i])
+        noisy = load_grasp(refs[i], noise=args.noise, seed=args.seed)
+        obj = truth.object
+        field = MeshDistanceField(torch.as_tensor(obj.vertices, dtype=torch.float64), np.asarray(obj.faces))
+        frames = np.arange(0, truth.num_frames, 20)
+        true_pose = truth.finger_pose_per_frame()[0]
+        print(f"{refs[i].name}: finger pose error {np.linalg.norm(noisy.finger_pose_per_frame()[0] - true_pose):.3f}")
+        print(_line("truth", *deepest_by_segment(truth, model, field, frames)))
+        print(_line("noisy", *deepest_by_segment(noisy, model, field, frames)))
+        if args.refine:
+            cfg = apply_overrides(RefineConfig(), preset_overrides(args.preset) + list(args.overrides))
+            result = Refiner(noisy, cfg, seed=args.seed, hand_model=model).run()
+            out = result.sequence
+            error = np.linalg.norm(out.finger_pose_per_frame()[0] - true_pose)
+            print(_line("refined", *deepest_by_segment(out, model, field, frames)))
+            print(
+                f"  refined finger pose error {error:.3f}, "
+                f"MPJPE {1e3 * mpjpe(result.hand_joints, truth.gt_joints):.2f} mm, {result.timings['total_s']:.0f} s",
+                flush=True,
+            )
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
