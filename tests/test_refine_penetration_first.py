@@ -4,13 +4,15 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+import torch
 from conftest import make_tiny_hand_model
 
 from hpr.config import load_config
 from hpr.errors import HprError
+from hpr.geometry.rotations import axis_angle_to_matrix_np
 from hpr.metrics import penetration_depths
 from hpr.refine import RefineConfig, Refiner
-from hpr.refine.penetration_first import frames_spread
+from hpr.refine.penetration_first import distinct_poses, frames_spread
 from hpr.testing import toy_sequence
 
 MODEL = make_tiny_hand_model()
@@ -66,3 +68,14 @@ def test_the_stage_needs_a_shared_finger_pose(toy):
     cfg = _cfg("schedule.penetration_first=true", "per_frame_finger_pose=true")
     with pytest.raises(HprError, match="shared finger pose"):
         Refiner(toy, cfg, hand_model=MODEL)
+
+
+def test_frames_of_one_relative_pose_count_once():
+    rng = np.random.default_rng(0)
+    a = torch.eye(3, dtype=torch.float64).repeat(4, 1, 1)
+    b = torch.as_tensor(rng.normal(size=(1, 3)), dtype=torch.float64).repeat(4, 1)
+    b[2] += 0.01  # one frame's pose differs by 1 cm
+    b[3] += 1e-6  # another by a micrometre: the same pose
+    assert distinct_poses(a, b, radius=0.2).tolist() == [0, 2]
+    a[1] = torch.as_tensor(axis_angle_to_matrix_np(np.array([0.0, 0.0, 0.01])))  # 2 mm at 0.2 m
+    assert distinct_poses(a, b, radius=0.2).tolist() == [0, 1, 2]

@@ -17,9 +17,10 @@ The solve, over the finger pose theta (the sequence's pose space)::
 
 ``u`` the hand's local vertices (with a shared finger pose, the world deviation of
 every frame equals the local one), ``d`` the exact signed distance to the object
-(positive outside) in a few frames spread over the sequence, ``allowance`` the paper's
-2 mm (``physics.d_pen``). L-BFGS with a strong Wolfe line search, restarted a few times,
-because the closest triangles change as the fingers move; float64 throughout.
+(positive outside) in a few frames spread over the sequence (frames of one relative
+pose count once), ``allowance`` the paper's 2 mm (``physics.d_pen``). L-BFGS with a
+strong Wolfe line search, restarted a few times, because the closest triangles change
+as the fingers move; float64 throughout.
 """
 
 from __future__ import annotations
@@ -37,6 +38,8 @@ from hpr.refine.contact import object_in_hand_frame
 #: L-BFGS restarts and iterations per restart.
 RESTARTS = 3
 ITERATIONS = 100
+#: Metres: frames whose hand-to-object poses move no hand point by more than this count once.
+SAME_POSE = 1.0e-4
 
 
 def frames_spread(num_frames: int, count: int) -> np.ndarray:
@@ -44,6 +47,21 @@ def frames_spread(num_frames: int, count: int) -> np.ndarray:
     if count >= num_frames:
         return np.arange(num_frames)
     return np.unique(np.linspace(0, num_frames - 1, count).round().astype(int))
+
+
+def distinct_poses(a: torch.Tensor, b: torch.Tensor, radius: float, tolerance: float = SAME_POSE) -> torch.Tensor:
+    """Indices of the poses ``p = a u + b`` that differ by more than ``tolerance`` from
+    every one kept before them, for points ``|u| <= radius``: (j,) long.
+
+    A static grasp (one relative pose for the whole sequence) is then one frame, and the
+    stage's hinge costs one frame's distances instead of several equal ones.
+    """
+    kept: list[int] = []
+    for i in range(a.shape[0]):
+        moved = [float(torch.linalg.matrix_norm(a[i] - a[j]) * radius + (b[i] - b[j]).norm()) for j in kept]
+        if all(m > tolerance for m in moved):
+            kept.append(i)
+    return torch.as_tensor(kept, dtype=torch.long, device=a.device)
 
 
 def finger_pose_out_of_object(
@@ -90,6 +108,9 @@ def finger_pose_out_of_object(
     theta0 = finger.detach().to(f64)
     with torch.no_grad():
         start = layer(hand_pose=theta0[None], betas=betas).vertices[0]
+    # Hand points stay within a hand's reach (20 cm) of where they start.
+    keep = distinct_poses(a, b, float(start.norm(dim=-1).max()) + 0.2)
+    a, b = a[keep], b[keep]
 
     def hinge(u: torch.Tensor) -> torch.Tensor:
         p = torch.einsum("kij,vj->kvi", a, u) + b[:, None]
