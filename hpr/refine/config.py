@@ -219,6 +219,9 @@ class ScheduleConfig:
         object, by L-BFGS with the global poses at the input's
         (:mod:`hpr.refine.penetration_first`; hpr, off by default; needs a shared
         finger pose). Adam's per-coefficient steps do not bring a deep fingertip out.
+        On benchmark v2 it resolves the deep starts but lowers the mean MPJPE no
+        further than slower global poses do (``reports/refine_diagnosis.md``, "Deep
+        starts"), so no preset uses it.
     penetration_first_weight : float
         Weight of that stage's squared hinge against its deviation (hpr: 1e3, the best
         of 1e1 to 1e4 at frame 0 on benchmark v2's split 0, ``benchmarks/contact_oracle.py
