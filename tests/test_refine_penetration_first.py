@@ -79,3 +79,17 @@ def test_frames_of_one_relative_pose_count_once():
     assert distinct_poses(a, b, radius=0.2).tolist() == [0, 2]
     a[1] = torch.as_tensor(axis_angle_to_matrix_np(np.array([0.0, 0.0, 0.01])))  # 2 mm at 0.2 m
     assert distinct_poses(a, b, radius=0.2).tolist() == [0, 1, 2]
+
+
+def test_ctrl_c_during_the_stage_returns_the_input_marked_interrupted(toy, monkeypatch):
+    import hpr.refine.refiner as refiner_module
+
+    def interrupted(*args, **kwargs):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(refiner_module, "finger_pose_out_of_object", interrupted)
+    deep = toy.replace(hand_transl=toy.hand_transl + np.array([0.0, 0.006, 0.0]))
+    result = Refiner(deep, _cfg("schedule.penetration_first=true", "schedule.epochs=2"), hand_model=MODEL).run()
+    assert result.interrupted and result.epochs_completed == 0
+    without = Refiner(deep, _cfg(), hand_model=MODEL).run()
+    np.testing.assert_array_equal(result.sequence.hand_pose, without.sequence.hand_pose)

@@ -223,9 +223,10 @@ class ScheduleConfig:
         further than slower global poses do (``reports/refine_diagnosis.md``, "Deep
         starts"), so no preset uses it.
     penetration_first_weight : float
-        Weight of that stage's squared hinge against its deviation (hpr: 1e3, the best
-        of 1e1 to 1e4 at frame 0 on benchmark v2's split 0, ``benchmarks/contact_oracle.py
-        --mode penetration``).
+        Weight of that stage's squared hinge against its deviation (hpr: 1e3). At frame 0
+        on benchmark v2's split 0 (``benchmarks/contact_oracle.py --mode penetration``)
+        1e3 and 1e4 leave 94.9 and 94.4 % of the initial MPJPE and improve 9 and 8 of
+        the 16 grasps; 1e1 and 1e2 leave more.
     penetration_first_frames : int
         Frames, spread over the sequence, whose penetration that stage removes (hpr: 4).
     """

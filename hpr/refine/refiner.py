@@ -301,7 +301,7 @@ class Refiner(BatchObjective):
         check_ranges(cfg)
         if cfg.schedule.penetration_first and cfg.per_frame_finger_pose:
             raise HprError(
-                "refine config: schedule.penetration_first needs a shared finger pose (per_frame_finger_pose)"
+                "refine config: schedule.penetration_first needs a shared finger pose, not per_frame_finger_pose = true"
             )
         if not cfg.fast.p_tol < cfg.physics.p0:
             raise HprError(f"refine config: fast.p_tol must be in (0, physics.p0), not {cfg.fast.p_tol}")
@@ -342,27 +342,28 @@ class Refiner(BatchObjective):
         Notes
         -----
         Ctrl-C (KeyboardInterrupt) stops the run cleanly: the result is the state after
-        the last complete epoch (``interrupted=True``). The energy is not comparable
+        the last complete epoch, or first stage (``interrupted=True``). The energy is not comparable
         across epochs, because z changes, so that state, the most refined one, is the
         best available.
         """
         cfg = self.cfg
         history = {k: [] for k in (*E.TERM_NAMES, "total")}
         epoch_s: list[float] = []
+        snapshot = self._snapshot()
         interrupted = False
         done = 0
-        forward_s = backward_s = 0.0
+        forward_s = backward_s = first_stage_s = 0.0
         t_start = time.perf_counter()
-        if cfg.schedule.penetration_first and not self._fingers_taken_out:
-            self._take_fingers_out_of_object()
-        first_stage_s = time.perf_counter() - t_start
-        snapshot = self._snapshot()
         bar = None
         if progress:
             from tqdm import tqdm
 
             bar = tqdm(total=cfg.schedule.epochs, desc="refine", unit="epoch", dynamic_ncols=True)
         try:
+            if cfg.schedule.penetration_first and not self._fingers_taken_out:
+                self._take_fingers_out_of_object()
+                first_stage_s = time.perf_counter() - t_start
+                snapshot = self._snapshot()
             for epoch in range(cfg.schedule.epochs):
                 te = time.perf_counter()
                 z = float(self.z[epoch])
