@@ -33,7 +33,7 @@ import torch
 from hpr.geometry.distances import MeshTopology, signed_distance
 from hpr.hand.layer import HandLayer
 from hpr.objects.mesh import ObjectMesh
-from hpr.refine.contact import object_in_hand_frame
+from hpr.refine.contact import object_in_hand_frame, rigid_motion_bound
 
 #: L-BFGS restarts and iterations per restart.
 RESTARTS = 3
@@ -51,15 +51,16 @@ def frames_spread(num_frames: int, count: int) -> np.ndarray:
 
 def distinct_poses(a: torch.Tensor, b: torch.Tensor, radius: float, tolerance: float = SAME_POSE) -> torch.Tensor:
     """Indices of the poses ``p = a u + b`` that differ by more than ``tolerance`` from
-    every one kept before them, for points ``|u| <= radius``: (j,) long.
+    every one kept before them, for points ``|u| <= radius``
+    (:func:`hpr.refine.contact.rigid_motion_bound` about the origin): (j,) long.
 
     A static grasp (one relative pose for the whole sequence) is then one frame, and the
     stage's hinge costs one frame's distances instead of several equal ones.
     """
-    kept: list[int] = []
-    for i in range(a.shape[0]):
-        moved = [float(torch.linalg.matrix_norm(a[i] - a[j]) * radius + (b[i] - b[j]).norm()) for j in kept]
-        if all(m > tolerance for m in moved):
+    origin = a.new_zeros(3)
+    kept = [0]
+    for i in range(1, a.shape[0]):
+        if bool((rigid_motion_bound(a[kept], b[kept], a[i], b[i], origin, radius) > tolerance).all()):
             kept.append(i)
     return torch.as_tensor(kept, dtype=torch.long, device=a.device)
 

@@ -257,7 +257,6 @@ class Refiner(BatchObjective):
     def _take_fingers_out_of_object(self) -> None:
         """The optional first stage (:mod:`hpr.refine.penetration_first`), at the start
         of :meth:`run` so that :meth:`initial_state` stays the input's."""
-        self._fingers_taken_out = True
         s = self.cfg.schedule
         k = torch.as_tensor(frames_spread(self.num_frames, s.penetration_first_frames), device=self.device)
         poses = (self.r0_hand[k], self.t0_hand[k], self.r0_obj[k], self.x0_obj[k], self.wrist)
@@ -267,6 +266,7 @@ class Refiner(BatchObjective):
         )  # fmt: skip
         with torch.no_grad():
             self.finger[0].copy_(theta)
+        self._fingers_taken_out = True
 
     def _set_up_distances(self) -> None:
         """How distances are found: the reference path's exact searches, or the fast
