@@ -19,17 +19,14 @@ import sys
 from pathlib import Path
 
 import numpy as np
-import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from hpr.config import apply_overrides
 from hpr.data.loading import iter_dataset, load_grasp
-from hpr.geometry.distances import MeshDistanceField
-from hpr.geometry.rotations import axis_angle_to_matrix_np
 from hpr.hand.loading import load_hand_model
 from hpr.hand.model import DIGIT_JOINTS
-from hpr.metrics import mpjpe
+from hpr.metrics import hand_vertex_depths, mpjpe
 from hpr.record import hand_vertices_and_joints
 from hpr.refine.config import RefineConfig, preset_overrides
 from hpr.refine.refiner import Refiner
@@ -44,17 +41,15 @@ def segment_names() -> list[str]:
     return names
 
 
-def deepest_by_segment(sequence, model, field, frames) -> tuple[float, dict[str, float]]:
+def deepest_by_segment(sequence, model, frames) -> tuple[float, dict[str, float]]:
     """Deepest penetration (metres) overall and per segment deeper than 0.5 mm."""
     vertices, _ = hand_vertices_and_joints(sequence, model, frames)
-    rot = axis_angle_to_matrix_np(sequence.object_rotvec[frames])
-    local = np.einsum("tji,tvj->tvi", rot, vertices - sequence.object_transl[frames][:, None])
-    inside = field.inside(local.reshape(-1, 3)).reshape(local.shape[:2])
-    depth = np.zeros(local.shape[:2])
-    if inside.any():
-        with torch.no_grad():
-            d = field.exact(torch.from_numpy(local[inside]).to(field.vertices.dtype)).distance.numpy()
-        depth[inside] = np.maximum(-d, 0.0)
+    depth = hand_vertex_depths(
+        vertices.astype(np.float64),
+        sequence.object,
+        object_rotvec=sequence.object_rotvec[frames],
+        object_transl=sequence.object_transl[frames],
+    )
     deepest = depth.max(axis=0)
     owner = model.segment_of_vertex
     names = segment_names()
@@ -82,19 +77,17 @@ def main(argv=None) -> int:
     for i in args.index or range(len(refs)):
         truth = load_grasp(refs[i])
         noisy = load_grasp(refs[i], noise=args.noise, seed=args.seed)
-        obj = truth.object
-        field = MeshDistanceField(torch.as_tensor(obj.vertices, dtype=torch.float64), np.asarray(obj.faces))
         frames = np.arange(0, truth.num_frames, 20)
         true_pose = truth.finger_pose_per_frame()[0]
         print(f"{refs[i].name}: finger pose error {np.linalg.norm(noisy.finger_pose_per_frame()[0] - true_pose):.3f}")
-        print(_line("truth", *deepest_by_segment(truth, model, field, frames)))
-        print(_line("noisy", *deepest_by_segment(noisy, model, field, frames)))
+        print(_line("truth", *deepest_by_segment(truth, model, frames)))
+        print(_line("noisy", *deepest_by_segment(noisy, model, frames)))
         if args.refine:
             cfg = apply_overrides(RefineConfig(), preset_overrides(args.preset) + list(args.overrides))
             result = Refiner(noisy, cfg, seed=args.seed, hand_model=model).run()
             out = result.sequence
             error = np.linalg.norm(out.finger_pose_per_frame()[0] - true_pose)
-            print(_line("refined", *deepest_by_segment(out, model, field, frames)))
+            print(_line("refined", *deepest_by_segment(out, model, frames)))
             print(
                 f"  refined finger pose error {error:.3f}, "
                 f"MPJPE {1e3 * mpjpe(result.hand_joints, truth.gt_joints):.2f} mm, {result.timings['total_s']:.0f} s",

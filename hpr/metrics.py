@@ -308,15 +308,7 @@ def penetration_depths(
     fill = fill_holes(np.asarray(hand_faces), num_vertices=hand.shape[1])
     hand_topo = fill.topology()
 
-    # Exact distances only for the vertices a ray-parity test finds inside the other
-    # mesh: those are few, and their depth is their exact distance to the surface.
-    hand_in = np.zeros(n_frames)
-    inside = obj_field.inside(hand_local.reshape(-1, 3)).reshape(n_frames, -1)
-    if inside.any():
-        with torch.no_grad():
-            d = obj_field.exact(torch.from_numpy(hand_local[inside])).distance.numpy()
-        np.maximum.at(hand_in, np.nonzero(inside)[0], np.maximum(-d, 0.0))
-
+    hand_in = _hand_depths(hand_local, obj_field).max(axis=1)
     obj_in = np.zeros(n_frames)
     for t in range(n_frames):
         hand_field = MeshDistanceField(fill.vertices(torch.from_numpy(hand_local[t])), topology=hand_topo)
@@ -327,6 +319,37 @@ def penetration_depths(
             d = hand_field.exact(torch.from_numpy(obj_v[inside])).distance.numpy()
         obj_in[t] = float(np.maximum(-d, 0.0).max())
     return PenetrationDepths(hand_in, obj_in)
+
+
+def hand_vertex_depths(
+    hand_vertices, object_vertices, object_faces=None, *, object_rotvec=None, object_transl=None, frames=None
+) -> np.ndarray:
+    """(T, V) float: how deep each hand vertex lies inside the object, metres (0 outside).
+
+    Same inputs as :func:`penetration_depths`, whose ``hand_in_object`` is this array's
+    maximum per frame.
+    """
+    from hpr.geometry.distances import MeshDistanceField
+
+    obj_v, obj_f, rot, transl = _object_frames(object_vertices, object_faces, object_rotvec, object_transl)
+    hand = _as_array(hand_vertices, "hand vertices")
+    if hand.ndim == 2:
+        hand = hand[None]
+    rot, transl, hand = _select_frames(frames, rot, transl, hand)
+    return _hand_depths(_into_object_frame(hand, rot, transl), MeshDistanceField(torch.from_numpy(obj_v), obj_f))
+
+
+def _hand_depths(hand_local: np.ndarray, obj_field) -> np.ndarray:
+    """(T, V) depths of object-frame hand points (T, V, 3) inside the object's field."""
+    # Exact distances only for the vertices a ray-parity test finds inside the other
+    # mesh: those are few, and their depth is their exact distance to the surface.
+    depth = np.zeros(hand_local.shape[:2])
+    inside = obj_field.inside(hand_local.reshape(-1, 3)).reshape(hand_local.shape[:2])
+    if inside.any():
+        with torch.no_grad():
+            d = obj_field.exact(torch.from_numpy(hand_local[inside])).distance.numpy()
+        depth[inside] = np.maximum(-d, 0.0)
+    return depth
 
 
 def surface_distances(hand_vertices, obj, object_rotvec, object_transl, *, within: float) -> np.ndarray:

@@ -20,6 +20,7 @@ from hpr.metrics import (
     contact_sliding,
     force_agreement,
     force_residual,
+    hand_vertex_depths,
     intersection_volume,
     max_penetration_depth,
     mpjpe,
@@ -125,6 +126,15 @@ def test_penetration_depth_known_boxes():
     # Separated: zero.
     apart = hand.vertices + [0.2, 0, 0]
     assert max_penetration_depth(apart[None], hand.faces, obj.vertices, obj.faces) == 0.0
+
+
+def test_hand_vertex_depths_are_each_vertex_s_depth_inside_the_object():
+    obj, hand, hand_in, _ = _overlapping_boxes()
+    depth = hand_vertex_depths(hand.vertices[None], obj.vertices, obj.faces)
+    expected = np.maximum(-_box_sdf(hand.vertices, OBJ_HALF, np.zeros(3)), 0.0)
+    assert depth.shape == (1, len(hand.vertices))
+    np.testing.assert_allclose(depth[0], expected, atol=1e-12)
+    assert depth.max() == pytest.approx(hand_in, abs=1e-12)
 
 
 def test_penetration_invariant_to_common_motion_and_input_forms():
