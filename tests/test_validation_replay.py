@@ -9,7 +9,8 @@ import pytest
 from hpr.testing import pinch_grasp, resting_box
 from validation.contact_mixing import has_per_geom_solmix
 from validation.hand_parts import pose_hand
-from validation.replay import ReplayConfig, initial_penetration, interpolate, replay, static_hold_test
+from validation.pair_filter import Stepper
+from validation.replay import ReplayConfig, initial_data, initial_penetration, interpolate, replay, static_hold_test
 from validation.scene import SceneConfig, build_scene, template_text
 
 
@@ -208,8 +209,10 @@ def test_pair_culling_is_exact(offset, margin, surfaces, cache, unlike_surfaces_
     assert np.abs(culled.hand_force - full.hand_force).max() < 1e-8
     assert culled.held == full.held
     if offset[1]:
-        # The object falls away from the hand: culling stops once it has moved half
-        # the margin (free fall: sqrt(margin / 9.8), 45 ms for 2 cm, 25 ms for 6 mm).
-        assert culled.full_collision_from == pytest.approx(np.sqrt(margin / 9.8), abs=0.012)
+        # The object falls away from the hand: culling stops once it has moved as far
+        # as the smallest budget (free fall from rest: sqrt(2 budget / 9.8)).
+        budget = Stepper(scene, initial_data(scene, seq, with_velocity=True), margin=margin).budget.min()
+        assert budget >= 0.5 * margin - 0.001  # pairs left out were >= margin apart
+        assert culled.full_collision_from == pytest.approx(np.sqrt(2 * budget / 9.8), abs=0.012)
     else:
         assert culled.full_collision_from is None

@@ -6,12 +6,21 @@ one of them, and that is most of a replay step (``reports/replay_speed.md``).
 While the object keeps its pose relative to each hand body, only pairs that start
 close can ever touch. So the replay steps a copy of the scene in which automatic
 hand-object collisions are off and the pairs closer than ``margin`` at frame 0 are
-explicit contact pairs (with the contact parameters MuJoCo would have mixed),
-and it watches how far every point of the object's bounding box has moved relative
-to every hand body. Before that exceeds ``margin / 2`` it moves the state into the
-full scene and goes on there. Pairs left out were at least ``margin`` apart and
-neither moved more than ``margin / 2`` towards the other, so they cannot touch: the
-contacts, and therefore the simulation, are those of the full scene.
+explicit contact pairs (with the contact parameters MuJoCo would have mixed).
+
+Every pair left out has a budget: its distance at frame 0, less its contact margin
+and gap and less ``margin / 2`` of headroom. The distance between two convex hulls
+shrinks by at most how far the object hull's points move in the hand body's frame,
+which is at most how far the centre of its bounding box moves plus the box's radius
+times the chord of the angle the object turned through in that frame
+(:meth:`Stepper.moved`). The stepper watches that for every hand body and object
+hull; before any pair's movement exceeds its budget it moves the state into the full
+scene and goes on there. So, as long as nothing moves ``margin / 2`` between two
+checks (see ``check_every``), a pair left out never comes within its contact distance
+while it is left out: the contacts, and therefore the simulation, are those of the
+full scene. Pairs far apart at frame 0 have large
+budgets, so a large object that turns a little in the hand (its far end sweeping
+centimetres) stays culled.
 """
 
 from __future__ import annotations
@@ -21,19 +30,26 @@ import numpy as np
 from validation.contact_mixing import mixed_parameters
 from validation.sim_warnings import warning_counts
 
-_BOX_CORNERS = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)], dtype=np.float64)
+
+def pair_distances(scene, data, cap: float) -> np.ndarray:
+    """(g, k) distance of every hand geom from every object geom in ``data``'s state, metres.
+
+    Distances of ``cap`` or more read as ``cap`` (a lower bound is all culling needs).
+    Rows follow ``scene.hand_geom_ids``, columns ``scene.object_geom_ids``.
+    """
+    import mujoco
+
+    out = np.empty((len(scene.hand_geom_ids), len(scene.object_geom_ids)))
+    for i, h in enumerate(scene.hand_geom_ids):
+        for j, o in enumerate(scene.object_geom_ids):
+            out[i, j] = min(mujoco.mj_geomDistance(scene.model, data, int(h), int(o), cap, None), cap)
+    return out
 
 
 def near_pairs(scene, data, margin: float) -> list[tuple[int, int]]:
     """(hand geom, object geom) pairs closer than ``margin`` (metres) in ``data``'s state."""
-    import mujoco
-
-    out = []
-    for h in scene.hand_geom_ids:
-        for o in scene.object_geom_ids:
-            if mujoco.mj_geomDistance(scene.model, data, int(h), int(o), margin, None) < margin:
-                out.append((int(h), int(o)))
-    return out
+    near = pair_distances(scene, data, margin) < margin
+    return [(int(scene.hand_geom_ids[i]), int(scene.object_geom_ids[j])) for i, j in zip(*np.nonzero(near))]
 
 
 def filtered_model(scene, pairs: list[tuple[int, int]]):
@@ -100,9 +116,10 @@ class Stepper:
     margin : float or None
         Pairs closer than this at the start are kept (metres); None: no culling.
     check_every : int
-        Steps between checks of the relative motion while it is below half the
-        allowed ``margin / 2``; past that it is checked at every step, so the motion
-        between two checks (one 2 ms step) stays far below the remaining headroom.
+        Steps between checks of the relative motion while every pair has more than
+        ``margin / 4`` of its budget left; past that it is checked at every step, so
+        the motion between two checks (one 2 ms step) stays far below the ``margin / 2``
+        of headroom each budget keeps.
 
     Attributes
     ----------
@@ -114,7 +131,15 @@ class Stepper:
         Simulation time when the replay moved to the full scene.
     earlier_warnings : dict of str to int
         MuJoCo warnings raised in the culled model before the switch.
+    budget : (H, k) float
+        How far each object geom's bounding box may move in each hand body's frame
+        (rows follow ``scene.hand_body_ids``) before the full scene takes over, metres;
+        inf where every pair of the two is kept.
     """
+
+    #: Distances at frame 0 are measured up to this far (metres); farther pairs count as
+    #: this far, which only makes their budget smaller than it could be.
+    DISTANCE_CAP = 0.1
 
     def __init__(self, scene, data, *, margin: float | None, check_every: int = 4) -> None:
         import mujoco
@@ -129,7 +154,11 @@ class Stepper:
         self._count = 0
         if margin is None or margin <= 0:
             return
-        pairs = near_pairs(scene, data, margin)
+        m = scene.model
+        hand_geoms, object_geoms = np.asarray(scene.hand_geom_ids), np.asarray(scene.object_geom_ids)
+        distance = pair_distances(scene, data, max(self.DISTANCE_CAP, margin))
+        near = distance < margin
+        pairs = [(int(hand_geoms[i]), int(object_geoms[j])) for i, j in zip(*np.nonzero(near))]
         cache = scene.culled_models
         key = (round(margin, 9), tuple(pairs))
         if key not in cache:
@@ -140,23 +169,26 @@ class Stepper:
         self._transfer(data, fast_data, scene.model, fast)
         self.model, self.data = fast, fast_data
         self.culled = True
-        self.limit = 0.5 * margin
-        oid = scene.object_body_id
-        # Bounding box of the object's geoms in its body frame: every object point is
-        # a convex combination of its corners, so no point moves further than they do.
-        lo, hi = [], []
-        m = scene.model
-        for g in scene.object_geom_ids:
-            rot = _quat_matrix(m.geom_quat[g])
-            centre = m.geom_pos[g] + rot @ m.geom_aabb[g, :3]
-            ext = np.abs(rot) @ m.geom_aabb[g, 3:]
-            lo.append(centre - ext)
-            hi.append(centre + ext)
-        lo, hi = np.min(lo, axis=0), np.max(hi, axis=0)
-        self._corners = 0.5 * (lo + hi) + _BOX_CORNERS * 0.5 * (hi - lo)  # (8, 3) object frame
-        self._oid = oid
+        # A pair left out makes contact within its mixed margin + gap (contact_mixing).
+        reach = (m.geom_margin[hand_geoms][:, None] + m.geom_margin[object_geoms][None, :]) + np.maximum(
+            m.geom_gap[hand_geoms][:, None] + m.geom_gap[object_geoms][None, :], 0.0
+        )
+        self._headroom = 0.5 * margin
+        allowed = np.where(near, np.inf, distance - reach - self._headroom)
+        body_row = {int(b): r for r, b in enumerate(scene.hand_body_ids)}
+        rows = np.array([body_row[int(m.geom_bodyid[g])] for g in hand_geoms])
+        self.budget = np.full((len(scene.hand_body_ids), len(object_geoms)), np.inf)
+        np.minimum.at(self.budget, rows, allowed)
+        self._watched = np.isfinite(self.budget).any()
+        # Each object geom's bounding box, as a centre in the object body's frame and the
+        # radius of the sphere round the box.
+        self._centres = np.array(
+            [m.geom_pos[g] + _quat_matrix(m.geom_quat[g]) @ m.geom_aabb[g, :3] for g in object_geoms]
+        )
+        self._radii = np.linalg.norm(m.geom_aabb[object_geoms, 3:], axis=1)
+        self._oid = scene.object_body_id
         self._hands = scene.hand_body_ids
-        self._reference = self._relative_corners(self.data)
+        self._reference = self._relative_pose(self.data)
 
     @staticmethod
     def _transfer(src, dst, src_model, dst_model) -> None:
@@ -168,13 +200,26 @@ class Stepper:
         mujoco.mj_setState(dst_model, dst, buf, spec)
         mujoco.mj_forward(dst_model, dst)
 
-    def _relative_corners(self, data) -> np.ndarray:
-        """(H, 8, 3) the object's box corners in each hand body's frame."""
+    def _relative_pose(self, data) -> tuple[np.ndarray, np.ndarray]:
+        """(H, 3, 3) the object's orientation and (H, k, 3) its geoms' centres in each hand body's frame."""
         ox, om = data.xpos[self._oid], data.xmat[self._oid].reshape(3, 3)
-        world = self._corners @ om.T + ox
         hx = data.xpos[self._hands]
         hm = data.xmat[self._hands].reshape(-1, 3, 3)
-        return np.einsum("hji,hcj->hci", hm, world[None] - hx[:, None])
+        centres = (self._centres @ om.T + ox)[None] - hx[:, None]  # (H, k, 3) world offsets
+        return np.matmul(hm.transpose(0, 2, 1), om), np.matmul(centres, hm)
+
+    def moved(self) -> np.ndarray:
+        """(H, k) how far any point of each object geom's box has moved in each hand body's frame, at most.
+
+        A point at ``q`` from its geom's centre moves by the centre's displacement plus at
+        most ``|R R0^T - I| |q|``, where ``|R R0^T - I| = 2 sin(theta / 2) = sqrt(3 - tr(R R0^T))``
+        for the rotation ``theta`` between the two relative orientations.
+        """
+        rot, centres = self._relative_pose(self.data)
+        rot0, centres0 = self._reference
+        trace = np.einsum("hij,hij->h", rot, rot0)
+        spin = np.sqrt(np.maximum(3.0 - trace, 0.0))  # (H,)
+        return np.linalg.norm(centres - centres0, axis=2) + spin[:, None] * self._radii[None]
 
     def warnings(self) -> dict[str, int]:
         """MuJoCo warnings of the whole run so far (both models)."""
@@ -187,14 +232,14 @@ class Stepper:
         """One mj_step, switching to the full scene first if culling may stop being exact."""
         import mujoco
 
-        if self.culled:
+        if self.culled and self._watched:
             self._count += 1
             if self._count >= self._interval:
                 self._count = 0
-                moved = np.linalg.norm(self._relative_corners(self.data) - self._reference, axis=2).max()
-                if not np.isfinite(moved) or moved > self.limit:
+                moved = self.moved()
+                if not np.isfinite(moved).all() or (moved > self.budget).any():
                     self.switch()
-                elif moved > 0.5 * self.limit:
+                elif (moved > self.budget - 0.5 * self._headroom).any():
                     self._interval = 1
         mujoco.mj_step(self.model, self.data)
 

@@ -30,7 +30,7 @@ from typing import ClassVar, Literal
 import numpy as np
 
 from hpr.errors import HprError
-from hpr.geometry.rotations import axis_angle_to_matrix_np
+from hpr.geometry.rotations import axis_angle_to_matrix_np, matrix_to_quat_wxyz_np, quat_multiply_np, slerp_wxyz_np
 from validation.contacts import ContactReader, FrameContacts
 from validation.sim_warnings import blew_up
 
@@ -68,11 +68,12 @@ class ReplayConfig:
         Which net hand force (module docstring) force agreement uses.
     pair_margin : float or None
         Collision culling (:mod:`validation.pair_filter`): only hand-object hull pairs
-        closer than this at frame 0 are checked while the object moves less than half of
-        it relative to every hand body; then the replay continues with every pair.
-        Exact (same contacts). None: off. Default 6 mm: a held grasp slips less than
-        that, so it stays culled, while a much wider margin keeps almost every pair of a
-        hand wrapped round a handle (speeds: ``reports/replay_speed.md``).
+        closer than this at frame 0 are checked; each pair left out keeps a budget (its
+        distance less half the margin), and once the object has moved that far relative
+        to the pair's hand body the replay continues with every pair. Exact (same
+        contacts). None: off. Default 6 mm: a held grasp slips less than that, so it
+        stays culled, while a much wider margin keeps almost every pair of a hand
+        wrapped round a handle (speeds: ``reports/replay_speed.md``).
     target_lead : float or None
         Seconds by which the mocap targets run ahead of the poses. A weld pulls its
         body towards a mocap target whose velocity MuJoCo takes as zero, so its damping
@@ -285,16 +286,13 @@ def interpolate(scene, sequence, posed, config: ReplayConfig) -> Trajectory:
     led = np.minimum(times + lead, t_frames[-1])
     body_pos = pos_f(times).reshape(n + 1, len(fj), 3)
     mocap_pos = pos_f(led).reshape(n + 1, len(fj), 3) if lead > 0 else body_pos
-    body_quat = np.empty((n + 1, len(fj), 4))
-    mocap_quat = np.empty((n + 1, len(fj), 4)) if lead > 0 else body_quat
-    angvel0 = np.zeros((len(fj), 3))
-    for b, j in enumerate(fj):
-        s = slerp(posed.joint_frames[:, j, :3, :3])
-        q = s(times).as_quat()
-        body_quat[:, b] = q[:, [3, 0, 1, 2]]
-        if lead > 0:
-            mocap_quat[:, b] = s(led).as_quat()[:, [3, 0, 1, 2]]
-        angvel0[b] = (s([h]) * s([0.0]).inv()).as_rotvec()[0] / h
+    # Every body at once: one scipy Slerp per body cost a quarter of an articulated replay.
+    frame_quat = matrix_to_quat_wxyz_np(posed.joint_frames[:, fj, :3, :3])  # (T, H, 4)
+    body_quat = slerp_wxyz_np(frame_quat, t_frames, times)
+    mocap_quat = slerp_wxyz_np(frame_quat, t_frames, led) if lead > 0 else body_quat
+    first = slerp_wxyz_np(frame_quat, t_frames, np.array([0.0, h]))  # (2, H, 4)
+    turn = quat_multiply_np(first[1], first[0] * np.array([1.0, -1.0, -1.0, -1.0]))  # world-frame increment
+    angvel0 = Rotation.from_quat(turn[:, [1, 2, 3, 0]]).as_rotvec() / h
     linvel0 = (pos_f(np.array([h])) - pos_f(np.array([0.0]))).reshape(len(fj), 3) / h
 
     obj_f = positions(sequence.object_transl)
@@ -354,15 +352,24 @@ def _quat_to_matrix(q: np.ndarray) -> np.ndarray:
     return out.reshape(3, 3)
 
 
-def initial_penetration(scene, sequence, posed=None, config: ReplayConfig | None = None) -> float:
-    """Deepest hand-object penetration at frame 0 in the simulator's geometry, metres."""
+def initial_data(scene, sequence, posed=None, config: ReplayConfig | None = None, *, with_velocity: bool = False):
+    """A ``mujoco.MjData`` of the scene at the sequence's frame 0 (derived quantities computed).
+
+    ``with_velocity``: hand and object move with the trajectory's frame-0 velocity, as
+    a replay with ``ReplayConfig.initial_velocity`` starts.
+    """
     from validation.hand_parts import pose_hand
 
     config = config or ReplayConfig()
     posed = posed if posed is not None else pose_hand(scene.hand, sequence, np.arange(sequence.num_frames))
-    traj = interpolate(scene, sequence, posed, config)
     data = scene.make_data()
-    _set_initial_state(scene, data, traj, with_velocity=False)
+    _set_initial_state(scene, data, interpolate(scene, sequence, posed, config), with_velocity)
+    return data
+
+
+def initial_penetration(scene, sequence, posed=None, config: ReplayConfig | None = None) -> float:
+    """Deepest hand-object penetration at frame 0 in the simulator's geometry, metres."""
+    data = initial_data(scene, sequence, posed, config)
     _, _, depth = ContactReader(scene).read(data)
     return float(depth.max()) if depth.size else 0.0
 

@@ -83,6 +83,57 @@ def matrix_to_quat_wxyz_np(matrix: np.ndarray) -> np.ndarray:
     return q.reshape(m.shape[:-2] + (4,))
 
 
+def quat_multiply_np(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Hamilton products of w-first quaternions: (..., 4), (..., 4) -> (..., 4) (broadcast)."""
+    aw, ax, ay, az = np.moveaxis(np.asarray(a, dtype=np.float64), -1, 0)
+    bw, bx, by, bz = np.moveaxis(np.asarray(b, dtype=np.float64), -1, 0)
+    return np.stack(
+        [
+            aw * bw - ax * bx - ay * by - az * bz,
+            aw * bx + ax * bw + ay * bz - az * by,
+            aw * by - ax * bz + ay * bw + az * bx,
+            aw * bz + ax * by - ay * bx + az * bw,
+        ],
+        axis=-1,
+    )
+
+
+def slerp_wxyz_np(quat: np.ndarray, knots: np.ndarray, times: np.ndarray) -> np.ndarray:
+    """Rotations sampled at increasing knots, interpolated at constant angular velocity.
+
+    Parameters
+    ----------
+    quat : (T, ..., 4) float
+        w-first unit quaternions at the knots (any sign); the trailing batch axes are
+        interpolated together.
+    knots : (T,) float
+        Increasing sample times, T >= 2.
+    times : (n,) float
+        Query times within ``[knots[0], knots[-1]]``.
+
+    Returns
+    -------
+    (n, ..., 4) float
+        w-first unit quaternions. Between two knots the rotation turns about the fixed
+        axis of the shorter arc between them: the rotations of scipy's ``Slerp``.
+    """
+    q = np.asarray(quat, dtype=np.float64)
+    k = np.asarray(knots, dtype=np.float64)
+    t = np.asarray(times, dtype=np.float64)
+    i = np.clip(np.searchsorted(k, t, side="right") - 1, 0, len(k) - 2)
+    u = ((t - k[i]) / (k[i + 1] - k[i])).reshape((-1,) + (1,) * (q.ndim - 2))
+    a = q[i]
+    step = quat_multiply_np(a * np.array([1.0, -1.0, -1.0, -1.0]), q[i + 1])  # a^-1 b
+    step = np.where(step[..., :1] < 0, -step, step)  # the shorter arc
+    sin_half = np.linalg.norm(step[..., 1:], axis=-1)
+    half = np.arctan2(sin_half, step[..., 0])  # half the angle between the knots
+    turned = u * half
+    scale = np.where(sin_half > 0, np.sin(turned) / np.where(sin_half > 0, sin_half, 1.0), u)
+    part = np.concatenate([np.cos(turned)[..., None], scale[..., None] * step[..., 1:]], axis=-1)
+    out = quat_multiply_np(a, part)
+    return out / np.linalg.norm(out, axis=-1, keepdims=True)
+
+
 def rigid_transform_np(rotation: np.ndarray, translation: np.ndarray) -> np.ndarray:
     """(..., 3, 3) and (..., 3) -> (..., 4, 4) homogeneous transforms."""
     rotation = np.asarray(rotation, dtype=np.float64)
