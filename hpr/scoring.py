@@ -28,11 +28,15 @@ METRICS = (
     ("mean_penetration", "pd_mm"),
     ("accel_error", "accel_error_m_s2"),
     ("sliding", "mdev_mm"),
+    # Object pose against the truth (hpr.metrics.object_pose_error): where a noise
+    # protocol moved the object, how much of its error the refinement removes.
+    ("object_center", "object_center_mm"),
+    ("object_rotation", "object_rotation_deg"),
 )
 
 #: The column stems that need no hand mesh (what ``hpr run`` reports; it measures
 #: penetration, and DeepSimHO's SD and SR, in the simulator instead).
-POSE_CONTACT_STEMS = (*(stem for _, stem in METRICS[:3]), "accel_error_m_s2")
+POSE_CONTACT_STEMS = (*(stem for _, stem in METRICS[:3]), "accel_error_m_s2", "object_center_mm", "object_rotation_deg")
 
 
 def pose_metrics(
@@ -70,7 +74,9 @@ def pose_metrics(
     ``contact_frames`` (%, DeepSimHO's CP, all frames), ``mean_penetration`` (mm, PD: the
     mean over the evaluated frames of each frame's depth), ``accel_error`` (m/s^2,
     ARCTIC's ACC-ERR, needs ``sequence`` for its frame rate) and ``sliding`` (mm per
-    frame, MDev on the estimate's own contact windows, all frames).
+    frame, MDev on the estimate's own contact windows, all frames); ``object_center``
+    (mm) and ``object_rotation`` (deg), the mean over frames of the object's centre and
+    orientation error, need ``sequence`` with ``gt_object_rotvec`` / ``gt_object_transl``.
     """
     from hpr import metrics
 
@@ -79,6 +85,15 @@ def pose_metrics(
         out["mpjpe"] = 1e3 * metrics.mpjpe(joints, gt_joints)
         if sequence is not None:
             out["accel_error"] = metrics.acceleration_error(joints, gt_joints, float(sequence.fps))
+    if sequence is not None and sequence.gt_object_rotvec is not None:
+        err = metrics.object_pose_error(
+            sequence.object.vertices,
+            sequence.object_rotvec,
+            sequence.object_transl,
+            sequence.gt_object_rotvec,
+            sequence.gt_object_transl,
+        )
+        out["object_center"], out["object_rotation"] = 1e3 * err.center, err.rotation_deg
     if contact_map is not None and gt_contact is not None:
         auc = metrics.contact_auc(contact_map, gt_contact, threshold=0.4)
         out["pr_auc"], out["roc_auc"] = 100.0 * auc.pr_auc, 100.0 * auc.roc_auc

@@ -206,3 +206,21 @@ def test_estimator_moves_hand_rotation_fingers_and_object_but_not_the_wrist():
     assert (com(noisy) - com(seq)).std() == pytest.approx(params.estimator_object_translation, rel=0.25)
     for key in ("gt_joints", "gt_contact", "gt_hand_force"):
         np.testing.assert_array_equal(getattr(noisy, key), getattr(seq, key))
+
+
+@pytest.mark.parametrize("protocol", ["paper", "jitter", "calibrated", "estimator"])
+def test_noise_records_the_clean_object_pose_as_truth(protocol):
+    clean = make_sequence()
+    noisy = apply_noise(clean, protocol, seed=3)
+    np.testing.assert_array_equal(noisy.gt_object_rotvec, clean.object_rotvec)
+    np.testing.assert_array_equal(noisy.gt_object_transl, clean.object_transl)
+    moves_object = protocol in ("jitter", "estimator")
+    assert (np.abs(noisy.object_transl - clean.object_transl).max() > 1e-3) == moves_object
+
+
+def test_noise_keeps_a_true_object_pose_the_sequence_already_has():
+    clean = make_sequence()
+    truth = clean.object_transl + 0.01
+    seq = clean.replace(gt_object_rotvec=clean.object_rotvec, gt_object_transl=truth)
+    np.testing.assert_array_equal(apply_noise(seq, "estimator", seed=0).gt_object_transl, truth)
+    assert apply_noise(clean, "none").gt_object_rotvec is None  # no noise: nothing known to be true

@@ -59,6 +59,18 @@ def test_save_load_round_trip(tmp_path):
     assert back.object.mass == pytest.approx(0.2)
 
 
+def test_true_object_pose_is_saved_loaded_and_sliced(tmp_path):
+    rng = np.random.default_rng(3)
+    truth = {"gt_object_rotvec": rng.normal(size=(6, 3)), "gt_object_transl": rng.normal(size=(6, 3))}
+    seq = make_sequence(frames=6, **truth)
+    back = Sequence.load(seq.save(tmp_path / "toy.npz"))
+    part = seq.slice(2, 5)
+    for key, value in truth.items():
+        np.testing.assert_array_equal(getattr(back, key), value)
+        np.testing.assert_array_equal(getattr(part, key), value[2:5])
+    assert make_sequence().gt_object_rotvec is None
+
+
 def test_slice_and_per_frame_pose():
     seq = make_sequence(frames=6)
     assert not seq.per_frame_pose and seq.finger_pose_per_frame().shape == (6, 15)
@@ -77,6 +89,8 @@ def test_slice_and_per_frame_pose():
         ({"object_transl": np.full((5, 3), np.nan)}, "non-finite"),
         ({"fps": 0.0}, "fps must be positive"),
         ({"side": "middle"}, "side must be"),
+        ({"gt_object_rotvec": np.zeros((5, 3))}, "come together"),
+        ({"gt_object_rotvec": np.zeros((4, 3)), "gt_object_transl": np.zeros((4, 3))}, r"expected \(5, 3\)"),
     ],
 )
 def test_invalid_sequences_name_the_problem(changes, words):

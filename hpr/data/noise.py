@@ -24,8 +24,10 @@
   four figures on the benchmark by ``benchmarks/calibrate_noise.py``
   (``reports/benchmark.md``).
 
-Ground truth (``gt_joints``, ``gt_contact``, ``gt_hand_force``) is never touched; a
-shared finger pose becomes per frame under ``estimator`` only.
+Ground truth (``gt_joints``, ``gt_contact``, ``gt_hand_force``) is never touched, and
+every protocol but ``none`` records the clean object pose as ``gt_object_rotvec`` /
+``gt_object_transl`` (unless the sequence has them), so object pose errors can be
+scored; a shared finger pose becomes per frame under ``estimator`` only.
 Draws come from ``numpy.random.default_rng([seed, crc32(sequence name)])``: the same
 seed and sequence give the same noise, and different sequences of a data set get
 independent noise. The ``paper`` draws come first, so ``jitter`` with a seed has the
@@ -243,12 +245,21 @@ def apply_noise(
     meta["noise"] = {"protocol": protocol, "seed": int(seed), **asdict(params)}
     if protocol == "none":
         return sequence.replace(meta=meta)
+    # The clean object pose becomes the truth the refined one is scored against (a
+    # sequence that already names its true pose keeps it).
+    if sequence.gt_object_rotvec is None:
+        truth = {"gt_object_rotvec": sequence.object_rotvec.copy(), "gt_object_transl": sequence.object_transl.copy()}
+    else:
+        truth = {}
     if protocol == "estimator":
-        return sequence.replace(meta=meta, **_estimator_changes(sequence, params, rng))
+        return sequence.replace(meta=meta, **truth, **_estimator_changes(sequence, params, rng))
     if protocol == "calibrated":
         meta["noise"]["pose_sigma"] = CALIBRATED_POSE_SIGMA
     sigma = meta["noise"]["pose_sigma"]
-    changes: dict = {"hand_pose": sequence.hand_pose * rng.normal(1.0, sigma, size=sequence.hand_pose.shape)}
+    changes: dict = {
+        "hand_pose": sequence.hand_pose * rng.normal(1.0, sigma, size=sequence.hand_pose.shape),
+        **truth,
+    }
     if protocol == "jitter":
         t = sequence.num_frames
         sigma_r = np.deg2rad(params.rotation_sigma_deg)

@@ -18,7 +18,9 @@ estimator. Layout of the file:
 - ``betas`` (10,), ``gravity`` (3,) m/s^2;
 - optional ground truth: ``gt_contact`` (N,) in [0, 1] per object vertex,
   ``gt_hand_force`` (T, 3) newtons (hand on object, world frame),
-  ``gt_joints`` (T, 21, 3) metres, world frame, OpenPose order.
+  ``gt_joints`` (T, 21, 3) metres, world frame, OpenPose order,
+  ``gt_object_rotvec``, ``gt_object_transl`` (T, 3): the true object pose (both or
+  neither; :func:`hpr.data.noise.apply_noise` records the clean poses here).
 """
 
 from __future__ import annotations
@@ -48,7 +50,9 @@ FPS_RANGE = (0.1, 10_000.0)
 MAX_NCOMPS = 45
 
 _FLOAT_FIELDS = ("object_rotvec", "object_transl", "hand_global_orient", "hand_transl", "hand_pose", "betas", "gravity")
-_OPTIONAL_FLOAT_FIELDS = ("gt_contact", "gt_hand_force", "gt_joints")
+#: The optional ground-truth arrays (every copy, file and result carries them).
+GROUND_TRUTH_FIELDS = ("gt_contact", "gt_hand_force", "gt_joints", "gt_object_rotvec", "gt_object_transl")
+_OPTIONAL_FLOAT_FIELDS = GROUND_TRUTH_FIELDS
 #: Header keys and the Python types they must have (bool is not an int here).
 _HEADER_TYPES: dict[str, tuple[tuple[type, ...], str]] = {
     "name": ((str,), "a string"),
@@ -87,6 +91,8 @@ class Sequence:
     gt_contact: np.ndarray | None = None  # (N,)
     gt_hand_force: np.ndarray | None = None  # (T, 3)
     gt_joints: np.ndarray | None = None  # (T, 21, 3)
+    gt_object_rotvec: np.ndarray | None = None  # (T, 3)
+    gt_object_transl: np.ndarray | None = None  # (T, 3)
     meta: dict[str, Any] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
@@ -154,6 +160,12 @@ class Sequence:
             raise HprError(f"{where}: gt_hand_force has shape {self.gt_hand_force.shape}, expected ({t}, 3)")
         if self.gt_joints is not None and self.gt_joints.shape != (t, 21, 3):
             raise HprError(f"{where}: gt_joints has shape {self.gt_joints.shape}, expected ({t}, 21, 3)")
+        if (self.gt_object_rotvec is None) != (self.gt_object_transl is None):
+            raise HprError(f"{where}: gt_object_rotvec and gt_object_transl come together (the true object pose)")
+        for key in ("gt_object_rotvec", "gt_object_transl"):
+            arr = getattr(self, key)
+            if arr is not None and arr.shape != (t, 3):
+                raise HprError(f"{where}: {key} has shape {arr.shape}, expected ({t}, 3)")
         for key in _FLOAT_FIELDS + _OPTIONAL_FLOAT_FIELDS:
             value = getattr(self, key)
             if value is not None:
@@ -216,10 +228,9 @@ class Sequence:
         }
         if self.per_frame_pose:
             changes["hand_pose"] = self.hand_pose[pick]
-        if self.gt_hand_force is not None:
-            changes["gt_hand_force"] = self.gt_hand_force[pick]
-        if self.gt_joints is not None:
-            changes["gt_joints"] = self.gt_joints[pick]
+        for key in GROUND_TRUTH_FIELDS:
+            if key != "gt_contact" and getattr(self, key) is not None:  # gt_contact is per vertex
+                changes[key] = getattr(self, key)[pick]
         return self.replace(**changes)
 
     # --------------------------------------------------------------------- io
@@ -251,7 +262,7 @@ class Sequence:
             "betas": self.betas,
             "gravity": self.gravity,
         }
-        for key in ("gt_contact", "gt_hand_force", "gt_joints"):
+        for key in GROUND_TRUTH_FIELDS:
             if getattr(self, key) is not None:
                 arrays[key] = getattr(self, key)
         return write_npz_with_header(path, header, arrays)

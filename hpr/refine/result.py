@@ -19,7 +19,7 @@ from typing import Any
 
 import numpy as np
 
-from hpr.data.sequence import Sequence
+from hpr.data.sequence import GROUND_TRUTH_FIELDS, Sequence
 from hpr.errors import HprError
 from hpr.io import read_npz_with_header, write_json_atomic, write_npz_with_header
 from hpr.objects.mesh import ObjectMesh
@@ -37,7 +37,7 @@ _SEQUENCE_ARRAYS = (
     "betas",
     "gravity",
 )
-_SEQUENCE_OPTIONAL = ("gt_contact", "gt_hand_force", "gt_joints")
+_SEQUENCE_OPTIONAL = GROUND_TRUTH_FIELDS
 _SEQUENCE_HEADER = ("name", "side", "hand_model", "ncomps", "flat_hand_mean", "pose_space", "fps", "meta")
 _RESULT_ARRAYS = (
     "hand_vertices", "hand_joints", "normal_force", "friction_force", "contact_prob",
