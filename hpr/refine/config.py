@@ -213,8 +213,15 @@ class ScheduleConfig:
         30 mm to 2 mm).
     shuffle_batches : bool
         Visit the batches of an epoch in a random (seeded) order (hpr).
+    shared_grasp : bool
+        Before the first epoch, replace the object's per-frame poses (the epochs' start
+        and the object deviation's anchor) by the hand's pose at each frame composed
+        with the mean object pose in the hand's frame (:mod:`hpr.refine.shared_grasp`;
+        hpr, off by default). For static grasps, whose object does not move in the
+        hand, estimated by a pose estimator that places the object worse than the hand
+        (``--noise estimator``); wrong where the object slides or turns in the hand.
     penetration_first : bool
-        Before the first epoch, move the shared finger pose to the nearest pose (in the
+        Before the first epoch (after ``shared_grasp``), move the shared finger pose to the nearest pose (in the
         hand deviation's sense) whose hand lies no deeper than ``physics.d_pen`` in the
         object, by L-BFGS with the global poses at the input's
         (:mod:`hpr.refine.penetration_first`; hpr, off by default; needs a shared
@@ -248,6 +255,7 @@ class ScheduleConfig:
     z_start: float = 0.030
     z_end: float = 0.002
     shuffle_batches: bool = True
+    shared_grasp: bool = False
     penetration_first: bool = False
     penetration_first_weight: float = 1.0e3
     penetration_first_frames: int = 4

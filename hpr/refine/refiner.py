@@ -39,18 +39,14 @@ from hpr.hand.loading import load_hand_model
 from hpr.hand.model import HandModel
 from hpr.refine import energy as E
 from hpr.refine.config import RefineConfig, default_config
-from hpr.refine.contact import (
-    HandSurface,
-    NearVertexCache,
-    all_distances,
-    object_in_hand_frame,
-)
+from hpr.refine.contact import HandSurface, NearVertexCache, all_distances, object_in_hand_frame
 from hpr.refine.force_field import ForceField, contact_probability, z_schedule
 from hpr.refine.hand_penetration import HandPenetrationCache
 from hpr.refine.objective import BatchObjective
 from hpr.refine.penetration_first import finger_pose_out_of_object, frames_spread
 from hpr.refine.result import RefinementResult
 from hpr.refine.setup import MAX_SEED, make_batches, resolve_device, segment_vertex_index
+from hpr.refine.shared_grasp import shared_object_poses
 
 #: Short names for the progress bar.
 _SHORT = {"physics": "phy", "force_reg": "fr", "penetration": "pen", "hand_penetration": "hpen", "deviation": "dev",
@@ -136,7 +132,7 @@ class Refiner(BatchObjective):
         self._set_up_deviation_constants(pose)
         self._set_up_distances()
         self.scale_mean = cfg.physics.aggregate == "mean"
-        self._fingers_taken_out = False
+        self._first_stages_done = False
         self.setup_s = time.perf_counter() - t0
 
     # ---------------------------------------------------------------- set-up
@@ -254,19 +250,23 @@ class Refiner(BatchObjective):
             world.append(self._to_world(given, self.r0_hand[fr], self.t0_hand[fr]))
         self.hand0_world = torch.cat(world)  # (T, V, 3)
 
-    def _take_fingers_out_of_object(self) -> None:
-        """The optional first stage (:mod:`hpr.refine.penetration_first`), at the start
-        of :meth:`run` so that :meth:`initial_state` stays the input's."""
+    def _first_stages(self) -> None:
+        """Optional, at the start of :meth:`run` (:meth:`initial_state` stays the input's):
+        :mod:`hpr.refine.shared_grasp`, then :mod:`hpr.refine.penetration_first`."""
         s = self.cfg.schedule
-        k = torch.as_tensor(frames_spread(self.num_frames, s.penetration_first_frames), device=self.device)
-        poses = (self.r0_hand[k], self.t0_hand[k], self.r0_obj[k], self.x0_obj[k], self.wrist)
-        theta = finger_pose_out_of_object(
-            self.layer, self.finger[0], self.betas, poses, self.sequence.object,
-            allowance=self.cfg.physics.d_pen, weight=s.penetration_first_weight,
-        )  # fmt: skip
-        with torch.no_grad():
-            self.finger[0].copy_(theta)
-        self._fingers_taken_out = True
+        if s.shared_grasp:
+            poses = (self.r0_hand, self.t0_hand, self.r0_obj, self.x0_obj, self.wrist, self.com)
+            self.r0_obj, self.x0_obj = shared_object_poses(*poses)  # the anchors of the deviation too
+        if s.penetration_first:
+            k = torch.as_tensor(frames_spread(self.num_frames, s.penetration_first_frames), device=self.device)
+            poses = (self.r0_hand[k], self.t0_hand[k], self.r0_obj[k], self.x0_obj[k], self.wrist)
+            theta = finger_pose_out_of_object(
+                self.layer, self.finger[0], self.betas, poses, self.sequence.object,
+                allowance=self.cfg.physics.d_pen, weight=s.penetration_first_weight,
+            )  # fmt: skip
+            with torch.no_grad():
+                self.finger[0].copy_(theta)
+        self._first_stages_done = True
 
     def _set_up_distances(self) -> None:
         """How distances are found: the reference path's exact searches, or the fast
@@ -360,8 +360,8 @@ class Refiner(BatchObjective):
 
             bar = tqdm(total=cfg.schedule.epochs, desc="refine", unit="epoch", dynamic_ncols=True)
         try:
-            if cfg.schedule.penetration_first and not self._fingers_taken_out:
-                self._take_fingers_out_of_object()
+            if not self._first_stages_done:
+                self._first_stages()
                 first_stage_s = time.perf_counter() - t_start
                 snapshot = self._snapshot()
             for epoch in range(cfg.schedule.epochs):
@@ -417,7 +417,7 @@ class Refiner(BatchObjective):
         result.timings = {
             "setup_s": self.setup_s,
             "optimise_s": optimise_s,
-            "penetration_first_s": first_stage_s,
+            "first_stages_s": first_stage_s,
             "finalise_s": time.perf_counter() - tf,
             "total_s": self.setup_s + optimise_s + (time.perf_counter() - tf),
             "epoch_s": epoch_s,
@@ -577,11 +577,9 @@ def refine_and_score(
     sequence, config, seed, device, hand_model, progress, on_epoch
         As in :func:`refine`.
     score_initial : bool
-        Also score the input (False: ``initial`` is None and only the refined
-        columns are stored).
+        Also score the input (False: ``initial`` is None, only refined columns).
     mesh_metrics : bool
-        Add the mesh metrics (max penetration, intersection volume, ...), which need
-        the hand's faces and cost more.
+        Add the mesh metrics (max penetration, intersection volume, ...; slower).
 
     Returns
     -------

@@ -1,0 +1,105 @@
+"""The optional first stage that gives a static grasp one object pose in the hand's frame."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+from conftest import make_tiny_hand_model
+from scipy.spatial.transform import Rotation
+
+from hpr.config import load_config
+from hpr.data.noise import apply_noise
+from hpr.metrics import object_pose_error
+from hpr.refine import RefineConfig, Refiner
+from hpr.refine.shared_grasp import mean_rotation, shared_object_poses
+from hpr.testing import toy_sequence
+
+MODEL = make_tiny_hand_model()
+T64 = torch.float64
+
+
+def _t(x) -> torch.Tensor:
+    return torch.as_tensor(np.asarray(x), dtype=T64)
+
+
+def _hand_frames(num: int, rng):
+    r_hand = _t(Rotation.random(num, random_state=int(rng.integers(1000))).as_matrix())
+    t_hand = _t(rng.normal(scale=0.2, size=(num, 3)))
+    wrist = _t(rng.normal(scale=0.05, size=3))
+    origin = wrist + t_hand - torch.einsum("tij,j->ti", r_hand, wrist)
+    return r_hand, t_hand, wrist, origin
+
+
+def test_mean_rotation_is_a_rotation_at_the_centre_of_a_spread():
+    centre = Rotation.from_rotvec([0.3, -1.0, 2.0])
+    spread = Rotation.from_rotvec(np.random.default_rng(0).normal(scale=0.05, size=(400, 3)))
+    mean = mean_rotation(_t((spread * centre).as_matrix())).numpy()
+    assert np.allclose(mean @ mean.T, np.eye(3), atol=1e-12) and np.linalg.det(mean) == pytest.approx(1.0)
+    assert (Rotation.from_matrix(mean) * centre.inv()).magnitude() < 0.01  # 0.05 / sqrt(400) * a few
+    same = _t(np.repeat(centre.as_matrix()[None], 3, axis=0))
+    assert np.allclose(mean_rotation(same).numpy(), centre.as_matrix(), atol=1e-12)
+
+
+def test_a_rigidly_held_object_keeps_its_poses():
+    rng = np.random.default_rng(1)
+    r_hand, t_hand, wrist, origin = _hand_frames(20, rng)
+    q_rot, q_pos = _t(Rotation.from_rotvec([0.2, 0.1, -0.4]).as_matrix()), _t([0.03, -0.02, 0.05])
+    r_obj = r_hand @ q_rot
+    x_obj = torch.einsum("tij,j->ti", r_hand, q_pos) + origin
+    new_r, new_x = shared_object_poses(r_hand, t_hand, r_obj, x_obj, wrist, _t([0.01, 0.0, -0.02]))
+    assert torch.allclose(new_r, r_obj, atol=1e-12) and torch.allclose(new_x, x_obj, atol=1e-12)
+
+
+def test_noise_about_a_fixed_grasp_averages_out_and_the_centre_of_mass_is_the_mean():
+    rng = np.random.default_rng(2)
+    num = 200
+    r_hand, t_hand, wrist, origin = _hand_frames(num, rng)
+    com = _t([0.02, 0.01, -0.03])
+    q_rot = Rotation.from_rotvec([0.5, 0.0, 0.2])
+    q_com = np.array([0.04, 0.03, 0.0])  # the centre of mass in the hand's frame
+    # Each frame's object turned by its own noise about the centre of mass and moved by 2 cm.
+    turn = Rotation.from_rotvec(rng.normal(scale=0.1, size=(num, 3)))
+    r_rel = (turn * q_rot).as_matrix()
+    com_rel = q_com + rng.normal(scale=0.02, size=(num, 3))
+    r_obj = r_hand @ _t(r_rel)
+    com_world = torch.einsum("tij,tj->ti", r_hand, _t(com_rel)) + origin
+    x_obj = com_world - torch.einsum("tij,j->ti", r_obj, com)
+    new_r, new_x = shared_object_poses(r_hand, t_hand, r_obj, x_obj, wrist, com)
+    new_com_rel = torch.einsum("tji,tj->ti", r_hand, torch.einsum("tij,j->ti", new_r, com) + new_x - origin)
+    assert torch.allclose(new_com_rel, _t(com_rel.mean(axis=0)).expand(num, 3), atol=1e-12)
+    # Against the noise-free grasp: from about 3.5 cm (2 cm per axis) to a few mm.
+    truth_com = torch.einsum("tij,j->ti", r_hand, _t(q_com)) + origin
+    before = torch.linalg.norm(com_world - truth_com, dim=1).mean()
+    after = torch.linalg.norm(new_com_rel - _t(q_com), dim=1).mean()
+    assert before > 0.03 and after < 0.005
+    angle = Rotation.from_matrix((r_hand.transpose(1, 2) @ new_r).numpy()) * q_rot.inv()
+    assert angle.magnitude().max() < 0.03  # 0.1 rad per axis averaged over 200 frames
+
+
+def _cfg(*overrides: str) -> RefineConfig:
+    return load_config(RefineConfig, None, ["schedule.epochs=0", *overrides])
+
+
+def test_the_stage_moves_a_noisy_object_back_onto_the_hand_and_leaves_the_initial_row():
+    # 8 s of estimator noise, whose errors wander on a 0.5 s time scale: about 16
+    # independent draws to average, so the error should fall to well under 0.7 of it.
+    clean = toy_sequence(MODEL, num_frames=240, subdivisions=1)
+
+    def centre_error(seq) -> float:
+        e = object_pose_error(seq.object.vertices, seq.object_rotvec, seq.object_transl,
+                              clean.object_rotvec, clean.object_transl)  # fmt: skip
+        return e.center
+
+    ratios = []
+    for seed in range(3):
+        noisy = apply_noise(clean, "estimator", seed=seed)
+        refiner = Refiner(noisy, _cfg("schedule.shared_grasp=true"), hand_model=MODEL)
+        initial = refiner.initial_state()
+        result = refiner.run()
+        np.testing.assert_allclose(initial.sequence.object_transl, noisy.object_transl, atol=1e-6)  # the input
+        np.testing.assert_allclose(result.sequence.hand_transl, noisy.hand_transl, atol=1e-6)  # only the object moved
+        ratios.append(centre_error(result.sequence) / centre_error(noisy))
+    assert np.mean(ratios) < 0.7
+    off = Refiner(noisy, _cfg(), hand_model=MODEL).run()
+    np.testing.assert_allclose(off.sequence.object_transl, noisy.object_transl, atol=1e-6)  # float32 round trip
