@@ -448,3 +448,15 @@ def test_close_holes_appends_the_loop_centroids():
     assert field.vertices.shape == (len(mesh.vertices) + 1, 3) and field.topology.is_closed
     with pytest.raises(ValueError):
         MeshDistanceField(mesh.vertices)
+
+
+def test_no_points_give_no_distances():
+    # A near-vertex group of the refiner's cache can be empty (no object vertex near
+    # the hand in that frame): its distances are an empty array, not an error.
+    mesh = trimesh.creation.icosphere(subdivisions=1, radius=0.04)
+    topo = MeshTopology(mesh.faces)
+    verts = _t(mesh.vertices)
+    none = torch.zeros((0, 3), dtype=torch.float64)
+    for cand in (None, torch.zeros((0, 16), dtype=torch.long)):
+        out = signed_distance(none, verts, topo, candidates=cand)
+        assert out.distance.shape == (0,)

@@ -250,7 +250,7 @@ def signed_distance(
     cand = candidates.to(pts.device)
     if cand.dim() == 2:
         cand = cand.unsqueeze(0)
-    cand = cand.reshape(pts.shape[0], pts.shape[1], -1)
+    cand = cand.reshape(pts.shape[0], pts.shape[1], cand.shape[-1])  # not -1: P may be 0
     faces, _ = topology.on(pts.device)
     with torch.no_grad():
         best = torch.empty(pts.shape[:2], dtype=torch.long, device=pts.device)
