@@ -173,6 +173,9 @@ def test_presets_are_override_sets_of_the_defaults():
     contact = preset_config("contact")
     assert contact.weights.attraction > 0 and physical.weights.attraction == 0
     assert replace(contact, weights=physical.weights) == physical  # contact = physical + the prior
+    static = preset_config("static")
+    assert static.schedule.shared_grasp and not contact.schedule.shared_grasp
+    assert replace(static, schedule=contact.schedule) == contact  # static = contact + the shared grasp
     assert preset_overrides("physical", prefix="refine.")[0].startswith("refine.physics.")
     with pytest.raises(HprError, match="unknown refiner preset"):
         preset_overrides("fast")

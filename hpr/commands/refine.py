@@ -11,7 +11,7 @@ from hpr.errors import HprError
 
 #: The keys of hpr.refine.config.PRESETS and its DEFAULT_PRESET (not imported here:
 #: that loads torch, and the parser is built for every command; tests check that they agree).
-PRESET_NAMES = ("paper", "physical", "contact")
+PRESET_NAMES = ("paper", "physical", "contact", "static")
 DEFAULT_PRESET = "contact"
 
 
@@ -20,8 +20,8 @@ def add_preset_option(p: argparse.ArgumentParser) -> None:
     p.add_argument("--preset", choices=PRESET_NAMES, default=DEFAULT_PRESET,
                    help=f"refiner settings that --config and then --set change (default {DEFAULT_PRESET}, the best "
                    "measured): paper (the paper's settings exactly), physical (learned forces that can carry the "
-                   "object) or contact (physical, and fingertips near the object pulled onto it; "
-                   "hpr.refine.config.PRESETS)")  # fmt: skip
+                   "object), contact (physical, and fingertips near the object pulled onto it) or static (contact, and "
+                   "one object pose in the hand's frame for a static grasp; hpr.refine.config.PRESETS)")  # fmt: skip
 
 
 def add_refine_options(p: argparse.ArgumentParser) -> None:

@@ -19,7 +19,12 @@ about zero, while ``physical`` learns forces with a median cosine of 0.99 to the
 the motion needs and slightly better poses. ``contact`` adds hpr's fingertip contact
 prior (:class:`AttractionConfig`) to ``physical``, for the best poses and contact maps on
 both benchmarks (``reports/refine_quality.md``, ``reports/refine_diagnosis.md``); it is
-:data:`DEFAULT_PRESET`, what hpr uses wherever no config is given.
+:data:`DEFAULT_PRESET`, what hpr uses wherever no config is given. ``static`` adds
+``schedule.shared_grasp`` to ``contact``: one object pose in the hand's frame for the
+whole video, for static grasps (ContactPose's) whose object a pose estimator placed
+worse than the hand (``--noise estimator``; ``reports/refine_diagnosis.md``,
+"Estimator noise"). It is not the default because it glues the object to the hand,
+which is wrong wherever the object moves in the hand (a pick-up, as in DexYCB).
 """
 
 from __future__ import annotations
@@ -425,6 +430,9 @@ PRESETS: dict[str, tuple[str, ...]] = {
     "paper": (),
     "physical": _PHYSICAL,
     "contact": _PHYSICAL + ("weights.attraction=1e7",),
+    # contact, plus one object pose in the hand's frame (schedule.shared_grasp): for
+    # static grasps from an estimator that places the object worse than the hand.
+    "static": _PHYSICAL + ("weights.attraction=1e7", "schedule.shared_grasp=true"),
 }
 
 
