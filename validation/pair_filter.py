@@ -18,9 +18,8 @@ hull; before any pair's movement exceeds its budget it moves the state into the 
 scene and goes on there. So, as long as nothing moves ``margin / 2`` between two
 checks (see ``check_every``), a pair left out never comes within its contact distance
 while it is left out: the contacts, and therefore the simulation, are those of the
-full scene. Pairs far apart at frame 0 have large
-budgets, so a large object that turns a little in the hand (its far end sweeping
-centimetres) stays culled.
+full scene. Pairs far apart at frame 0 have large budgets, so a large object that
+turns a little in the hand (its far end sweeping centimetres) stays culled.
 """
 
 from __future__ import annotations
@@ -44,12 +43,6 @@ def pair_distances(scene, data, cap: float) -> np.ndarray:
         for j, o in enumerate(scene.object_geom_ids):
             out[i, j] = min(mujoco.mj_geomDistance(scene.model, data, int(h), int(o), cap, None), cap)
     return out
-
-
-def near_pairs(scene, data, margin: float) -> list[tuple[int, int]]:
-    """(hand geom, object geom) pairs closer than ``margin`` (metres) in ``data``'s state."""
-    near = pair_distances(scene, data, margin) < margin
-    return [(int(scene.hand_geom_ids[i]), int(scene.object_geom_ids[j])) for i, j in zip(*np.nonzero(near))]
 
 
 def filtered_model(scene, pairs: list[tuple[int, int]]):
