@@ -23,6 +23,8 @@ from __future__ import annotations
 
 import torch
 
+from hpr.refine.contact import object_in_hand_frame
+
 
 def mean_rotation(rotations: torch.Tensor) -> torch.Tensor:
     """(T, 3, 3) rotations -> (3, 3): the rotation nearest (Frobenius) to their sum."""
@@ -56,14 +58,11 @@ def shared_object_poses(
     Returns
     -------
     r_obj, x_obj : (T, 3, 3), (T, 3)
-        ``R_t Q`` and ``R_t q + c_t``, with ``(Q, q)`` the mean object pose in the
-        hand's frame and ``c_t = w + t_t - R_t w`` the hand frame's origin in the world.
+        ``R_t Q`` and ``R_t (q - w) + w + t_t``, with ``(Q, q)`` the mean object pose in
+        the hand's local frame (:func:`hpr.refine.contact.object_in_hand_frame`).
     """
-    origin = wrist + t_hand - torch.einsum("tij,j->ti", r_hand, wrist)  # (T, 3)
-    r_rel = r_hand.transpose(1, 2) @ r_obj
-    com_world = torch.einsum("tij,j->ti", r_obj, center_of_mass) + x_obj
-    com_rel = torch.einsum("tji,tj->ti", r_hand, com_world - origin)  # R_t^T (com - c_t)
-    q_rot = mean_rotation(r_rel)
-    q_pos = com_rel.mean(dim=0) - q_rot @ center_of_mass
-    new_r = r_hand @ q_rot
-    return new_r, torch.einsum("tij,j->ti", r_hand, q_pos) + origin
+    c, e = object_in_hand_frame(r_obj, x_obj, r_hand, t_hand, wrist)  # object -> hand-local, per frame
+    q_rot = mean_rotation(c)
+    q_pos = (c @ center_of_mass + e).mean(dim=0) - q_rot @ center_of_mass  # keeps the mean centre of mass
+    # Back to the world by the hand's own map of local points, R_t (u - w) + w + t_t.
+    return r_hand @ q_rot, torch.einsum("tij,j->ti", r_hand, q_pos - wrist) + wrist + t_hand
