@@ -175,7 +175,10 @@ def test_presets_are_override_sets_of_the_defaults():
     assert replace(contact, weights=physical.weights) == physical  # contact = physical + the prior
     static = preset_config("static")
     assert static.schedule.shared_grasp and not contact.schedule.shared_grasp
-    assert replace(static, schedule=contact.schedule) == contact  # static = contact + the shared grasp
+    assert static.schedule.pose_smoothing and static.schedule.penetration_first
+    assert static.weights.deviation == 0.1 * contact.weights.deviation
+    # static = contact + the pose stages + a weaker object deviation, nothing else
+    assert replace(static, schedule=contact.schedule, weights=contact.weights) == contact
     assert preset_overrides("physical", prefix="refine.")[0].startswith("refine.physics.")
     with pytest.raises(HprError, match="unknown refiner preset"):
         preset_overrides("fast")

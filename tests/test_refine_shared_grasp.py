@@ -12,7 +12,7 @@ from hpr.config import load_config
 from hpr.data.noise import apply_noise
 from hpr.metrics import object_pose_error
 from hpr.refine import RefineConfig, Refiner
-from hpr.refine.shared_grasp import mean_rotation, shared_object_poses
+from hpr.refine.shared_grasp import fused_hand_rotations, mean_rotation, prepared_poses, shared_object_poses
 from hpr.testing import toy_sequence
 
 MODEL = make_tiny_hand_model()
@@ -77,6 +77,66 @@ def test_noise_about_a_fixed_grasp_averages_out_and_the_centre_of_mass_is_the_me
     assert angle.magnitude().max() < 0.03  # 0.1 rad per axis averaged over 200 frames
 
 
+def _smooth_turn(num: int) -> torch.Tensor:
+    """(num, 3, 3) rotations of a steady turn, a few degrees per frame."""
+    return _t(Rotation.from_rotvec(np.linspace(0.0, 1.2, num)[:, None] * np.array([0.6, -0.2, 0.77])).as_matrix())
+
+
+def _jittered(r: torch.Tensor, sigma: float, seed: int) -> torch.Tensor:
+    noise = Rotation.from_rotvec(np.random.default_rng(seed).normal(scale=sigma, size=(len(r), 3)))
+    return _t(noise.as_matrix()) @ r
+
+
+def _angles(a: torch.Tensor, b: torch.Tensor) -> np.ndarray:
+    return Rotation.from_matrix((a @ b.transpose(1, 2)).numpy()).magnitude()
+
+
+def test_the_fused_hand_rotation_trusts_the_steadier_estimate():
+    truth, q_rot = _smooth_turn(150), _t(Rotation.from_rotvec([0.4, 0.1, -0.3]).as_matrix())
+    noisy_hand, noisy_obj = _jittered(truth, 0.04, 0), _jittered(truth, 0.04, 1) @ q_rot
+    exact_obj = truth @ q_rot
+    # An exact object fixes a jittered hand; an exact hand stays as it is.
+    assert _angles(fused_hand_rotations(noisy_hand, exact_obj, q_rot), truth).mean() < 0.05 * 0.04
+    assert _angles(fused_hand_rotations(truth, noisy_obj, q_rot), truth).mean() < 0.05 * 0.04
+    # Two equally noisy estimates: the error falls by about sqrt(2).
+    both = _angles(fused_hand_rotations(noisy_hand, noisy_obj, q_rot), truth).mean()
+    assert both < 0.8 * _angles(noisy_hand, truth).mean()
+
+
+def test_exact_input_passes_every_pose_stage_unchanged():
+    rng = np.random.default_rng(3)
+    num = 90
+    r_hand = _smooth_turn(num)
+    wrist = _t([0.01, -0.02, 0.03])
+    t_hand = _t(
+        np.linspace(0.0, 0.3, num)[:, None] * np.array([1.0, 0.5, -0.2]) + 0.1 * np.sin(np.arange(num) / 15)[:, None]
+    )
+    origin = wrist + t_hand - torch.einsum("tij,j->ti", r_hand, wrist)
+    q_rot, q_pos = _t(Rotation.from_rotvec([0.2, 0.1, -0.4]).as_matrix()), _t(rng.normal(scale=0.05, size=3))
+    r_obj, x_obj = r_hand @ q_rot, torch.einsum("tij,j->ti", r_hand, q_pos) + origin
+    poses = (r_hand, t_hand, r_obj, x_obj)
+    for shared in (False, True):
+        for smooth in (False, True):
+            out = prepared_poses(*poses, wrist, _t([0.0, 0.01, 0.0]), shared_grasp=shared, smooth=smooth)
+            for a, b in zip(out, poses):
+                torch.testing.assert_close(a, b, atol=1e-12, rtol=0)
+                assert shared or torch.equal(a, b)  # smoothing that picks no strength changes no bit
+
+
+def test_smoothing_takes_out_a_hand_s_jitter_and_keeps_its_motion():
+    truth = _smooth_turn(200)
+    wrist = _t([0.0, 0.0, 0.0])
+    t_hand = _t(np.random.default_rng(4).normal(scale=0.003, size=(200, 3)))  # a jittered wrist too
+    noisy = _jittered(truth, 0.03, 5)
+    r_obj, x_obj = noisy.clone(), t_hand.clone()
+    r_hand, new_t, new_r_obj, _ = prepared_poses(
+        noisy, t_hand, r_obj, x_obj, wrist, wrist, shared_grasp=False, smooth=True
+    )
+    assert _angles(r_hand, truth).mean() < 0.5 * _angles(noisy, truth).mean()
+    assert torch.linalg.norm(new_t, dim=1).mean() < 0.5 * torch.linalg.norm(t_hand, dim=1).mean()
+    assert _angles(new_r_obj, truth).mean() < 0.5 * _angles(noisy, truth).mean()  # the object, smoothed alone
+
+
 def _cfg(*overrides: str) -> RefineConfig:
     return load_config(RefineConfig, None, ["schedule.epochs=0", *overrides])
 
@@ -91,15 +151,27 @@ def test_the_stage_moves_a_noisy_object_back_onto_the_hand_and_leaves_the_initia
                               clean.object_rotvec, clean.object_transl)  # fmt: skip
         return e.center
 
-    ratios = []
+    def hand_rotation_error(seq) -> float:
+        rel = Rotation.from_rotvec(seq.hand_global_orient) * Rotation.from_rotvec(clean.hand_global_orient).inv()
+        return float(rel.magnitude().mean())
+
+    ratios, rotation_ratios = [], []
     for seed in range(3):
         noisy = apply_noise(clean, "estimator", seed=seed)
         refiner = Refiner(noisy, _cfg("schedule.shared_grasp=true"), hand_model=MODEL)
         initial = refiner.initial_state()
         result = refiner.run()
         np.testing.assert_allclose(initial.sequence.object_transl, noisy.object_transl, atol=1e-6)  # the input
-        np.testing.assert_allclose(result.sequence.hand_transl, noisy.hand_transl, atol=1e-6)  # only the object moved
+        np.testing.assert_allclose(result.sequence.hand_transl, noisy.hand_transl, atol=1e-6)  # the wrist stays
         ratios.append(centre_error(result.sequence) / centre_error(noisy))
+        smoothed = Refiner(noisy, _cfg("schedule.shared_grasp=true", "schedule.pose_smoothing=true"), hand_model=MODEL)
+        np.testing.assert_allclose(
+            smoothed.initial_state().sequence.hand_global_orient, noisy.hand_global_orient, atol=1e-6
+        )
+        rotation_ratios.append(hand_rotation_error(smoothed.run().sequence) / hand_rotation_error(noisy))
     assert np.mean(ratios) < 0.7
+    # The hand's rotation error falls too: smoothing takes out its white part (35 % of
+    # the variance) and the object's rotation is a second estimate of it.
+    assert np.mean(rotation_ratios) < 0.9
     off = Refiner(noisy, _cfg(), hand_model=MODEL).run()
     np.testing.assert_allclose(off.sequence.object_transl, noisy.object_transl, atol=1e-6)  # float32 round trip

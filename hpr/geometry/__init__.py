@@ -14,6 +14,8 @@
 - :mod:`hpr.geometry.sdf`                  :class:`~hpr.geometry.sdf.ObjectSDF`, a rigid object's distance grid,
                                            cached on disk
 - :mod:`hpr.geometry.surface`              per-vertex surface quantities (vertex areas)
+- :mod:`hpr.geometry.smoothing`            smoothing of pose trajectories over time (Whittaker), its strength
+                                           by cross-validation
 
 Imports run one way: triangles <- topology <- bvh <- distances, which also uses
 distance_strategies and parity; sdf uses distances, topology and triangles.

@@ -23,8 +23,10 @@ both benchmarks (``reports/refine_quality.md``, ``reports/refine_diagnosis.md``)
 ``schedule.shared_grasp`` to ``contact``: one object pose in the hand's frame for the
 whole video, for static grasps (ContactPose's) whose object a pose estimator placed
 worse than the hand (``--noise estimator``; ``reports/refine_diagnosis.md``,
-"Estimator noise"). It is not the default because it glues the object to the hand,
-which is wrong wherever the object moves in the hand (a pick-up, as in DexYCB).
+"Estimator noise"), with ``schedule.pose_smoothing``, ``schedule.penetration_first``
+and the object's deviation weight 10x lower (2e5), so that the less certain estimate
+moves more. It is not the default because it glues the object to the hand, which is
+wrong wherever the object moves in the hand (a pick-up, as in DexYCB).
 """
 
 from __future__ import annotations
@@ -225,15 +227,25 @@ class ScheduleConfig:
         hpr, off by default). For static grasps, whose object does not move in the
         hand, estimated by a pose estimator that places the object worse than the hand
         (``--noise estimator``); wrong where the object slides or turns in the hand.
+        The hand's rotation is then also averaged with the object's estimate of it,
+        each weighted by the other's frame-to-frame jitter.
+    pose_smoothing : bool
+        Before the first epoch (after ``shared_grasp``'s averages), smooth the hand's
+        rotation and wrist (and, without ``shared_grasp``, the object's rotation and
+        centre of mass) over time, each with the strength that generalised
+        cross-validation picks for it (:mod:`hpr.geometry.smoothing`; hpr, off by
+        default): it removes the frame-to-frame part of an estimator's error and
+        leaves exact input nearly as it is.
     penetration_first : bool
-        Before the first epoch (after ``shared_grasp``), move the shared finger pose to the nearest pose (in the
-        hand deviation's sense) whose hand lies no deeper than ``physics.d_pen`` in the
-        object, by L-BFGS with the global poses at the input's
+        Before the first epoch (after the two above), move the shared finger pose to
+        the nearest pose (in the hand deviation's sense) whose hand lies no deeper than
+        ``physics.d_pen`` in the object, by L-BFGS with the global poses at the input's
         (:mod:`hpr.refine.penetration_first`; hpr, off by default; needs a shared
         finger pose). Adam's per-coefficient steps do not bring a deep fingertip out.
-        On benchmark v2 it resolves the deep starts but lowers the mean MPJPE no
-        further than slower global poses do (``reports/refine_diagnosis.md``, "Deep
-        starts"), so no preset uses it.
+        With the calibrated noise on benchmark v2 it resolves the deep starts but lowers
+        the mean MPJPE no further than slower global poses do
+        (``reports/refine_diagnosis.md``, "Deep starts"); the ``static`` preset uses it,
+        after the pose stages have moved the object.
     penetration_first_weight : float
         Weight of that stage's squared hinge against its deviation (hpr: 1e3). At frame 0
         on benchmark v2's split 0 (``benchmarks/contact_oracle.py --mode penetration``)
@@ -261,6 +273,7 @@ class ScheduleConfig:
     z_end: float = 0.002
     shuffle_batches: bool = True
     shared_grasp: bool = False
+    pose_smoothing: bool = False
     penetration_first: bool = False
     penetration_first_weight: float = 1.0e3
     penetration_first_frames: int = 4
@@ -430,9 +443,13 @@ PRESETS: dict[str, tuple[str, ...]] = {
     "paper": (),
     "physical": _PHYSICAL,
     "contact": _PHYSICAL + ("weights.attraction=1e7",),
-    # contact, plus one object pose in the hand's frame (schedule.shared_grasp): for
-    # static grasps from an estimator that places the object worse than the hand.
-    "static": _PHYSICAL + ("weights.attraction=1e7", "schedule.shared_grasp=true"),
+    # contact, plus one object pose in the hand's frame fused with the hand's and both
+    # smoothed, the fingers taken out of the object first, and an object deviation ten
+    # times weaker than the hand's: for static grasps from an estimator that places the
+    # object worse than the hand (reports/refine_diagnosis.md, "Estimator noise").
+    "static": _PHYSICAL
+    + ("weights.attraction=1e7", "schedule.shared_grasp=true", "schedule.pose_smoothing=true")
+    + ("schedule.penetration_first=true", "weights.deviation=2e5"),
 }
 
 

@@ -46,7 +46,7 @@ from hpr.refine.objective import BatchObjective
 from hpr.refine.penetration_first import finger_pose_out_of_object, frames_spread
 from hpr.refine.result import RefinementResult
 from hpr.refine.setup import MAX_SEED, make_batches, resolve_device, segment_vertex_index
-from hpr.refine.shared_grasp import shared_object_poses
+from hpr.refine.shared_grasp import prepared_poses
 
 #: Short names for the progress bar.
 _SHORT = {"physics": "phy", "force_reg": "fr", "penetration": "pen", "hand_penetration": "hpen", "deviation": "dev",
@@ -252,11 +252,14 @@ class Refiner(BatchObjective):
 
     def _first_stages(self) -> None:
         """Optional, at the start of :meth:`run` (:meth:`initial_state` stays the input's):
-        :mod:`hpr.refine.shared_grasp`, then :mod:`hpr.refine.penetration_first`."""
+        :mod:`hpr.refine.shared_grasp` (shared grasp, smoothing), then
+        :mod:`hpr.refine.penetration_first`."""
         s = self.cfg.schedule
-        if s.shared_grasp:
+        if s.shared_grasp or s.pose_smoothing:
             poses = (self.r0_hand, self.t0_hand, self.r0_obj, self.x0_obj, self.wrist, self.com)
-            self.r0_obj, self.x0_obj = shared_object_poses(*poses)  # the anchors of the deviation too
+            poses = prepared_poses(*poses, shared_grasp=s.shared_grasp, smooth=s.pose_smoothing)
+            self.r0_hand, self.t0_hand, self.r0_obj, self.x0_obj = poses  # the deviations' anchors too
+            self._set_up_deviation_constants(self.sequence.finger_pose_per_frame())
         if s.penetration_first:
             k = torch.as_tensor(frames_spread(self.num_frames, s.penetration_first_frames), device=self.device)
             poses = (self.r0_hand[k], self.t0_hand[k], self.r0_obj[k], self.x0_obj[k], self.wrist)
