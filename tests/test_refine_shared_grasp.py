@@ -175,3 +175,15 @@ def test_the_stage_moves_a_noisy_object_back_onto_the_hand_and_leaves_the_initia
     assert np.mean(rotation_ratios) < 0.9
     off = Refiner(noisy, _cfg(), hand_model=MODEL).run()
     np.testing.assert_allclose(off.sequence.object_transl, noisy.object_transl, atol=1e-6)  # float32 round trip
+
+
+def test_smoothing_changes_nothing_where_the_global_poses_carry_no_noise():
+    # The paper's noise touches the fingers only: cross-validation picks no smoothing,
+    # so a refinement with the stage is the one without it, bit for bit.
+    noisy = apply_noise(toy_sequence(MODEL, num_frames=30, subdivisions=1), "paper", seed=0)
+    runs = [
+        Refiner(noisy, _cfg("schedule.epochs=1", f"schedule.pose_smoothing={on}"), hand_model=MODEL).run()
+        for on in ("false", "true")
+    ]
+    for field in ("hand_global_orient", "hand_transl", "hand_pose", "object_rotvec", "object_transl"):
+        assert np.array_equal(getattr(runs[0].sequence, field), getattr(runs[1].sequence, field)), field
