@@ -12,7 +12,13 @@ from hpr.config import load_config
 from hpr.data.noise import apply_noise
 from hpr.metrics import object_pose_error
 from hpr.refine import RefineConfig, Refiner
-from hpr.refine.shared_grasp import fused_hand_rotations, mean_rotation, prepared_poses, shared_object_poses
+from hpr.refine.shared_grasp import (
+    fused_hand_rotations,
+    held_object_poses,
+    mean_relative_pose,
+    mean_rotation,
+    prepared_poses,
+)
 from hpr.testing import toy_sequence
 
 MODEL = make_tiny_hand_model()
@@ -47,8 +53,9 @@ def test_a_rigidly_held_object_keeps_its_poses():
     q_rot, q_pos = _t(Rotation.from_rotvec([0.2, 0.1, -0.4]).as_matrix()), _t([0.03, -0.02, 0.05])
     r_obj = r_hand @ q_rot
     x_obj = torch.einsum("tij,j->ti", r_hand, q_pos) + origin
-    new_r, new_x = shared_object_poses(r_hand, t_hand, r_obj, x_obj, wrist, _t([0.01, 0.0, -0.02]))
-    assert torch.allclose(new_r, r_obj, atol=1e-12) and torch.allclose(new_x, x_obj, atol=1e-12)
+    new = prepared_poses(r_hand, t_hand, r_obj, x_obj, wrist, _t([0.01, 0.0, -0.02]), shared_grasp=True, smooth=False)
+    for a, b in zip(new, (r_hand, t_hand, r_obj, x_obj)):
+        assert torch.allclose(a, b, atol=1e-12)
 
 
 def test_noise_about_a_fixed_grasp_averages_out_and_the_centre_of_mass_is_the_mean():
@@ -65,7 +72,9 @@ def test_noise_about_a_fixed_grasp_averages_out_and_the_centre_of_mass_is_the_me
     r_obj = r_hand @ _t(r_rel)
     com_world = torch.einsum("tij,tj->ti", r_hand, _t(com_rel)) + origin
     x_obj = com_world - torch.einsum("tij,j->ti", r_obj, com)
-    new_r, new_x = shared_object_poses(r_hand, t_hand, r_obj, x_obj, wrist, com)
+    new_r, new_x = held_object_poses(
+        r_hand, t_hand, *mean_relative_pose(r_hand, t_hand, r_obj, x_obj, wrist, com), wrist
+    )
     new_com_rel = torch.einsum("tji,tj->ti", r_hand, torch.einsum("tij,j->ti", new_r, com) + new_x - origin)
     assert torch.allclose(new_com_rel, _t(com_rel.mean(axis=0)).expand(num, 3), atol=1e-12)
     # Against the noise-free grasp: from about 3.5 cm (2 cm per axis) to a few mm.

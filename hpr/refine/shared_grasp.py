@@ -61,24 +61,6 @@ def mean_rotation(rotations: torch.Tensor) -> torch.Tensor:
 def mean_relative_pose(r_hand, t_hand, r_obj, x_obj, wrist, center_of_mass) -> tuple[torch.Tensor, torch.Tensor]:
     """The mean object-to-hand-local pose ``(Q, q)``: ``u = Q v + q`` for object points ``v``.
 
-    Shapes as in :func:`shared_object_poses`; returns (3, 3) and (3,).
-    """
-    c, e = object_in_hand_frame(r_obj, x_obj, r_hand, t_hand, wrist)  # object -> hand-local, per frame
-    q_rot = mean_rotation(c)
-    q_pos = (c @ center_of_mass + e).mean(dim=0) - q_rot @ center_of_mass  # keeps the mean centre of mass
-    return q_rot, q_pos
-
-
-def shared_object_poses(
-    r_hand: torch.Tensor,
-    t_hand: torch.Tensor,
-    r_obj: torch.Tensor,
-    x_obj: torch.Tensor,
-    wrist: torch.Tensor,
-    center_of_mass: torch.Tensor,
-) -> tuple[torch.Tensor, torch.Tensor]:
-    """Object poses that keep one pose in the hand's frame, the mean of the given ones.
-
     Parameters
     ----------
     r_hand, t_hand : (T, 3, 3), (T, 3)
@@ -92,17 +74,35 @@ def shared_object_poses(
 
     Returns
     -------
-    r_obj, x_obj : (T, 3, 3), (T, 3)
-        ``R_t Q`` and ``R_t (q - w) + w + t_t``, with ``(Q, q)`` the mean object pose in
-        the hand's local frame (:func:`mean_relative_pose`).
+    q_rot, q_pos : (3, 3), (3,)
+        The chordal mean rotation, and the translation that puts the centre of mass at
+        its mean position in the hand's frame.
     """
-    q_rot, q_pos = mean_relative_pose(r_hand, t_hand, r_obj, x_obj, wrist, center_of_mass)
-    return _compose(r_hand, t_hand, q_rot, q_pos, wrist)
+    c, e = object_in_hand_frame(r_obj, x_obj, r_hand, t_hand, wrist)  # object -> hand-local, per frame
+    q_rot = mean_rotation(c)
+    q_pos = (c @ center_of_mass + e).mean(dim=0) - q_rot @ center_of_mass  # keeps the mean centre of mass
+    return q_rot, q_pos
 
 
-def _compose(r_hand, t_hand, q_rot, q_pos, wrist):
-    """World object poses of a fixed hand-local object pose: the hand's own map of local
-    points, ``R_t (u - w) + w + t_t``."""
+def held_object_poses(
+    r_hand: torch.Tensor, t_hand: torch.Tensor, q_rot: torch.Tensor, q_pos: torch.Tensor, wrist: torch.Tensor
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """World object poses of one object pose ``(Q, q)`` in the hand's local frame.
+
+    Parameters
+    ----------
+    r_hand, t_hand : (T, 3, 3), (T, 3)
+        The hand's global rotation (about ``wrist``) and translation per frame.
+    q_rot, q_pos : (3, 3), (3,)
+        The object-to-hand-local pose (:func:`mean_relative_pose`).
+    wrist : (3,)
+        The hand's rest wrist joint, local frame.
+
+    Returns
+    -------
+    r_obj, x_obj : (T, 3, 3), (T, 3)
+        ``R_t Q`` and ``R_t (q - w) + w + t_t``: the hand's own map of local points.
+    """
     return r_hand @ q_rot, torch.einsum("tij,j->ti", r_hand, q_pos - wrist) + wrist + t_hand
 
 
@@ -170,7 +170,7 @@ def prepared_poses(
     Parameters
     ----------
     r_hand, t_hand, r_obj, x_obj, wrist, center_of_mass
-        As in :func:`shared_object_poses`.
+        As in :func:`mean_relative_pose`.
     shared_grasp : bool
         One object pose in the hand's frame, and the hand's rotation fused with the
         object's.
@@ -193,5 +193,5 @@ def prepared_poses(
             shift = smoothing_shift(r_obj @ center_of_mass + x_obj)
             r_obj, x_obj = r_new, x_obj + shift - (r_new - r_obj) @ center_of_mass
     if shared_grasp:
-        r_obj, x_obj = _compose(r_hand, t_hand, q_rot, q_pos, wrist)
+        r_obj, x_obj = held_object_poses(r_hand, t_hand, q_rot, q_pos, wrist)
     return r_hand, t_hand, r_obj, x_obj
