@@ -4,9 +4,9 @@ For every grasp of a ContactPose-layout benchmark, under one noise protocol, the
 hand's and object's global poses go through :func:`hpr.refine.shared_grasp.prepared_poses`
 (the stages ``schedule.shared_grasp`` and ``schedule.pose_smoothing`` run before the
 first epoch) with the finger pose at the per-frame mean (the refiner's start), and are
-scored against the clean poses. Two reference rows bound what any global-pose stage
-can do: the noisy start with the true global hand pose (``true hand pose``), which
-leaves only the finger error.
+scored against the clean poses. A reference row bounds what any global-pose stage can
+do: the noisy start with the true global hand pose (``true hand pose``), which leaves
+only the finger error.
 
 Usage (repository root)::
 

@@ -21,7 +21,8 @@ def add_preset_option(p: argparse.ArgumentParser) -> None:
                    help=f"refiner settings that --config and then --set change (default {DEFAULT_PRESET}, the best "
                    "measured): paper (the paper's settings exactly), physical (learned forces that can carry the "
                    "object), contact (physical, and fingertips near the object pulled onto it) or static (contact, and "
-                   "one object pose in the hand's frame for a static grasp; hpr.refine.config.PRESETS)")  # fmt: skip
+                   "one object pose in the hand's frame, smoothed global poses and the fingers taken out of the object "
+                   "first, for a static grasp; hpr.refine.config.PRESETS)")  # fmt: skip
 
 
 def add_refine_options(p: argparse.ArgumentParser) -> None:

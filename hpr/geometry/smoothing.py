@@ -26,15 +26,21 @@ from scipy.sparse.linalg import splu
 from hpr.geometry.rotations import matrix_to_quat_wxyz_np, quat_wxyz_to_matrix_np
 
 
-def smooth_series(values: np.ndarray, lam: float) -> np.ndarray:
+def _second_difference_matrix(t: int) -> sparse.spmatrix:
+    """The (T-2, T) matrix D of the roughness penalty, rows ``[1, -2, 1]``."""
+    return sparse.diags([1.0, -2.0, 1.0], [0, 1, 2], shape=(t - 2, t))
+
+
+def smooth_series(values: np.ndarray, lam: float | None) -> np.ndarray:
     """Whittaker-smoothed copy of a trajectory.
 
     Parameters
     ----------
     values : (T, ...) float
         One row per frame.
-    lam : float
-        Roughness penalty, >= 0 (0 returns a copy).
+    lam : float or None
+        Roughness penalty, >= 0 (0 returns a copy); None: the one :func:`gcv_strength`
+        picks for ``values``.
 
     Returns
     -------
@@ -42,9 +48,11 @@ def smooth_series(values: np.ndarray, lam: float) -> np.ndarray:
     """
     y = np.asarray(values, dtype=np.float64)
     t = y.shape[0]
+    if lam is None:
+        lam = gcv_strength(y)
     if lam <= 0.0 or t < 3:
         return y.copy()
-    d = sparse.diags([1.0, -2.0, 1.0], [0, 1, 2], shape=(t - 2, t))
+    d = _second_difference_matrix(t)
     system = (sparse.identity(t) + lam * (d.T @ d)).tocsc()
     flat = y.reshape(t, -1)
     return splu(system).solve(flat).reshape(y.shape)
@@ -60,21 +68,28 @@ def continuous_quaternions(matrices: np.ndarray) -> np.ndarray:
     return q
 
 
-def smooth_rotations(matrices: np.ndarray, lam: float) -> np.ndarray:
+def smooth_rotations(matrices: np.ndarray, lam: float | None) -> np.ndarray:
     """Whittaker-smoothed rotation trajectory (see the module docstring).
 
     Parameters
     ----------
     matrices : (T, 3, 3) float
-    lam : float
+    lam : float or None
+        As in :func:`smooth_series`; None picks it for the continuous quaternions.
 
     Returns
     -------
     (T, 3, 3) float64
+        A copy of ``matrices`` where the strength is 0.
     """
-    if lam <= 0.0 or len(matrices) < 3:
+    if len(matrices) < 3:
         return np.array(matrices, dtype=np.float64)
-    q = smooth_series(continuous_quaternions(matrices), lam)
+    q = continuous_quaternions(matrices)
+    if lam is None:
+        lam = gcv_strength(q)
+    if lam <= 0.0:
+        return np.array(matrices, dtype=np.float64)
+    q = smooth_series(q, lam)
     return quat_wxyz_to_matrix_np(q / np.linalg.norm(q, axis=1, keepdims=True))
 
 
@@ -82,7 +97,7 @@ def _penalty_eigenvalues(t: int) -> np.ndarray:
     """Eigenvalues of ``D^T D`` for the (T-2, T) second-difference matrix D."""
     from scipy.linalg import eigvals_banded
 
-    d = sparse.diags([1.0, -2.0, 1.0], [0, 1, 2], shape=(t - 2, t))
+    d = _second_difference_matrix(t)
     m = (d.T @ d).todia()
     bands = np.zeros((3, t))
     for k in range(3):  # upper form: bands[2 - k, j] = M[j - k, j]

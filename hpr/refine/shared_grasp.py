@@ -41,7 +41,7 @@ from __future__ import annotations
 import torch
 
 from hpr.geometry.rotations import axis_angle_to_matrix
-from hpr.geometry.smoothing import continuous_quaternions, gcv_strength, smooth_rotations, smooth_series
+from hpr.geometry.smoothing import smooth_rotations, smooth_series
 from hpr.refine.contact import object_in_hand_frame
 from hpr.refine.energy import angular_kinematics, relative_rotvec
 
@@ -142,8 +142,7 @@ def smoothed_rotations(rotation: torch.Tensor) -> torch.Tensor:
     """(T, 3, 3) rotations smoothed over time with the strength that generalised
     cross-validation picks (:mod:`hpr.geometry.smoothing`); exactly the input where it
     picks none (a trajectory without noise). Same dtype and device."""
-    r = rotation.detach().cpu().numpy()
-    out = smooth_rotations(r, gcv_strength(continuous_quaternions(r)))
+    out = smooth_rotations(rotation.detach().cpu().numpy(), None)
     return torch.as_tensor(out, dtype=rotation.dtype, device=rotation.device)
 
 
@@ -151,7 +150,7 @@ def smoothing_shift(points: torch.Tensor) -> torch.Tensor:
     """(T, 3) -> (T, 3): what smoothing (as :func:`smoothed_rotations`) adds to a point
     trajectory; exactly zero where it picks none."""
     p = points.detach().cpu().numpy()
-    return torch.as_tensor(smooth_series(p, gcv_strength(p)) - p, dtype=points.dtype, device=points.device)
+    return torch.as_tensor(smooth_series(p, None) - p, dtype=points.dtype, device=points.device)
 
 
 def prepared_poses(
