@@ -57,6 +57,42 @@ def test_a_deep_hand_is_taken_out_to_about_the_allowance_by_the_fingers_alone(to
     assert np.linalg.norm(result.sequence.hand_pose - deep.hand_pose) > 0.1
 
 
+def _relative_poses(seq):
+    from hpr.geometry.rotations import axis_angle_to_matrix_np
+
+    r_hand, r_obj = axis_angle_to_matrix_np(seq.hand_global_orient), axis_angle_to_matrix_np(seq.object_rotvec)
+    rotation = np.einsum("tji,tjk->tik", r_hand, r_obj)
+    offset = np.einsum("tji,tj->ti", r_hand, seq.object_transl - seq.hand_transl)
+    return rotation, offset
+
+
+def test_moving_the_object_instead_takes_a_deep_hand_out_and_keeps_the_fingers(toy):
+    deep = toy.replace(hand_transl=toy.hand_transl + np.array([0.0, 0.006, 0.0]))
+    cfg = _cfg("schedule.penetration_first=true", "schedule.penetration_first_moves=object")
+    result = Refiner(deep, cfg, hand_model=MODEL).run()
+    without = Refiner(deep, _cfg(), hand_model=MODEL).run()
+    assert _deepest_mm(result) < 2.5
+    np.testing.assert_array_equal(result.sequence.hand_pose, without.sequence.hand_pose)
+    for key in ("hand_transl", "hand_global_orient"):
+        np.testing.assert_array_equal(getattr(result.sequence, key), getattr(without.sequence, key))
+    moved = np.linalg.norm(result.sequence.object_transl - without.sequence.object_transl, axis=1)
+    assert moved.min() > 0.003  # about the 5 mm beyond the allowance, in every frame
+    # One rigid motion in the hand's frame: each frame's relative pose changed alike.
+    (r0, o0), (r1, o1) = _relative_poses(without.sequence), _relative_poses(result.sequence)
+    change = np.einsum("tij,tkj->tik", r1, r0)
+    np.testing.assert_allclose(change, np.broadcast_to(change[0], change.shape), atol=1e-5)
+    shift = o1 - np.einsum("tij,tj->ti", change, o0)
+    np.testing.assert_allclose(shift, np.broadcast_to(shift[0], shift.shape), atol=1e-6)
+
+
+def test_moving_the_object_leaves_a_hand_within_the_allowance_exactly_as_it_is(toy):
+    cfg = _cfg("schedule.penetration_first=true", "schedule.penetration_first_moves=object")
+    result = Refiner(toy, cfg, hand_model=MODEL).run()
+    without = Refiner(toy, _cfg(), hand_model=MODEL).run()
+    for key in ("hand_pose", "object_transl", "object_rotvec"):
+        np.testing.assert_array_equal(getattr(result.sequence, key), getattr(without.sequence, key))
+
+
 def test_a_hand_within_the_allowance_is_left_exactly_as_it_is(toy):
     result = Refiner(toy, _cfg("schedule.penetration_first=true"), hand_model=MODEL).run()
     assert _deepest_mm(result) < 2.0
@@ -87,7 +123,7 @@ def test_ctrl_c_during_the_stage_returns_the_input_marked_interrupted(toy, monke
     def interrupted(*args, **kwargs):
         raise KeyboardInterrupt
 
-    monkeypatch.setattr(refiner_module, "finger_pose_out_of_object", interrupted)
+    monkeypatch.setattr(refiner_module, "out_of_object", interrupted)
     deep = toy.replace(hand_transl=toy.hand_transl + np.array([0.0, 0.006, 0.0]))
     result = Refiner(deep, _cfg("schedule.penetration_first=true", "schedule.epochs=2"), hand_model=MODEL).run()
     assert result.interrupted and result.epochs_completed == 0

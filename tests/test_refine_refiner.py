@@ -172,7 +172,10 @@ def test_presets_are_override_sets_of_the_defaults():
     assert physical.force.normal_bias < 0
     contact = preset_config("contact")
     assert contact.weights.attraction > 0 and physical.weights.attraction == 0
-    assert replace(contact, weights=physical.weights) == physical  # contact = physical + the prior
+    assert contact.schedule.pose_smoothing and not physical.schedule.pose_smoothing
+    # contact = physical + the prior + the smoothing, nothing else
+    assert replace(contact, weights=physical.weights, schedule=physical.schedule) == physical
+    assert replace(contact.schedule, pose_smoothing=False) == physical.schedule
     static = preset_config("static")
     assert static.schedule.shared_grasp and not contact.schedule.shared_grasp
     assert static.schedule.pose_smoothing and static.schedule.penetration_first

@@ -253,6 +253,12 @@ class ScheduleConfig:
         the 16 grasps; 1e1 and 1e2 leave more.
     penetration_first_frames : int
         Frames, spread over the sequence, whose penetration that stage removes (hpr: 4).
+    penetration_first_moves : {"fingers", "object"}
+        What that stage moves (hpr: ``"fingers"``). ``"object"``: one rigid motion of
+        the object in the hand's frame, the fingers kept, for input whose object is
+        less certain than its fingers (``--noise estimator``, where pushing the fingers
+        out of a misplaced object raised their error from 2.7 to 3.7 mm on split 0;
+        ``reports/refine_diagnosis.md``, "Estimator noise").
     """
 
     #: Ranges of the numbers that are not [0, inf) (hpr.config.check_ranges).
@@ -277,6 +283,7 @@ class ScheduleConfig:
     penetration_first: bool = False
     penetration_first_weight: float = 1.0e3
     penetration_first_frames: int = 4
+    penetration_first_moves: Literal["fingers", "object"] = "fingers"
 
 
 @dataclass
@@ -442,11 +449,13 @@ _PHYSICAL = ("physics.aggregate=area_sum", "schedule.z_end=0.005", "force.normal
 PRESETS: dict[str, tuple[str, ...]] = {
     "paper": (),
     "physical": _PHYSICAL,
-    "contact": _PHYSICAL + ("weights.attraction=1e7",),
-    # contact, plus one object pose in the hand's frame fused with the hand's and both
-    # smoothed, the fingers taken out of the object first, and an object deviation ten
-    # times weaker than the hand's: for static grasps from an estimator that places the
-    # object worse than the hand (reports/refine_diagnosis.md, "Estimator noise").
+    # The smoothing leaves noise-free trajectories exactly as they are (paper and
+    # calibrated noise) and removes most of per-frame noise (reports/refine_quality.md).
+    "contact": _PHYSICAL + ("weights.attraction=1e7", "schedule.pose_smoothing=true"),
+    # contact, plus one object pose in the hand's frame fused with the hand's, the hand
+    # taken out of the object first, and an object deviation ten times weaker than the
+    # hand's: for static grasps from an estimator that places the object worse than the
+    # hand (reports/refine_diagnosis.md, "Estimator noise").
     "static": _PHYSICAL
     + ("weights.attraction=1e7", "schedule.shared_grasp=true", "schedule.pose_smoothing=true")
     + ("schedule.penetration_first=true", "weights.deviation=2e5"),

@@ -142,3 +142,149 @@ def finger_pose_out_of_object(
     for _ in range(RESTARTS):
         opt.step(closure)
     return theta.detach().to(finger.dtype)
+
+
+def _rotation(omega: torch.Tensor) -> torch.Tensor:
+    """exp of the skew matrix of ``omega`` (3,): smooth at zero, unlike Rodrigues' form."""
+    zero = omega.new_zeros(())
+    skew = torch.stack(
+        [
+            torch.stack([zero, -omega[2], omega[1]]),
+            torch.stack([omega[2], zero, -omega[0]]),
+            torch.stack([-omega[1], omega[0], zero]),
+        ]
+    )
+    return torch.linalg.matrix_exp(skew)
+
+
+def object_out_of_hand(
+    layer: HandLayer,
+    finger: torch.Tensor,
+    betas: torch.Tensor,
+    poses: tuple[torch.Tensor, ...],
+    obj: ObjectMesh,
+    *,
+    frames: torch.Tensor,
+    allowance: float,
+    weight: float,
+    samples: int = 1000,
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """The object poses nearest the given ones whose hand lies no deeper than ``allowance``,
+    by one rigid motion of the object in the hand's frame, the fingers fixed.
+
+    For input whose object is less certain than its hand (``--noise estimator``: the
+    object 27 mm off, the fingers 2.7 mm), a finger pose pushed out of a misplaced
+    object is a wrong finger pose: :func:`finger_pose_out_of_object` there raised the
+    finger error from 2.7 to 3.7 mm on benchmark v2's split 0 (4.3 on split 1;
+    ``reports/refine_diagnosis.md``, "Estimator noise"). Moving the object instead
+    keeps the fingers and moves the estimate that is wrong. The motion is common to all
+    frames (with a shared grasp the object has one pose in the hand's frame), a rotation
+    about the object's mean centre in that frame and a translation.
+
+    The solve, over that motion G::
+
+        min  N_hand * mean_v |G q_v - q_v|^2
+             + weight * mean_k sum_u relu(-(d(G^-1 u) + allowance))^2
+
+    ``q_v`` the object's vertices in the hand's frame (a sample, over the ``frames``),
+    ``u`` the hand's local vertices, ``N_hand`` their number: the deviation is on the
+    scale of :func:`finger_pose_out_of_object`'s, so ``weight`` means the same there.
+
+    Parameters
+    ----------
+    layer, finger, betas, obj, allowance, weight
+        As in :func:`finger_pose_out_of_object`.
+    poses : tuple of tensors
+        Every frame's hand rotation (T, 3, 3) and translation (T, 3), object rotation
+        (T, 3, 3) and translation (T, 3), and the rest wrist joint (3,).
+    frames : (k,) long tensor
+        The frames whose penetration counts (frames of one relative pose count once).
+    samples : int
+        Object vertices in the deviation (evenly strided).
+
+    Returns
+    -------
+    r_obj, x_obj : (T, 3, 3), (T, 3) tensors of the input's dtype, without gradient.
+    """
+    f64, dtype = torch.float64, poses[0].dtype
+    r_hand, t_hand, r_obj, x_obj, wrist = (p.detach().to(f64) for p in poses)
+    c, e = object_in_hand_frame(r_obj, x_obj, r_hand, t_hand, wrist)
+    layer = layer if layer.v_template.dtype == f64 else copy.deepcopy(layer).to(f64)
+    with torch.no_grad():
+        u = layer(hand_pose=finger.detach().to(f64)[None], betas=betas.detach().to(f64)).vertices[0]
+    vertices = torch.as_tensor(obj.vertices, dtype=f64, device=finger.device)
+    topology = MeshTopology(obj.faces, num_vertices=obj.num_vertices)
+    a, b = c.transpose(-1, -2)[frames], -torch.einsum("kji,kj->ki", c[frames], e[frames])
+    keep = distinct_poses(a, b, float(u.norm(dim=-1).max()) + 0.2)
+    ck, ek = c[frames][keep], e[frames][keep]
+    sample = vertices[:: max(1, obj.num_vertices // samples)]
+    q = torch.einsum("kij,vj->kvi", ck, sample) + ek[:, None]  # (k, s, 3) hand frame
+    centre = q.mean(dim=(0, 1))
+
+    def moved(rot, shift, points):
+        return torch.einsum("ij,...j->...i", rot, points - centre) + centre + shift
+
+    def hinge(rot, shift):
+        back = torch.einsum("ji,...j->...i", rot, u - centre - shift) + centre  # G^-1 u
+        p = torch.einsum("kji,kvj->kvi", ck, back[None] - ek[:, None])
+        d = signed_distance(p.reshape(-1, 3), vertices, topology).distance
+        return (torch.relu(-(d + allowance)) ** 2).sum() / ck.shape[0]
+
+    eye, none = torch.eye(3, dtype=f64, device=u.device), u.new_zeros(3)
+    with torch.no_grad():
+        if float(hinge(eye, none)) == 0.0:
+            return poses[2].detach().clone(), poses[3].detach().clone()
+    omega = u.new_zeros(3).requires_grad_(True)
+    shift = u.new_zeros(3).requires_grad_(True)
+    opt = torch.optim.LBFGS(
+        [omega, shift], lr=1, max_iter=ITERATIONS, line_search_fn="strong_wolfe",
+        tolerance_grad=1e-12, tolerance_change=1e-15,
+    )  # fmt: skip
+
+    def closure():
+        opt.zero_grad()
+        rot = _rotation(omega)
+        deviation = u.shape[0] * ((moved(rot, shift, q) - q) ** 2).sum(-1).mean()
+        energy = 1e6 * (deviation + weight * hinge(rot, shift))
+        energy.backward()
+        return energy
+
+    for _ in range(RESTARTS):
+        opt.step(closure)
+    with torch.no_grad():
+        rot, shift = _rotation(omega), shift.detach()
+        c_new = rot @ c
+        e_new = moved(rot, shift, e)
+        r_new = r_hand @ c_new
+        x_new = torch.einsum("tij,tj->ti", r_hand, e_new - wrist) + wrist + t_hand
+    return r_new.to(dtype), x_new.to(dtype)
+
+
+def out_of_object(
+    layer: HandLayer,
+    finger: torch.Tensor,
+    betas: torch.Tensor,
+    poses: tuple[torch.Tensor, ...],
+    obj: ObjectMesh,
+    *,
+    frames: torch.Tensor,
+    moves: str,
+    allowance: float,
+    weight: float,
+) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """The stage ``schedule.penetration_first``: the hand taken out of the object by
+    moving the fingers (:func:`finger_pose_out_of_object`) or the object
+    (:func:`object_out_of_hand`), as ``moves`` says (``"fingers"`` or ``"object"``).
+
+    ``poses`` are every frame's, as in :func:`object_out_of_hand`; ``frames`` the
+    frames whose penetration counts. Returns the finger pose (P,) and the object's
+    rotations (T, 3, 3) and translations (T, 3), one of the two as given.
+    """
+    if moves == "object":
+        r_obj, x_obj = object_out_of_hand(
+            layer, finger, betas, poses, obj, frames=frames, allowance=allowance, weight=weight
+        )
+        return finger.detach().clone(), r_obj, x_obj
+    some = (*(p[frames] for p in poses[:4]), poses[4])
+    theta = finger_pose_out_of_object(layer, finger, betas, some, obj, allowance=allowance, weight=weight)
+    return theta, poses[2], poses[3]

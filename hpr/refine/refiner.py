@@ -43,7 +43,7 @@ from hpr.refine.contact import HandSurface, NearVertexCache, all_distances, obje
 from hpr.refine.force_field import ForceField, contact_probability, z_schedule
 from hpr.refine.hand_penetration import HandPenetrationCache
 from hpr.refine.objective import BatchObjective
-from hpr.refine.penetration_first import finger_pose_out_of_object, frames_spread
+from hpr.refine.penetration_first import frames_spread, out_of_object
 from hpr.refine.result import RefinementResult
 from hpr.refine.setup import MAX_SEED, make_batches, resolve_device, segment_vertex_index
 from hpr.refine.shared_grasp import prepared_poses
@@ -252,23 +252,23 @@ class Refiner(BatchObjective):
 
     def _first_stages(self) -> None:
         """Optional, at the start of :meth:`run` (:meth:`initial_state` stays the input's):
-        :mod:`hpr.refine.shared_grasp` (shared grasp, smoothing), then
-        :mod:`hpr.refine.penetration_first`."""
+        :mod:`hpr.refine.shared_grasp` (shared grasp, smoothing), then :mod:`~hpr.refine.penetration_first`."""
         s = self.cfg.schedule
         if s.shared_grasp or s.pose_smoothing:
             poses = (self.r0_hand, self.t0_hand, self.r0_obj, self.x0_obj, self.wrist, self.com)
             poses = prepared_poses(*poses, shared_grasp=s.shared_grasp, smooth=s.pose_smoothing)
             self.r0_hand, self.t0_hand, self.r0_obj, self.x0_obj = poses  # the deviations' anchors too
-            self._set_up_deviation_constants(self.sequence.finger_pose_per_frame())
         if s.penetration_first:
             k = torch.as_tensor(frames_spread(self.num_frames, s.penetration_first_frames), device=self.device)
-            poses = (self.r0_hand[k], self.t0_hand[k], self.r0_obj[k], self.x0_obj[k], self.wrist)
-            theta = finger_pose_out_of_object(
-                self.layer, self.finger[0], self.betas, poses, self.sequence.object,
-                allowance=self.cfg.physics.d_pen, weight=s.penetration_first_weight,
+            poses = (self.r0_hand, self.t0_hand, self.r0_obj, self.x0_obj, self.wrist)
+            theta, self.r0_obj, self.x0_obj = out_of_object(
+                self.layer, self.finger[0], self.betas, poses, self.sequence.object, frames=k,
+                moves=s.penetration_first_moves, allowance=self.cfg.physics.d_pen, weight=s.penetration_first_weight,
             )  # fmt: skip
             with torch.no_grad():
                 self.finger[0].copy_(theta)
+        if s.shared_grasp or s.pose_smoothing or s.penetration_first:
+            self._set_up_deviation_constants(self.sequence.finger_pose_per_frame())
         self._first_stages_done = True
 
     def _set_up_distances(self) -> None:
