@@ -31,6 +31,7 @@ import numpy as np
 import torch
 
 from hpr.geometry.distances import MeshTopology, signed_distance
+from hpr.geometry.rotations import axis_angle_to_matrix
 from hpr.hand.layer import HandLayer
 from hpr.objects.mesh import ObjectMesh
 from hpr.refine.contact import object_in_hand_frame, rigid_motion_bound
@@ -144,19 +145,6 @@ def finger_pose_out_of_object(
     return theta.detach().to(finger.dtype)
 
 
-def _rotation(omega: torch.Tensor) -> torch.Tensor:
-    """exp of the skew matrix of ``omega`` (3,): smooth at zero, unlike Rodrigues' form."""
-    zero = omega.new_zeros(())
-    skew = torch.stack(
-        [
-            torch.stack([zero, -omega[2], omega[1]]),
-            torch.stack([omega[2], zero, -omega[0]]),
-            torch.stack([-omega[1], omega[0], zero]),
-        ]
-    )
-    return torch.linalg.matrix_exp(skew)
-
-
 def object_out_of_hand(
     layer: HandLayer,
     finger: torch.Tensor,
@@ -243,7 +231,7 @@ def object_out_of_hand(
 
     def closure():
         opt.zero_grad()
-        rot = _rotation(omega)
+        rot = axis_angle_to_matrix(omega)
         deviation = u.shape[0] * ((moved(rot, shift, q) - q) ** 2).sum(-1).mean()
         energy = 1e6 * (deviation + weight * hinge(rot, shift))
         energy.backward()
@@ -252,7 +240,7 @@ def object_out_of_hand(
     for _ in range(RESTARTS):
         opt.step(closure)
     with torch.no_grad():
-        rot, shift = _rotation(omega), shift.detach()
+        rot, shift = axis_angle_to_matrix(omega), shift.detach()
         c_new = rot @ c
         e_new = moved(rot, shift, e)
         r_new = r_hand @ c_new
