@@ -66,6 +66,57 @@ def distinct_poses(a: torch.Tensor, b: torch.Tensor, radius: float, tolerance: f
     return torch.as_tensor(kept, dtype=torch.long, device=a.device)
 
 
+class _Geometry:
+    """What both solves share, in float64: the layer, the object's mesh, and each kept
+    frame's map of hand-local points to the object frame, ``p = a u + b``.
+
+    ``c, e`` are :func:`hpr.refine.contact.object_in_hand_frame`'s transforms of the
+    frames whose penetration counts; of those, frames of one relative pose count once.
+    """
+
+    def __init__(self, layer, finger, betas, c, e, obj: ObjectMesh, allowance: float):
+        f64 = torch.float64
+        self.layer = layer if layer.v_template.dtype == f64 else copy.deepcopy(layer).to(f64)
+        self.betas = betas.detach().to(f64)
+        self.vertices = torch.as_tensor(obj.vertices, dtype=f64, device=finger.device)
+        self.topology = MeshTopology(obj.faces, num_vertices=obj.num_vertices)
+        self.allowance = allowance
+        self.theta0 = finger.detach().to(f64)
+        with torch.no_grad():
+            self.start = self.layer(hand_pose=self.theta0[None], betas=self.betas).vertices[0]
+        a = c.transpose(-1, -2)  # the inverse: local hand point u -> object frame, a u + b
+        b = -torch.einsum("kij,kj->ki", a, e)
+        # Hand points stay within a hand's reach (20 cm) of where they start.
+        self.keep = distinct_poses(a, b, float(self.start.norm(dim=-1).max()) + 0.2)
+        self.a, self.b = a[self.keep], b[self.keep]
+
+    def hinge(self, u: torch.Tensor) -> torch.Tensor:
+        """Mean over the kept frames of the squared depths past the allowance of the
+        hand-local points ``u`` (V, 3)."""
+        p = torch.einsum("kij,vj->kvi", self.a, u) + self.b[:, None]
+        d = signed_distance(p.reshape(-1, 3), self.vertices, self.topology).distance
+        return (torch.relu(-(d + self.allowance)) ** 2).sum() / self.a.shape[0]
+
+
+def _minimise(variables: list[torch.Tensor], energy) -> None:
+    """L-BFGS with a strong Wolfe line search on ``energy()`` (metres^2), restarted
+    :data:`RESTARTS` times, ``variables`` updated in place."""
+    opt = torch.optim.LBFGS(
+        variables, lr=1, max_iter=ITERATIONS, line_search_fn="strong_wolfe",
+        tolerance_grad=1e-12, tolerance_change=1e-15,
+    )  # fmt: skip
+
+    def closure():
+        opt.zero_grad()
+        # Scaled to about 1, so that L-BFGS's tolerances mean something in metres^2.
+        value = 1e6 * energy()
+        value.backward()
+        return value
+
+    for _ in range(RESTARTS):
+        opt.step(closure)
+
+
 def finger_pose_out_of_object(
     layer: HandLayer,
     finger: torch.Tensor,
@@ -98,50 +149,19 @@ def finger_pose_out_of_object(
     -------
     (P,) tensor, of ``finger``'s dtype, without gradient.
     """
-    f64 = torch.float64
-    r_hand, t_hand, r_obj, x_obj, wrist = (p.detach().to(f64) for p in poses)
+    r_hand, t_hand, r_obj, x_obj, wrist = (p.detach().to(torch.float64) for p in poses)
     c, e = object_in_hand_frame(r_obj, x_obj, r_hand, t_hand, wrist)
-    a = c.transpose(-1, -2)  # the inverse: local hand point u -> object frame, a u + b
-    b = -torch.einsum("kij,kj->ki", a, e)
-    layer = layer if layer.v_template.dtype == f64 else copy.deepcopy(layer).to(f64)
-    betas = betas.detach().to(f64)
-    vertices = torch.as_tensor(obj.vertices, dtype=f64, device=finger.device)
-    topology = MeshTopology(obj.faces, num_vertices=obj.num_vertices)
-    theta0 = finger.detach().to(f64)
+    g = _Geometry(layer, finger, betas, c, e, obj, allowance)
     with torch.no_grad():
-        start = layer(hand_pose=theta0[None], betas=betas).vertices[0]
-    # Hand points stay within a hand's reach (20 cm) of where they start.
-    keep = distinct_poses(a, b, float(start.norm(dim=-1).max()) + 0.2)
-    a, b = a[keep], b[keep]
-
-    def hinge(u: torch.Tensor) -> torch.Tensor:
-        p = torch.einsum("kij,vj->kvi", a, u) + b[:, None]
-        d = signed_distance(p.reshape(-1, 3), vertices, topology).distance
-        return (torch.relu(-(d + allowance)) ** 2).sum() / a.shape[0]
-
-    with torch.no_grad():
-        if float(hinge(start)) == 0.0:
+        if float(g.hinge(g.start)) == 0.0:
             return finger.detach().clone()
-    theta = theta0.clone().requires_grad_(True)
-    opt = torch.optim.LBFGS(
-        [theta],
-        lr=1,
-        max_iter=ITERATIONS,
-        line_search_fn="strong_wolfe",
-        tolerance_grad=1e-12,
-        tolerance_change=1e-15,
-    )
+    theta = g.theta0.clone().requires_grad_(True)
 
-    def closure():
-        opt.zero_grad()
-        u = layer(hand_pose=theta[None], betas=betas).vertices[0]
-        # Scaled to about 1, so that L-BFGS's tolerances mean something in metres^2.
-        energy = 1e6 * (((u - start) ** 2).sum() + weight * hinge(u))
-        energy.backward()
-        return energy
+    def energy():
+        u = g.layer(hand_pose=theta[None], betas=g.betas).vertices[0]
+        return ((u - g.start) ** 2).sum() + weight * g.hinge(u)
 
-    for _ in range(RESTARTS):
-        opt.step(closure)
+    _minimise([theta], energy)
     return theta.detach().to(finger.dtype)
 
 
@@ -197,48 +217,31 @@ def object_out_of_hand(
     f64, dtype = torch.float64, poses[0].dtype
     r_hand, t_hand, r_obj, x_obj, wrist = (p.detach().to(f64) for p in poses)
     c, e = object_in_hand_frame(r_obj, x_obj, r_hand, t_hand, wrist)
-    layer = layer if layer.v_template.dtype == f64 else copy.deepcopy(layer).to(f64)
-    with torch.no_grad():
-        u = layer(hand_pose=finger.detach().to(f64)[None], betas=betas.detach().to(f64)).vertices[0]
-    vertices = torch.as_tensor(obj.vertices, dtype=f64, device=finger.device)
-    topology = MeshTopology(obj.faces, num_vertices=obj.num_vertices)
-    a, b = c.transpose(-1, -2)[frames], -torch.einsum("kji,kj->ki", c[frames], e[frames])
-    keep = distinct_poses(a, b, float(u.norm(dim=-1).max()) + 0.2)
-    ck, ek = c[frames][keep], e[frames][keep]
-    sample = vertices[:: max(1, obj.num_vertices // samples)]
+    g = _Geometry(layer, finger, betas, c[frames], e[frames], obj, allowance)
+    u = g.start
+    ck, ek = c[frames][g.keep], e[frames][g.keep]
+    sample = g.vertices[:: max(1, obj.num_vertices // samples)]
     q = torch.einsum("kij,vj->kvi", ck, sample) + ek[:, None]  # (k, s, 3) hand frame
     centre = q.mean(dim=(0, 1))
 
     def moved(rot, shift, points):
         return torch.einsum("ij,...j->...i", rot, points - centre) + centre + shift
 
-    def hinge(rot, shift):
-        back = torch.einsum("ji,...j->...i", rot, u - centre - shift) + centre  # G^-1 u
-        p = torch.einsum("kji,kvj->kvi", ck, back[None] - ek[:, None])
-        d = signed_distance(p.reshape(-1, 3), vertices, topology).distance
-        return (torch.relu(-(d + allowance)) ** 2).sum() / ck.shape[0]
+    def hand_moved_back(rot, shift):  # G^-1 u: the object's motion, seen from the object
+        return torch.einsum("ji,...j->...i", rot, u - centre - shift) + centre
 
-    eye, none = torch.eye(3, dtype=f64, device=u.device), u.new_zeros(3)
     with torch.no_grad():
-        if float(hinge(eye, none)) == 0.0:
+        if float(g.hinge(u)) == 0.0:
             return poses[2].detach().clone(), poses[3].detach().clone()
     omega = u.new_zeros(3).requires_grad_(True)
     shift = u.new_zeros(3).requires_grad_(True)
-    opt = torch.optim.LBFGS(
-        [omega, shift], lr=1, max_iter=ITERATIONS, line_search_fn="strong_wolfe",
-        tolerance_grad=1e-12, tolerance_change=1e-15,
-    )  # fmt: skip
 
-    def closure():
-        opt.zero_grad()
+    def energy():
         rot = axis_angle_to_matrix(omega)
         deviation = u.shape[0] * ((moved(rot, shift, q) - q) ** 2).sum(-1).mean()
-        energy = 1e6 * (deviation + weight * hinge(rot, shift))
-        energy.backward()
-        return energy
+        return deviation + weight * g.hinge(hand_moved_back(rot, shift))
 
-    for _ in range(RESTARTS):
-        opt.step(closure)
+    _minimise([omega, shift], energy)
     with torch.no_grad():
         rot, shift = axis_angle_to_matrix(omega), shift.detach()
         c_new = rot @ c

@@ -258,6 +258,7 @@ class Refiner(BatchObjective):
             poses = (self.r0_hand, self.t0_hand, self.r0_obj, self.x0_obj, self.wrist, self.com)
             poses = prepared_poses(*poses, shared_grasp=s.shared_grasp, smooth=s.pose_smoothing)
             self.r0_hand, self.t0_hand, self.r0_obj, self.x0_obj = poses  # the deviations' anchors too
+            self._set_up_deviation_constants(self.sequence.finger_pose_per_frame())  # of the hand's poses only
         if s.penetration_first:
             k = torch.as_tensor(frames_spread(self.num_frames, s.penetration_first_frames), device=self.device)
             poses = (self.r0_hand, self.t0_hand, self.r0_obj, self.x0_obj, self.wrist)
@@ -267,8 +268,6 @@ class Refiner(BatchObjective):
             )  # fmt: skip
             with torch.no_grad():
                 self.finger[0].copy_(theta)
-        if s.shared_grasp or s.pose_smoothing or s.penetration_first:
-            self._set_up_deviation_constants(self.sequence.finger_pose_per_frame())
         self._first_stages_done = True
 
     def _set_up_distances(self) -> None:
