@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from hpr.geometry.rotations import quat_wxyz_to_matrix_np
 from validation.contact_mixing import mixed_parameters
 from validation.sim_warnings import warning_counts
 
@@ -176,7 +177,7 @@ class Stepper:
         # Each object geom's bounding box, as a centre in the object body's frame and the
         # radius of the sphere round the box.
         self._centres = np.array(
-            [m.geom_pos[g] + _quat_matrix(m.geom_quat[g]) @ m.geom_aabb[g, :3] for g in object_geoms]
+            [m.geom_pos[g] + quat_wxyz_to_matrix_np(m.geom_quat[g]) @ m.geom_aabb[g, :3] for g in object_geoms]
         )
         self._radii = np.linalg.norm(m.geom_aabb[object_geoms, 3:], axis=1)
         self._oid = scene.object_body_id
@@ -246,11 +247,3 @@ class Stepper:
         self.switched_at = float(full.time)
         self.model, self.data = self.scene.model, full
         self.culled = False
-
-
-def _quat_matrix(q) -> np.ndarray:
-    import mujoco
-
-    out = np.empty(9)
-    mujoco.mju_quat2Mat(out, np.asarray(q, dtype=np.float64))
-    return out.reshape(3, 3)

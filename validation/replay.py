@@ -30,7 +30,13 @@ from typing import ClassVar, Literal
 import numpy as np
 
 from hpr.errors import HprError
-from hpr.geometry.rotations import axis_angle_to_matrix_np, matrix_to_quat_wxyz_np, quat_multiply_np, slerp_wxyz_np
+from hpr.geometry.rotations import (
+    axis_angle_to_matrix_np,
+    matrix_to_quat_wxyz_np,
+    quat_multiply_np,
+    quat_wxyz_to_matrix_np,
+    slerp_wxyz_np,
+)
 from validation.contacts import ContactReader, FrameContacts
 from validation.sim_warnings import blew_up
 
@@ -336,20 +342,12 @@ def _set_initial_state(scene, data, traj: Trajectory, with_velocity: bool) -> No
         data.qpos[qa + 3 : qa + 7] = traj.body_quat[0, b]
         data.qvel[da : da + 6] = 0.0
         if with_velocity:
-            rot = _quat_to_matrix(traj.body_quat[0, b])
+            rot = quat_wxyz_to_matrix_np(traj.body_quat[0, b])
             data.qvel[da : da + 3] = traj.body_linvel0[b]
             data.qvel[da + 3 : da + 6] = rot.T @ traj.body_angvel0[b]
     data.mocap_pos[scene.mocap_ids] = traj.mocap_pos[0]
     data.mocap_quat[scene.mocap_ids] = traj.mocap_quat[0]
     mujoco.mj_forward(scene.model, data)
-
-
-def _quat_to_matrix(q: np.ndarray) -> np.ndarray:
-    import mujoco
-
-    out = np.empty(9)
-    mujoco.mju_quat2Mat(out, np.asarray(q, dtype=np.float64))
-    return out.reshape(3, 3)
 
 
 def initial_data(scene, sequence, posed=None, config: ReplayConfig | None = None, *, with_velocity: bool = False):
