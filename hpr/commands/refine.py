@@ -20,9 +20,9 @@ def add_preset_option(p: argparse.ArgumentParser) -> None:
     p.add_argument("--preset", choices=PRESET_NAMES, default=DEFAULT_PRESET,
                    help=f"refiner settings that --config and then --set change (default {DEFAULT_PRESET}, the best "
                    "measured): paper (the paper's settings exactly), physical (learned forces that can carry the "
-                   "object), contact (physical, and fingertips near the object pulled onto it) or static (contact, and "
-                   "one object pose in the hand's frame, smoothed global poses and the fingers taken out of the object "
-                   "first, for a static grasp; hpr.refine.config.PRESETS)")  # fmt: skip
+                   "object), contact (physical, fingertips near the object pulled onto it, and jittered global poses "
+                   "smoothed first) or static (contact, and one object pose in the hand's frame and the fingers taken "
+                   "out of the object first, for a static grasp; hpr.refine.config.PRESETS)")  # fmt: skip
 
 
 def add_refine_options(p: argparse.ArgumentParser) -> None:
