@@ -428,6 +428,23 @@ def test_inside_by_parity_agrees_with_the_sign():
     assert np.array_equal(grid.reshape(-1)[clear], (dn < 0)[clear])
 
 
+def test_inside_by_parity_on_columns_that_cross_the_surface_four_times():
+    # Two balls one above the other: points between them, above and below both lie in
+    # the z range of their bins' triangles or outside it, and all must be judged alike.
+    lower = trimesh.creation.icosphere(subdivisions=3, radius=0.02)
+    upper = lower.copy()
+    upper.apply_translation([0.0, 0.0, 0.05])
+    both = trimesh.util.concatenate([lower, upper])
+    field = MeshDistanceField(both.vertices, both.faces)
+    rng = np.random.default_rng(7)
+    pts = np.c_[rng.uniform(-0.025, 0.025, size=(4000, 2)), rng.uniform(-0.04, 0.09, size=4000)]
+    d = field.exact(_t(pts)).distance.numpy()
+    clear = np.abs(d) > 1e-6
+    judged = field.inside(pts)
+    assert judged.any() and not judged.all()
+    assert np.array_equal(judged[clear], (d < 0)[clear])
+
+
 def test_nearest_centroid_candidates_match_the_exact_search_on_small_triangles():
     mesh = trimesh.creation.icosphere(subdivisions=4, radius=0.03)
     field = MeshDistanceField(mesh.vertices, mesh.faces)

@@ -106,6 +106,14 @@ class RayParityIndex:
         order = np.argsort(bins, kind="stable")
         self.faces_by_bin = face[order]
         self.bin_start = np.searchsorted(bins[order], np.arange(self.nbins.prod() + 1))
+        # The z range of each bin's triangles. A point above it has no crossing above
+        # it; a point below it has all of its vertical line's crossings above it, an
+        # even number for a closed surface. Either way it is outside, untested.
+        z = self.tri[:, :, 2]
+        self.bin_z_lo = np.full(self.nbins.prod(), np.inf)
+        self.bin_z_hi = np.full(self.nbins.prod(), -np.inf)
+        np.minimum.at(self.bin_z_lo, bins[order], z.min(axis=1)[self.faces_by_bin])
+        np.maximum.at(self.bin_z_hi, bins[order], z.max(axis=1)[self.faces_by_bin])
 
     def inside(self, points: np.ndarray) -> np.ndarray:
         """(n, 3) points -> (n,) bool."""
@@ -115,9 +123,11 @@ class RayParityIndex:
         b = np.floor((xy - self.origin) / self.bin).astype(int)
         ok = np.all((b >= 0) & (b < self.nbins), axis=1)
         idx = np.nonzero(ok)[0]
+        flat = b[idx, 0] * self.nbins[1] + b[idx, 1]
+        within = (pts[idx, 2] >= self.bin_z_lo[flat]) & (pts[idx, 2] <= self.bin_z_hi[flat])
+        idx, flat = idx[within], flat[within]
         if idx.size == 0:
             return out
-        flat = b[idx, 0] * self.nbins[1] + b[idx, 1]
         start, stop = self.bin_start[flat], self.bin_start[flat + 1]
         cnt = stop - start
         point = np.repeat(idx, cnt)
