@@ -176,9 +176,8 @@ class Stepper:
         self._watched = np.isfinite(self.budget).any()
         # Each object geom's bounding box, as a centre in the object body's frame and the
         # radius of the sphere round the box.
-        self._centres = np.array(
-            [m.geom_pos[g] + quat_wxyz_to_matrix_np(m.geom_quat[g]) @ m.geom_aabb[g, :3] for g in object_geoms]
-        )
+        rotations = quat_wxyz_to_matrix_np(m.geom_quat[object_geoms])
+        self._centres = m.geom_pos[object_geoms] + np.einsum("gij,gj->gi", rotations, m.geom_aabb[object_geoms, :3])
         self._radii = np.linalg.norm(m.geom_aabb[object_geoms, 3:], axis=1)
         self._oid = scene.object_body_id
         self._hands = scene.hand_body_ids

@@ -104,16 +104,16 @@ class RayParityIndex:
         off = np.arange(cnt.sum()) - np.repeat(np.cumsum(cnt) - cnt, cnt)
         bins = (b_lo[face, 0] + off // nj[face]) * self.nbins[1] + (b_lo[face, 1] + off % nj[face])
         order = np.argsort(bins, kind="stable")
-        self.faces_by_bin = face[order]
-        self.bin_start = np.searchsorted(bins[order], np.arange(self.nbins.prod() + 1))
+        self.faces_by_bin, sorted_bins = face[order], bins[order]
+        self.bin_start = np.searchsorted(sorted_bins, np.arange(self.nbins.prod() + 1))
         # The z range of each bin's triangles. A point above it has no crossing above
         # it; a point below it has all of its vertical line's crossings above it, an
         # even number for a closed surface. Either way it is outside, untested.
         z = self.tri[:, :, 2]
         self.bin_z_lo = np.full(self.nbins.prod(), np.inf)
         self.bin_z_hi = np.full(self.nbins.prod(), -np.inf)
-        np.minimum.at(self.bin_z_lo, bins[order], z.min(axis=1)[self.faces_by_bin])
-        np.maximum.at(self.bin_z_hi, bins[order], z.max(axis=1)[self.faces_by_bin])
+        np.minimum.at(self.bin_z_lo, sorted_bins, z.min(axis=1)[self.faces_by_bin])
+        np.maximum.at(self.bin_z_hi, sorted_bins, z.max(axis=1)[self.faces_by_bin])
 
     def inside(self, points: np.ndarray) -> np.ndarray:
         """(n, 3) points -> (n,) bool."""
