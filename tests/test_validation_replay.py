@@ -54,6 +54,19 @@ def test_hand_moved_3cm_away_drops(mode, cache):
     assert st.displacement == pytest.approx(0.5 * 9.8 * 1.0**2, rel=0.01)
 
 
+@pytest.mark.parametrize(("mode", "off_centre_kick"), [("rigid", 5.0), ("articulated", 2.5)])
+def test_initial_kick_measures_the_first_step_imbalance(mode, off_centre_kick, cache):
+    # Centred pads balance; pads shifted 1.5 mm sideways overlap 2.5 and -0.5 mm, so one
+    # pushes alone; with no contact the object falls freely: exactly one weight short.
+    kicks = {}
+    for name, offset in (("centred", (0.0, 0.0, 0.0)), ("off_centre", (0.0015, 0.0, 0.0)), ("away", (0.0, 0.03, 0.0))):
+        hand, seq = pinch_grasp(offset=offset)
+        kicks[name] = replay(_scene(hand, seq, cache, mode), seq).initial_kick
+    assert kicks["centred"] < 1.0
+    assert kicks["off_centre"] > off_centre_kick
+    assert kicks["away"] == pytest.approx(1.0, abs=1e-9)
+
+
 @pytest.mark.parametrize("mode", ["rigid", "articulated"])
 def test_resting_1kg_box_sums_to_its_weight(mode, cache):
     hand, seq = resting_box(mass=1.0)

@@ -22,6 +22,7 @@ def test_row_converts_units_only_in_named_columns():
         intersection_volume=2.5e-6,
         tracking_error_max=0.0007,
         collision_fidelity=0.0033,
+        initial_kick=7.5,
         sim_seconds=13.3,
         wall_seconds=0.5,
         warnings={"contactfull": 2},
@@ -36,6 +37,7 @@ def test_row_converts_units_only_in_named_columns():
     assert row["intersection_volume_cm3"] == pytest.approx(2.5)
     assert row["tracking_error_max_mm"] == pytest.approx(0.7)
     assert row["collision_fidelity_mm"] == pytest.approx(3.3)
+    assert row["initial_kick_g"] == 7.5  # in the object's weights, i.e. in g of acceleration
     assert row["realtime_factor"] == pytest.approx(26.6)
     assert row["mujoco_warnings"] == "contactfull=2"
     assert math.isnan(row["drop_time_s"]) and math.isnan(row["force_cosine_median"])
@@ -57,4 +59,4 @@ def test_row_converts_units_only_in_named_columns():
     for key in row:
         if key in unitless or "cosine" in key or "rel_error" in key or "auc" in key:
             continue
-        assert key.rsplit("_", 1)[-1] in {"mm", "cm", "deg", "cm3", "s"}, key
+        assert key.rsplit("_", 1)[-1] in {"mm", "cm", "deg", "cm3", "s", "g"}, key

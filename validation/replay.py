@@ -2,22 +2,18 @@
 
 The hand's mocap targets follow the sequence's per-frame poses, interpolated to the
 simulation step (positions by cubic spline or linearly, rotations by slerp). The
-object starts at its frame-0 pose with the trajectory's initial velocity and from then
-on moves only under gravity and the hand's contacts. Per frame this records the
-simulated object pose, its drift from the sequence's trajectory, the hand-object
-contacts (position, world force on the object) and the net hand force.
-
-Contacts and their world forces are read by :mod:`validation.contacts`.
-
-Net hand force, two estimates per frame (N, world frame, hand on object):
+object starts at its frame-0 pose with the trajectory's initial velocity, then moves
+only under gravity and the hand's contacts (read by :mod:`validation.contacts`). Per
+frame this records the simulated object pose, its drift from the trajectory, the
+contacts (position, world force on the object) and two estimates of the net hand
+force (N, world frame, hand on object):
 
 - ``hand_force``: the sum of hand-object contact forces at the frame's instant;
-- ``hand_force_impulse``: the average over the frame intervals around the frame,
-  ``m (v_com(i+1) - v_com(i-1)) / (t(i+1) - t(i-1)) - m g`` (one-sided at the ends):
-  the hand is the only thing besides gravity acting on the object, so this is the
-  exact time average of the contact forces, free of the step-to-step chatter of a
-  stiff grasp, and directly comparable with forces from finite differences of a
-  trajectory (the refiner's physics term).
+- ``hand_force_impulse``: ``m (v_com(i+1) - v_com(i-1)) / (t(i+1) - t(i-1)) - m g``
+  (one-sided at the ends). The hand is the only thing besides gravity acting on the
+  object, so this is the exact time average of the contact forces around the frame,
+  free of a stiff grasp's step-to-step chatter, and comparable with forces from finite
+  differences of a trajectory (the refiner's physics term).
 """
 
 from __future__ import annotations
@@ -38,6 +34,7 @@ from hpr.geometry.rotations import (
     slerp_wxyz_np,
 )
 from validation.contacts import ContactReader, FrameContacts
+from validation.pair_filter import Stepper
 from validation.sim_warnings import blew_up
 
 
@@ -135,6 +132,9 @@ class ReplayResult:
     held : bool
     drop_time : float or None
         First time the drift left the thresholds, seconds.
+    initial_kick : float
+        ``|F_hand(0) - m (a_ref - g)| / (m |g|)``: the first step's hand force less the
+        trajectory's need, in object weights (NaN without gravity; :func:`initial_kick`).
     warnings : dict of str to int
         MuJoCo warnings raised during the replay (name: count).
     full_collision_from : float or None
@@ -163,6 +163,7 @@ class ReplayResult:
     penetration: np.ndarray
     held: bool
     drop_time: float | None
+    initial_kick: float = float("nan")
     warnings: dict[str, int] = field(default_factory=dict)
     full_collision_from: float | None = None
     steps: int = 0
@@ -456,8 +457,6 @@ def replay(scene, sequence, config: ReplayConfig | None = None, *, posed=None) -
         hand_pos[i] = data.xpos[hand_ids]
         hand_mat[i] = data.xmat[hand_ids]
 
-    from validation.pair_filter import Stepper
-
     body_pos, body_quat = traj.mocap_pos, traj.mocap_quat
     sim = Stepper(scene, data, margin=config.pair_margin)
     if np.array_equal(mocap, np.arange(model.nmocap)):
@@ -492,11 +491,10 @@ def replay(scene, sequence, config: ReplayConfig | None = None, *, posed=None) -
     held = drop_time is None and not unstable
 
     # Tracking: simulated joint origins against the same points on the targets.
-    k_j = record_step
-    tm = Rotation.from_quat(traj.body_quat[k_j][:, j_body].reshape(-1, 4)[:, [1, 2, 3, 0]]).as_matrix()
+    tm = Rotation.from_quat(traj.body_quat[k_rec][:, j_body].reshape(-1, 4)[:, [1, 2, 3, 0]]).as_matrix()
     tm = tm.reshape(frames, len(j_body), 3, 3)
     sim_j = hand_pos[:, j_body] + np.einsum("tnij,nj->tni", hand_mat[:, j_body].reshape(frames, -1, 3, 3), j_off)
-    tgt_j = traj.body_pos[k_j][:, j_body] + np.einsum("tnij,nj->tni", tm, j_off)
+    tgt_j = traj.body_pos[k_rec][:, j_body] + np.einsum("tnij,nj->tni", tm, j_off)
     tracking = np.linalg.norm(sim_j - tgt_j, axis=2).max(axis=1)
 
     gravity = np.asarray(model.opt.gravity, dtype=np.float64)
@@ -524,6 +522,7 @@ def replay(scene, sequence, config: ReplayConfig | None = None, *, posed=None) -
         penetration=penetration,
         held=held,
         drop_time=drop_time,
+        initial_kick=initial_kick(force[0], ref_com, times, mass, gravity),
         warnings=warnings,
         full_collision_from=sim.switched_at,
         steps=n,
@@ -531,6 +530,22 @@ def replay(scene, sequence, config: ReplayConfig | None = None, *, posed=None) -
         cpu_seconds=cpu,
         sim_seconds=float(traj.times[-1]),
     )
+
+
+def initial_kick(force0: np.ndarray, reference_com: np.ndarray, times: np.ndarray, mass: float, gravity) -> float:
+    """:attr:`ReplayResult.initial_kick`; ``a_ref`` by finite differences of the first
+    three records ((T, 3) m at (T,) s; zero if shorter). Unbalanced hull overlaps throw
+    an object out at once: on benchmark v2 the ground truth starts below 4, refined
+    grasps that dropped at once at 7.6 to 24 (``reports/refine_diagnosis.md``)."""
+    gravity = np.asarray(gravity, dtype=np.float64)
+    weight = mass * float(np.linalg.norm(gravity))
+    if not weight > 0:
+        return float("nan")
+    accel = np.zeros(3)
+    if times.size >= 3 and times[2] > times[1] > times[0]:
+        v01, v12 = np.diff(reference_com[:3], axis=0) / np.diff(times[:3])[:, None]
+        accel = (v12 - v01) / (0.5 * (times[2] - times[0]))
+    return float(np.linalg.norm(np.asarray(force0) - mass * (accel - gravity)) / weight)
 
 
 def static_hold_test(scene, sequence, config: ReplayConfig | None = None, *, posed=None) -> StaticHoldResult:
@@ -563,7 +578,6 @@ def static_hold_test(scene, sequence, config: ReplayConfig | None = None, *, pos
     com0 = data.xipos[oid].copy()
     q0 = data.xquat[oid].copy()
     steps = max(1, int(round(config.static_duration / dt)))
-    from validation.pair_filter import Stepper
 
     sim = Stepper(scene, data, margin=config.pair_margin)
     after_100 = float("nan")

@@ -90,6 +90,10 @@ class ValidationResult:
         Deepest penetration at frame 0 in the simulator's hull geometry, metres.
     mujoco_penetration : float
         Deepest hand-object contact depth over the replay, metres.
+    initial_kick : float
+        The hand's first-step force less what the trajectory needs, in units of the
+        object's weight (:attr:`validation.replay.ReplayResult.initial_kick`): large
+        values mean the grasp's overlaps throw the object out at once.
     mujoco_penetration_tolerance : float
         What the verdict allowed of it: the penetration tolerance plus the object's and
         the hand's hull reach outside their meshes, metres.
@@ -151,6 +155,7 @@ class ValidationResult:
     intersection_volume: float = NAN
     initial_penetration: float = NAN
     mujoco_penetration: float = NAN
+    initial_kick: float = NAN
     mujoco_penetration_tolerance: float = NAN
     sim_displacement: float = NAN
     sim_hull_bulge: float = NAN
@@ -208,6 +213,7 @@ class ValidationResult:
             "initial_penetration_mm": scaled(self.initial_penetration, 1e3),
             "mujoco_penetration_mm": scaled(self.mujoco_penetration, 1e3),
             "mujoco_penetration_tolerance_mm": scaled(self.mujoco_penetration_tolerance, 1e3),
+            "initial_kick_g": self.initial_kick,
             "sim_displacement_cm": scaled(self.sim_displacement, 1e2),
             "sim_displacement_success": NAN
             if math.isnan(self.sim_displacement)

@@ -196,6 +196,7 @@ def validate_sequence(
 
     rep = replay(scene, sequence, replay_config, posed=posed)
     result.mujoco_penetration = float(np.max(rep.penetration))
+    result.initial_kick = rep.initial_kick
     result.drop_time = rep.drop_time
     finite = np.isfinite(rep.translation_drift)
     result.max_translation_drift = float(np.max(rep.translation_drift))
