@@ -491,6 +491,58 @@ def test_run_counts_and_noise_seed(tmp_path):
     assert not np.allclose(one.hand_pose, clean.hand_pose)
 
 
+@pytest.mark.parametrize(
+    ("second_holds", "retry"), [(True, "attraction.falloff=0"), (False, "attraction.falloff=0"), (True, "")]
+)
+def test_a_dropped_refinement_is_refined_again_and_kept_only_if_held(second_holds, retry, tmp_path, monkeypatch):
+    """RefineConfig.retry: simulation in the loop. MuJoCo's verdict is faked here (the
+    first refinement drops; the second holds or not) to check what is kept where."""
+    from hpr.config import load_config
+    from hpr.pipeline import runner
+    from hpr.refine.result import RefinementResult
+    from validation.result import ValidationResult
+    from validation.validate import PER_FRAME_CSV
+
+    ds, npz = tiny_dataset(tmp_path / "ds")
+    sets = [f"hand_model={npz}", "validate_initial=false", "picture=false", "progress=false", "device=cpu"]
+    sets += [s for s in FAST if s.startswith("refine.")] + [f"refine.retry={retry}", "refine.attraction.falloff=0.003"]
+    cfg = load_config(runner.RunConfig, None, sets)
+    verdicts = []
+
+    def fake_validate(sequence, hand, config, learned, out_dir):
+        falloff = learned.config["attraction"]["falloff"]
+        held = falloff == 0.0 and second_holds
+        verdicts.append(falloff)
+        (Path(out_dir) / PER_FRAME_CSV).write_text(f"falloff {falloff}\n")
+        return ValidationResult(name=sequence.name, verdict="held" if held else "dropped", held=held)
+
+    monkeypatch.setattr(runner, "_validate", fake_validate)
+    ref = runner.select_grasps(ds, cfg)[0]
+    out = tmp_path / "grasp"
+    out.mkdir()
+    row = runner.process_grasp(ref, out, cfg)
+
+    kept = RefinementResult.load(out / "refinement").config["attraction"]["falloff"]
+    if not retry:
+        assert verdicts == [0.003] and row["refinements"] == 1 and row["kept_refinement"] == 1
+        assert kept == 0.003 and not (out / runner.OTHER_ATTEMPT_DIR).exists()
+        return
+    assert verdicts == [0.003, 0.0] and row["refinements"] == 2
+    other = RefinementResult.load(out / runner.OTHER_ATTEMPT_DIR / "refinement").config["attraction"]["falloff"]
+    if second_holds:
+        assert row["kept_refinement"] == 2 and row["refined_verdict"] == "held"
+        assert (kept, other) == (0.0, 0.003)
+    else:
+        assert row["kept_refinement"] == 1 and row["refined_verdict"] == "dropped"
+        assert (kept, other) == (0.003, 0.0)
+    # The grasp folder's validation files are the kept refinement's, the other's beside it.
+    assert (out / PER_FRAME_CSV).read_text() == f"falloff {kept}\n"
+    assert (out / runner.OTHER_ATTEMPT_DIR / PER_FRAME_CSV).read_text() == f"falloff {other}\n"
+    assert RefinementResult.load(out / "refinement").metrics["mpjpe_mm_refined"] == pytest.approx(
+        row["mpjpe_mm_refined"]
+    )
+
+
 def _numbers(path: Path) -> pd.DataFrame:
     from hpr.pipeline.report import TIMING_COLUMNS
 

@@ -17,8 +17,11 @@
 - validation (:meth:`validation.result.ValidationResult.to_row`) of the initial and
   of the refined poses, prefixed ``initial_`` and ``refined_`` (``refined_held``,
   ``refined_max_drift_mm``, ``refined_force_cosine_median``, ...);
-- timings, seconds: ``refine_s``, ``validate_s``, ``record_s``, ``picture_s``,
-  ``total_s``; ``worker`` (process id).
+- ``refinements`` (1, or 2 where ``RefineConfig.retry`` refined again because MuJoCo
+  did not hold the first) and ``kept_refinement`` (which one the row and the grasp
+  folder report);
+- timings, seconds: ``refine_s``, ``validate_s`` (both refinements' where there were
+  two), ``record_s``, ``picture_s``, ``total_s``; ``worker`` (process id).
 
 ``summary.csv``: the Initial / Refined table of :mod:`hpr.pipeline.summary`.
 """

@@ -11,6 +11,8 @@ validates the initial and the refined poses in MuJoCo, and writes::
     DIR/<grasp>/scene.xml            MuJoCo scene of the refined grasp
     DIR/<grasp>/per_frame.csv        its per-frame validation table
     DIR/<grasp>/initial/             the same two files for the initial poses
+    DIR/<grasp>/other_attempt/       the refinement not kept, with its two files, where
+                                     MuJoCo dropped the first (``RefineConfig.retry``)
     DIR/<grasp>/validation.csv       the two validation rows (initial, refined)
     DIR/<grasp>/before_after.png     a Fig. 2-like picture
     DIR/<grasp>/recording.rrd        rerun recording (``record = true``)
@@ -56,6 +58,8 @@ RUN_FORMAT = "hpr-run/1"
 RUN_JSON = "run.json"
 REFINEMENT_DIR = "refinement"
 INITIAL_DIR = "initial"
+#: Where a grasp's other refinement goes when ``RefineConfig.retry`` made a second one.
+OTHER_ATTEMPT_DIR = "other_attempt"
 PICTURE_NAME = "before_after.png"
 GRASP_VALIDATION_CSV = "validation.csv"
 
@@ -299,16 +303,42 @@ def process_grasp(ref, out_dir: str | Path, config: RunConfig) -> dict[str, Any]
     device = _device(config.device)
     seq, hand = load_run_sequence(ref, config)
     in_process = config.engine == "local" and config.workers <= 1
-    init, result = refine_and_score(
-        seq, config.refine, seed=seed, device=device, hand_model=hand, progress=config.progress and in_process
-    )
-    if result.interrupted:
-        # Ctrl-C inside the refiner: stop the run, and do not mark a half-refined grasp done.
-        raise KeyboardInterrupt
-    result.save(out_dir / REFINEMENT_DIR)
-    t_refine = time.perf_counter()
 
+    def refine_into(refine_config: RefineConfig, where: Path):
+        init, result = refine_and_score(
+            seq, refine_config, seed=seed, device=device, hand_model=hand, progress=config.progress and in_process
+        )
+        if result.interrupted:
+            # Ctrl-C inside the refiner: stop the run, and do not mark a half-refined grasp done.
+            raise KeyboardInterrupt
+        result.save(where / REFINEMENT_DIR)
+        return init, result
+
+    clock = time.perf_counter
+    init, result = refine_into(config.refine, out_dir)
+    refine_s = clock() - t0  # the input's loading included, as in every run before retries
+    t = clock()
     val_refined = _validate(result.sequence, hand, config, result, out_dir)
+    validate_s = clock() - t
+    attempts, kept = 1, 1
+    if config.refine.retry and not val_refined.held:
+        # Simulation in the loop (RefineConfig.retry): a second hypothesis where MuJoCo
+        # does not hold the first; the grasp folder's own files are the kept one's.
+        from hpr.config import apply_overrides
+
+        other = out_dir / OTHER_ATTEMPT_DIR
+        other.mkdir(exist_ok=True)
+        t = clock()
+        init2, result2 = refine_into(apply_overrides(config.refine, config.refine.retry), other)
+        refine_s += clock() - t
+        t = clock()
+        val2 = _validate(result2.sequence, hand, config, result2, other)
+        validate_s += clock() - t
+        attempts = 2
+        if val2.held:
+            _swap_attempts(out_dir, other)
+            init, result, val_refined, kept = init2, result2, val2, 2
+    t = clock()
     val_initial = _validate(seq, hand, config, None, out_dir / INITIAL_DIR) if config.validate_initial else None
     import pandas as pd
 
@@ -316,7 +346,8 @@ def process_grasp(ref, out_dir: str | Path, config: RunConfig) -> dict[str, Any]
     write_csv_atomic(
         out_dir / GRASP_VALIDATION_CSV, pd.DataFrame([{"poses": k, **v.to_row()} for k, v in val_rows if v is not None])
     )
-    t_validate = time.perf_counter()
+    validate_s += clock() - t
+    t_validate = clock()
 
     if config.record:
         from hpr.record import record_grasp
@@ -360,12 +391,28 @@ def process_grasp(ref, out_dir: str | Path, config: RunConfig) -> dict[str, Any]
             if key != "name":
                 row[f"{poses}_{key}"] = value
     row.update(
-        refine_s=t_refine - t0,
-        validate_s=t_validate - t_refine,
+        refinements=attempts,
+        kept_refinement=kept,
+        refine_s=refine_s,
+        validate_s=validate_s,
         record_s=t_record - t_validate,
         picture_s=t_end - t_record,
     )
     return row
+
+
+def _swap_attempts(out_dir: Path, other: Path) -> None:
+    """Exchange the refinement and validation files of the grasp folder and ``other``."""
+    from validation.validate import PER_FRAME_CSV, SCENE_XML
+
+    for name in (REFINEMENT_DIR, PER_FRAME_CSV, SCENE_XML):
+        a, b = out_dir / name, other / name
+        if not (a.exists() and b.exists()):
+            continue
+        parked = other / f".{name}.swap"
+        a.rename(parked)
+        b.rename(a)
+        parked.rename(b)
 
 
 # ----------------------------------------------------------------------- the run
@@ -449,6 +496,10 @@ def run_dataset(
     if config.engine not in ("local", "ray"):
         raise HprError(f"engine must be 'local' or 'ray', not {config.engine!r}")
     _device(config.device)  # an unknown or absent device fails here, not once per grasp
+    if config.refine.retry:
+        from hpr.config import apply_overrides
+
+        apply_overrides(config.refine, config.refine.retry)  # a bad retry setting fails now, not at a drop
     dataset_dir, out_dir = Path(dataset_dir), Path(out_dir)
     check_output_dir(out_dir, what="run folder")
     refs = select_grasps(dataset_dir, config)

@@ -418,6 +418,14 @@ class RefineConfig:
         (default), or with the exact candidate search of
         :func:`hpr.geometry.distances.signed_distance`, which provably finds the same
         triangle, many times faster on an 8k-vertex object (for long reference runs).
+    retry : tuple of str
+        Simulation in the loop, made by ``hpr run`` (which validates every refinement
+        in MuJoCo; the refiner itself does not read this): where MuJoCo does not hold
+        the refined sequence, refine once more from the same input with these
+        ``key=value`` changes and keep that refinement if MuJoCo holds it. Empty (the
+        paper): no second refinement. hpr's presets retry with a constant fingertip
+        pull (``attraction.falloff=0``), which held grasps the default's weaker pull
+        left to drop (``reports/refine_diagnosis.md``, "First-step kicks").
     """
 
     physics: PhysicsConfig = field(default_factory=PhysicsConfig)
@@ -431,6 +439,7 @@ class RefineConfig:
     dtype: Literal["float32", "float64"] = "float32"
     reference: bool = False
     reference_search: Literal["bruteforce", "exact"] = "bruteforce"
+    retry: tuple[str, ...] = ()
 
 
 #: Named override sets for :func:`preset_config` and ``--preset``. ``paper``: the
@@ -446,19 +455,21 @@ class RefineConfig:
 #: carry the object nothing in the paper's energy asks a lifted fingertip to come
 #: back; the prior does. The measurements of each preset: ``reports/refine_quality.md``.
 _PHYSICAL = ("physics.aggregate=area_sum", "schedule.z_end=0.005", "force.normal_bias=-4")
+#: hpr run's second refinement where MuJoCo drops the first (:attr:`RefineConfig.retry`).
+_RETRY = "retry=attraction.falloff=0"
 PRESETS: dict[str, tuple[str, ...]] = {
     "paper": (),
     "physical": _PHYSICAL,
     # The smoothing leaves noise-free trajectories exactly as they are (paper and
     # calibrated noise) and removes most of per-frame noise (reports/refine_quality.md).
-    "contact": _PHYSICAL + ("weights.attraction=1e7", "schedule.pose_smoothing=true"),
+    "contact": _PHYSICAL + ("weights.attraction=1e7", "schedule.pose_smoothing=true", _RETRY),
     # contact, plus one object pose in the hand's frame fused with the hand's, the hand
     # taken out of the object first, and an object deviation ten times weaker than the
     # hand's: for static grasps from an estimator that places the object worse than the
     # hand (reports/refine_diagnosis.md, "Estimator noise").
     "static": _PHYSICAL
     + ("weights.attraction=1e7", "schedule.shared_grasp=true", "schedule.pose_smoothing=true")
-    + ("schedule.penetration_first=true", "weights.deviation=2e5"),
+    + ("schedule.penetration_first=true", "weights.deviation=2e5", _RETRY),
 }
 
 
