@@ -117,8 +117,15 @@ def from_dict(cls: type[C], data: dict[str, Any], prefix: str = "") -> C:
 
 
 def to_dict(cfg: Any) -> dict[str, Any]:
-    """A plain nested dict of a config dataclass (for JSON summaries)."""
-    return dataclasses.asdict(cfg)
+    """A plain nested dict of a config dataclass (for JSON summaries).
+
+    Tuples become lists, as JSON reads them back, so a saved config equals the one saved.
+    """
+    return dataclasses.asdict(cfg, dict_factory=lambda items: {k: _as_list(v) for k, v in items})
+
+
+def _as_list(value: Any) -> Any:
+    return [_as_list(v) for v in value] if isinstance(value, (tuple, list)) else value
 
 
 def apply_overrides(cfg: C, overrides: Iterable[str]) -> C:
