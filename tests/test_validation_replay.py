@@ -50,21 +50,22 @@ def test_hand_moved_3cm_away_drops(mode, cache):
     # Free fall from rest: 5 cm after sqrt(2 * 0.05 / 9.8) = 0.10 s (within a frame).
     assert res.drop_time == pytest.approx(0.10, abs=1.0 / 30 + 0.002)
     assert np.abs(res.hand_force).max() == 0.0
+    assert res.initial_kick == pytest.approx(1.0, abs=1e-9)  # nothing holds it: one weight short
     st = static_hold_test(scene, seq)
     assert st.displacement == pytest.approx(0.5 * 9.8 * 1.0**2, rel=0.01)
 
 
 @pytest.mark.parametrize(("mode", "off_centre_kick"), [("rigid", 5.0), ("articulated", 2.5)])
 def test_initial_kick_measures_the_first_step_imbalance(mode, off_centre_kick, cache):
-    # Centred pads balance; pads shifted 1.5 mm sideways overlap 2.5 and -0.5 mm, so one
-    # pushes alone; with no contact the object falls freely: exactly one weight short.
+    # Centred pads balance; pads shifted 1.5 mm sideways overlap 2.5 and -0.5 mm, so
+    # one pushes alone (less in the articulated hand, whose welds yield). An object
+    # nothing holds is one weight short (test_hand_moved_3cm_away_drops).
     kicks = {}
-    for name, offset in (("centred", (0.0, 0.0, 0.0)), ("off_centre", (0.0015, 0.0, 0.0)), ("away", (0.0, 0.03, 0.0))):
+    for name, offset in (("centred", (0.0, 0.0, 0.0)), ("off_centre", (0.0015, 0.0, 0.0))):
         hand, seq = pinch_grasp(offset=offset)
         kicks[name] = replay(_scene(hand, seq, cache, mode), seq).initial_kick
     assert kicks["centred"] < 1.0
     assert kicks["off_centre"] > off_centre_kick
-    assert kicks["away"] == pytest.approx(1.0, abs=1e-9)
 
 
 @pytest.mark.parametrize("mode", ["rigid", "articulated"])
