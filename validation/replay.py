@@ -535,7 +535,7 @@ def replay(scene, sequence, config: ReplayConfig | None = None, *, posed=None) -
 def initial_kick(force0: np.ndarray, reference_com: np.ndarray, times: np.ndarray, mass: float, gravity) -> float:
     """:attr:`ReplayResult.initial_kick`; ``a_ref`` by finite differences of the first
     three records ((T, 3) m at (T,) s; zero if shorter). Unbalanced hull overlaps throw
-    an object out at once: on benchmark v2 the ground truth starts below 4, refined
+    an object out at once: on benchmark v2 the ground truth starts at 0.01 to 5.4, refined
     grasps that dropped at once at 7.6 to 24 (``reports/refine_diagnosis.md``)."""
     gravity = np.asarray(gravity, dtype=np.float64)
     weight = mass * float(np.linalg.norm(gravity))

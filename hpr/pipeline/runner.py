@@ -51,7 +51,7 @@ from hpr.errors import HprError
 from hpr.io import LOCK_FILE, check_output_dir, locked_dir, write_json_atomic
 from hpr.pipeline.grasps import ERROR_JSON, grasp_dir_name, read_marker
 from hpr.record import RECORDING_NAME, RecordConfig
-from hpr.refine.config import RefineConfig, default_config
+from hpr.refine.config import RefineConfig, default_config, retry_config
 from validation.validate import ValidateConfig
 
 RUN_FORMAT = "hpr-run/1"
@@ -321,15 +321,14 @@ def process_grasp(ref, out_dir: str | Path, config: RunConfig) -> dict[str, Any]
     val_refined = _validate(result.sequence, hand, config, result, out_dir)
     validate_s = clock() - t
     attempts, kept = 1, 1
-    if config.refine.retry and not val_refined.held:
+    second = retry_config(config.refine)
+    if second is not None and not val_refined.held:
         # Simulation in the loop (RefineConfig.retry): a second hypothesis where MuJoCo
         # does not hold the first; the grasp folder's own files are the kept one's.
-        from hpr.config import apply_overrides
-
         other = out_dir / OTHER_ATTEMPT_DIR
         other.mkdir(exist_ok=True)
         t = clock()
-        init2, result2 = refine_into(apply_overrides(config.refine, config.refine.retry), other)
+        init2, result2 = refine_into(second, other)
         refine_s += clock() - t
         t = clock()
         val2 = _validate(result2.sequence, hand, config, result2, other)
@@ -496,10 +495,7 @@ def run_dataset(
     if config.engine not in ("local", "ray"):
         raise HprError(f"engine must be 'local' or 'ray', not {config.engine!r}")
     _device(config.device)  # an unknown or absent device fails here, not once per grasp
-    if config.refine.retry:
-        from hpr.config import apply_overrides
-
-        apply_overrides(config.refine, config.refine.retry)  # a bad retry setting fails now, not at a drop
+    retry_config(config.refine)  # a bad retry setting fails now, not at the first drop
     dataset_dir, out_dir = Path(dataset_dir), Path(out_dir)
     check_output_dir(out_dir, what="run folder")
     refs = select_grasps(dataset_dir, config)

@@ -473,6 +473,14 @@ PRESETS: dict[str, tuple[str, ...]] = {
 }
 
 
+def retry_config(config: RefineConfig) -> RefineConfig | None:
+    """The settings of ``hpr run``'s second refinement (:attr:`RefineConfig.retry`
+    applied to ``config``), or None where it has no retry. A bad key raises HprError."""
+    from hpr.config import apply_overrides
+
+    return apply_overrides(config, config.retry) if config.retry else None
+
+
 def preset_overrides(name: str | None, prefix: str = "") -> list[str]:
     """The ``key=value`` overrides of preset ``name`` (None: none), keys prefixed by ``prefix``."""
     from hpr.errors import HprError
