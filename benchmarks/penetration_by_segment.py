@@ -1,9 +1,11 @@
-"""Where a grasp's hand lies inside its object: the deepest vertex of each hand segment.
+"""Where a grasp's hand and object lie inside each other: the deepest point per hand segment.
 
 For each grasp (by its position in ``hpr.data.loading.iter_dataset(DATA)``'s order),
-prints the deepest hand-in-object penetration of every segment deeper than 0.5 mm
-(segments by each vertex's strongest skinning joint; exact distances to the object's
-triangles at every 20th frame), for the ground truth and the noisy input; with
+prints, for every hand segment deeper than 0.5 mm, the deepest hand vertex inside the
+object and the deepest object vertex inside the hand (given to the segment of its
+nearest hand vertex: a thin rim or blade through a finger shows only there), with
+segments by each vertex's strongest skinning joint and exact distances at every 20th
+frame, for the ground truth and the noisy input; with
 ``--refine``, also for the refined sequence (``--preset``, ``--set`` as ``hpr refine``)
 and the finger pose's error (norm over its coefficients) before and after.
 
@@ -24,9 +26,10 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from hpr.config import apply_overrides
 from hpr.data.loading import iter_dataset, load_grasp
+from hpr.geometry.rotations import axis_angle_to_matrix_np
 from hpr.hand.loading import load_hand_model
 from hpr.hand.model import DIGIT_JOINTS
-from hpr.metrics import hand_vertex_depths, mpjpe
+from hpr.metrics import hand_vertex_depths, mpjpe, object_vertex_depths
 from hpr.record import hand_vertices_and_joints
 from hpr.refine.config import RefineConfig, preset_overrides
 from hpr.refine.refiner import Refiner
@@ -41,25 +44,42 @@ def segment_names() -> list[str]:
     return names
 
 
-def deepest_by_segment(sequence, model, frames) -> tuple[float, dict[str, float]]:
-    """Deepest penetration (metres) overall and per segment deeper than 0.5 mm."""
+def deepest_by_segment(sequence, model, frames) -> tuple[float, dict[str, float], dict[str, float]]:
+    """Deepest penetration (metres) overall, then per segment deeper than 0.5 mm: hand
+    vertices inside the object, and object vertices inside the hand."""
+    from scipy.spatial import cKDTree
+
     vertices, _ = hand_vertices_and_joints(sequence, model, frames)
-    depth = hand_vertex_depths(
-        vertices.astype(np.float64),
-        sequence.object,
-        object_rotvec=sequence.object_rotvec[frames],
-        object_transl=sequence.object_transl[frames],
-    )
-    deepest = depth.max(axis=0)
+    vertices = vertices.astype(np.float64)
+    pose = {"object_rotvec": sequence.object_rotvec[frames], "object_transl": sequence.object_transl[frames]}
+    hand_depth = hand_vertex_depths(vertices, sequence.object, **pose)
+    obj_depth = object_vertex_depths(vertices, model.f, sequence.object, **pose)
     owner = model.segment_of_vertex
+    hand_in, obj_in = np.zeros(16), np.zeros(16)
+    np.maximum.at(hand_in, owner, hand_depth.max(axis=0))
+    for k, t in enumerate(frames):
+        inside = np.flatnonzero(obj_depth[k] > 0)
+        if inside.size:
+            rot = axis_angle_to_matrix_np(np.asarray(sequence.object_rotvec[t], dtype=np.float64))
+            world = sequence.object.vertices[inside] @ rot.T + sequence.object_transl[t]
+            nearest = cKDTree(vertices[k]).query(world)[1]
+            np.maximum.at(obj_in, owner[nearest], obj_depth[k, inside])
     names = segment_names()
-    per_segment = {names[s]: float(deepest[owner == s].max()) for s in np.unique(owner)}
-    return float(depth.max()), {k: v for k, v in per_segment.items() if v > 5e-4}
+
+    def deeper(depth):
+        return {names[s]: float(depth[s]) for s in range(16) if depth[s] > 5e-4}
+
+    return float(max(hand_in.max(), obj_in.max())), deeper(hand_in), deeper(obj_in)
 
 
-def _line(label: str, deepest: float, per_segment: dict[str, float]) -> str:
-    parts = " ".join(f"{k} {1e3 * v:.1f}" for k, v in per_segment.items())
-    return f"  {label:8s} deepest {1e3 * deepest:5.2f} mm; by segment (mm): {parts or '-'}"
+def _line(label: str, deepest: float, hand_in: dict[str, float], obj_in: dict[str, float]) -> str:
+    def listed(per_segment):
+        return " ".join(f"{k} {1e3 * v:.1f}" for k, v in per_segment.items()) or "-"
+
+    return (
+        f"  {label:8s} deepest {1e3 * deepest:5.2f} mm; by segment (mm), hand in object: {listed(hand_in)}; "
+        f"object in hand: {listed(obj_in)}"
+    )
 
 
 def main(argv=None) -> int:

@@ -295,29 +295,17 @@ def penetration_depths(
     -------
     PenetrationDepths
     """
-    from hpr.geometry.distances import MeshDistanceField, fill_holes
+    from hpr.geometry.distances import MeshDistanceField
 
     obj_v, obj_f, rot, transl = _object_frames(object_vertices, object_faces, object_rotvec, object_transl)
     hand = _as_array(hand_vertices, "hand vertices")
     if hand.ndim == 2:
         hand = hand[None]
     rot, transl, hand = _select_frames(frames, rot, transl, hand)
-    n_frames = hand.shape[0]
     hand_local = _into_object_frame(hand, rot, transl)
     obj_field = MeshDistanceField(torch.from_numpy(obj_v), obj_f)
-    fill = fill_holes(np.asarray(hand_faces), num_vertices=hand.shape[1])
-    hand_topo = fill.topology()
-
     hand_in = _hand_depths(hand_local, obj_field).max(axis=1)
-    obj_in = np.zeros(n_frames)
-    for t in range(n_frames):
-        hand_field = MeshDistanceField(fill.vertices(torch.from_numpy(hand_local[t])), topology=hand_topo)
-        inside = hand_field.inside(obj_v)
-        if not inside.any():
-            continue
-        with torch.no_grad():
-            d = hand_field.exact(torch.from_numpy(obj_v[inside])).distance.numpy()
-        obj_in[t] = float(np.maximum(-d, 0.0).max())
+    obj_in = _object_depths(hand_local, hand_faces, obj_v).max(axis=1, initial=0.0)
     return PenetrationDepths(hand_in, obj_in)
 
 
@@ -337,6 +325,48 @@ def hand_vertex_depths(
         hand = hand[None]
     rot, transl, hand = _select_frames(frames, rot, transl, hand)
     return _hand_depths(_into_object_frame(hand, rot, transl), MeshDistanceField(torch.from_numpy(obj_v), obj_f))
+
+
+def object_vertex_depths(
+    hand_vertices,
+    hand_faces,
+    object_vertices,
+    object_faces=None,
+    *,
+    object_rotvec=None,
+    object_transl=None,
+    frames=None,
+) -> np.ndarray:
+    """(T, N) float: how deep each object vertex lies inside the hand, metres (0 outside).
+
+    The hand is closed at the wrist first. Same inputs as :func:`penetration_depths`,
+    whose ``object_in_hand`` is this array's maximum per frame. A thin part of the
+    object through a finger (a rim, a blade) shows here and not in
+    :func:`hand_vertex_depths`: the finger's vertices lie on either side of it.
+    """
+    obj_v, _, rot, transl = _object_frames(object_vertices, object_faces, object_rotvec, object_transl)
+    hand = _as_array(hand_vertices, "hand vertices")
+    if hand.ndim == 2:
+        hand = hand[None]
+    rot, transl, hand = _select_frames(frames, rot, transl, hand)
+    return _object_depths(_into_object_frame(hand, rot, transl), hand_faces, obj_v)
+
+
+def _object_depths(hand_local: np.ndarray, hand_faces, obj_v: np.ndarray) -> np.ndarray:
+    """(T, N) depths of the object's vertices (N, 3) inside object-frame hands (T, V, 3)."""
+    from hpr.geometry.distances import MeshDistanceField, fill_holes
+
+    fill = fill_holes(np.asarray(hand_faces), num_vertices=hand_local.shape[1])
+    topology = fill.topology()
+    depth = np.zeros((hand_local.shape[0], obj_v.shape[0]))
+    for t in range(hand_local.shape[0]):
+        hand_field = MeshDistanceField(fill.vertices(torch.from_numpy(hand_local[t])), topology=topology)
+        inside = hand_field.inside(obj_v)
+        if inside.any():
+            with torch.no_grad():
+                d = hand_field.exact(torch.from_numpy(obj_v[inside])).distance.numpy()
+            depth[t, inside] = np.maximum(-d, 0.0)
+    return depth
 
 
 def _hand_depths(hand_local: np.ndarray, obj_field) -> np.ndarray:

@@ -24,6 +24,7 @@ from hpr.metrics import (
     intersection_volume,
     max_penetration_depth,
     mpjpe,
+    object_vertex_depths,
     penetration_depths,
     surface_distances,
 )
@@ -135,6 +136,24 @@ def test_hand_vertex_depths_are_each_vertex_s_depth_inside_the_object():
     assert depth.shape == (1, len(hand.vertices))
     np.testing.assert_allclose(depth[0], expected, atol=1e-12)
     assert depth.max() == pytest.approx(hand_in, abs=1e-12)
+
+
+def test_object_vertex_depths_are_each_object_vertex_s_depth_inside_the_hand():
+    obj, hand, _, obj_in = _overlapping_boxes()
+    depth = object_vertex_depths(hand.vertices[None], hand.faces, obj.vertices, obj.faces)
+    hand_center = hand.vertices.mean(axis=0)
+    expected = np.maximum(-_box_sdf(obj.vertices, HAND_HALF, hand_center), 0.0)
+    assert depth.shape == (1, len(obj.vertices))
+    assert (expected > 0).sum() == 1  # one object corner is inside the hand
+    np.testing.assert_allclose(depth[0], expected, atol=1e-12)
+    assert depth.max() == pytest.approx(obj_in, abs=1e-12)
+    # The same object moved with the hand by a common rigid motion: the same depths.
+    moved = _rigid(hand.vertices, np.array([0.3, -0.2, 0.5]), np.array([0.1, 0.2, -0.05]))
+    again = object_vertex_depths(
+        moved[None], hand.faces, obj.vertices, obj.faces,
+        object_rotvec=np.array([[0.3, -0.2, 0.5]]), object_transl=np.array([[0.1, 0.2, -0.05]]),
+    )  # fmt: skip
+    np.testing.assert_allclose(again, depth, atol=1e-9)
 
 
 def test_penetration_invariant_to_common_motion_and_input_forms():
