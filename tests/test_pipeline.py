@@ -492,11 +492,20 @@ def test_run_counts_and_noise_seed(tmp_path):
 
 
 @pytest.mark.parametrize(
-    ("second_holds", "retry"), [(True, "attraction.falloff=0"), (False, "attraction.falloff=0"), (True, "")]
+    ("second_holds", "retry", "first_refused"),
+    [
+        (True, "attraction.falloff=0", False),
+        (False, "attraction.falloff=0", False),
+        (True, "", False),
+        (True, "attraction.falloff=0", True),
+    ],
 )
-def test_a_dropped_refinement_is_refined_again_and_kept_only_if_held(second_holds, retry, tmp_path, monkeypatch):
+def test_a_dropped_refinement_is_refined_again_and_kept_only_if_held(
+    second_holds, retry, first_refused, tmp_path, monkeypatch
+):
     """RefineConfig.retry: simulation in the loop. MuJoCo's verdict is faked here (the
-    first refinement drops; the second holds or not) to check what is kept where."""
+    first refinement drops, or is refused as too deep; the second holds or not) to
+    check what is refined again and what is kept where."""
     from hpr.config import load_config
     from hpr.pipeline import runner
     from hpr.refine.result import RefinementResult
@@ -511,8 +520,11 @@ def test_a_dropped_refinement_is_refined_again_and_kept_only_if_held(second_hold
 
     def fake_validate(sequence, hand, config, learned, out_dir):
         falloff = learned.config["attraction"]["falloff"]
-        held = falloff == 0.0 and second_holds
         verdicts.append(falloff)
+        if first_refused and falloff != 0.0:
+            reason = "hand starts 12.0 mm inside the object (more than 10 mm); not simulated"
+            return ValidationResult(name=sequence.name, status="failed", reason=reason, verdict="failed")
+        held = falloff == 0.0 and second_holds
         (Path(out_dir) / PER_FRAME_CSV).write_text(f"falloff {falloff}\n")
         return ValidationResult(name=sequence.name, verdict="held" if held else "dropped", held=held)
 
@@ -523,8 +535,9 @@ def test_a_dropped_refinement_is_refined_again_and_kept_only_if_held(second_hold
     row = runner.process_grasp(ref, out, cfg)
 
     kept = RefinementResult.load(out / "refinement").config["attraction"]["falloff"]
-    if not retry:
+    if not retry or first_refused:
         assert verdicts == [0.003] and row["refinements"] == 1 and row["kept_refinement"] == 1
+        assert row["refined_verdict"] == ("failed" if first_refused else "dropped")
         assert kept == 0.003 and not (out / runner.OTHER_ATTEMPT_DIR).exists()
         return
     assert verdicts == [0.003, 0.0] and row["refinements"] == 2

@@ -322,9 +322,11 @@ def process_grasp(ref, out_dir: str | Path, config: RunConfig) -> dict[str, Any]
     validate_s = clock() - t
     attempts, kept = 1, 1
     second = retry_config(config.refine)
-    if second is not None and not val_refined.held:
+    if second is not None and not val_refined.held and val_refined.status == "ok":
         # Simulation in the loop (RefineConfig.retry): a second hypothesis where MuJoCo
-        # does not hold the first; the grasp folder's own files are the kept one's.
+        # simulated the first and did not hold it; the grasp folder's own files are the
+        # kept one's. A hand refused as starting too deep is not retried: a stronger
+        # fingertip pull cannot take it out (none of six such retries on benchmark v2 held).
         other = out_dir / OTHER_ATTEMPT_DIR
         other.mkdir(exist_ok=True)
         t = clock()

@@ -420,12 +420,16 @@ class RefineConfig:
         triangle, many times faster on an 8k-vertex object (for long reference runs).
     retry : tuple of str
         Simulation in the loop, made by ``hpr run`` (which validates every refinement
-        in MuJoCo; the refiner itself does not read this): where MuJoCo does not hold
-        the refined sequence, refine once more from the same input with these
-        ``key=value`` changes and keep that refinement if MuJoCo holds it. Empty (the
-        paper): no second refinement. hpr's presets retry with a constant fingertip
-        pull (``attraction.falloff=0``), which held grasps the default's weaker pull
-        left to drop (``reports/refine_diagnosis.md``, "First-step kicks").
+        in MuJoCo; the refiner itself does not read this): where MuJoCo simulates the
+        refined sequence and does not hold it, refine once more from the same input
+        with these ``key=value`` changes and keep that refinement if MuJoCo holds it.
+        A refined hand that the validator refuses to simulate (it starts too deep
+        inside the object) is not refined again. Empty (the paper): no second
+        refinement. hpr's presets retry with a constant fingertip pull
+        (``attraction.falloff=0``), which held grasps the default's weaker pull left
+        to drop (``reports/refine_diagnosis.md``, "First-step kicks"); of the hands
+        refused as too deep, none held at a second refinement ("Calibrated noise with
+        the retry").
     """
 
     physics: PhysicsConfig = field(default_factory=PhysicsConfig)
