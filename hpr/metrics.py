@@ -297,12 +297,9 @@ def penetration_depths(
     """
     from hpr.geometry.distances import MeshDistanceField
 
-    obj_v, obj_f, rot, transl = _object_frames(object_vertices, object_faces, object_rotvec, object_transl)
-    hand = _as_array(hand_vertices, "hand vertices")
-    if hand.ndim == 2:
-        hand = hand[None]
-    rot, transl, hand = _select_frames(frames, rot, transl, hand)
-    hand_local = _into_object_frame(hand, rot, transl)
+    obj_v, obj_f, hand_local = _hand_in_object_frame(
+        hand_vertices, object_vertices, object_faces, object_rotvec, object_transl, frames
+    )
     obj_field = MeshDistanceField(torch.from_numpy(obj_v), obj_f)
     hand_in = _hand_depths(hand_local, obj_field).max(axis=1)
     obj_in = _object_depths(hand_local, hand_faces, obj_v).max(axis=1, initial=0.0)
@@ -319,12 +316,10 @@ def hand_vertex_depths(
     """
     from hpr.geometry.distances import MeshDistanceField
 
-    obj_v, obj_f, rot, transl = _object_frames(object_vertices, object_faces, object_rotvec, object_transl)
-    hand = _as_array(hand_vertices, "hand vertices")
-    if hand.ndim == 2:
-        hand = hand[None]
-    rot, transl, hand = _select_frames(frames, rot, transl, hand)
-    return _hand_depths(_into_object_frame(hand, rot, transl), MeshDistanceField(torch.from_numpy(obj_v), obj_f))
+    obj_v, obj_f, hand_local = _hand_in_object_frame(
+        hand_vertices, object_vertices, object_faces, object_rotvec, object_transl, frames
+    )
+    return _hand_depths(hand_local, MeshDistanceField(torch.from_numpy(obj_v), obj_f))
 
 
 def object_vertex_depths(
@@ -344,12 +339,10 @@ def object_vertex_depths(
     object through a finger (a rim, a blade) shows here and not in
     :func:`hand_vertex_depths`: the finger's vertices lie on either side of it.
     """
-    obj_v, _, rot, transl = _object_frames(object_vertices, object_faces, object_rotvec, object_transl)
-    hand = _as_array(hand_vertices, "hand vertices")
-    if hand.ndim == 2:
-        hand = hand[None]
-    rot, transl, hand = _select_frames(frames, rot, transl, hand)
-    return _object_depths(_into_object_frame(hand, rot, transl), hand_faces, obj_v)
+    obj_v, _, hand_local = _hand_in_object_frame(
+        hand_vertices, object_vertices, object_faces, object_rotvec, object_transl, frames
+    )
+    return _object_depths(hand_local, hand_faces, obj_v)
 
 
 def _object_depths(hand_local: np.ndarray, hand_faces, obj_v: np.ndarray) -> np.ndarray:
@@ -529,20 +522,17 @@ def intersection_volume(
 
     if not voxel > 0:
         raise ValueError("voxel must be positive")
-    obj_v, obj_f, rot, transl = _object_frames(object_vertices, object_faces, object_rotvec, object_transl)
-    hand = _as_array(hand_vertices, "hand vertices")
-    if hand.ndim == 2:
-        hand = hand[None]
-    rot, transl, hand = _select_frames(frames, rot, transl, hand)
-    hand_local = _into_object_frame(hand, rot, transl)
-    fill = fill_holes(np.asarray(hand_faces), num_vertices=hand.shape[1])
+    obj_v, obj_f, hand_local = _hand_in_object_frame(
+        hand_vertices, object_vertices, object_faces, object_rotvec, object_transl, frames
+    )
+    fill = fill_holes(np.asarray(hand_faces), num_vertices=hand_local.shape[1])
     hand_topo = fill.topology()
     # One grid in the object frame for every frame; the object's occupancy is computed once.
     origin = obj_v.min(axis=0) + 0.5 * voxel
     shape = tuple(int(n) for n in np.floor((obj_v.max(axis=0) - origin) / voxel).astype(int) + 1)
     inside_obj = MeshDistanceField(torch.from_numpy(obj_v), obj_f).inside_grid(origin, shape, voxel)
-    volumes = np.zeros(hand.shape[0])
-    for t in range(hand.shape[0]):
+    volumes = np.zeros(hand_local.shape[0])
+    for t in range(hand_local.shape[0]):
         hand_field = MeshDistanceField(fill.vertices(torch.from_numpy(hand_local[t])), topology=hand_topo)
         hv = hand_field.vertices.numpy()
         lo = np.maximum(np.floor((hv.min(axis=0) - origin) / voxel).astype(int), 0)
@@ -657,6 +647,17 @@ def _world_to_object(points, object_rotvec, object_transl) -> np.ndarray:
 
     rot = axis_angle_to_matrix_np(np.asarray(object_rotvec, dtype=np.float64))
     return _into_object_frame(_as_array(points, "hand vertices"), rot, np.asarray(object_transl, dtype=np.float64))
+
+
+def _hand_in_object_frame(hand_vertices, object_vertices, object_faces, object_rotvec, object_transl, frames):
+    """The inputs of :func:`penetration_depths` as (object vertices (N, 3), object faces,
+    hand vertices in the object's frame (T, V, 3)), with ``frames`` selected."""
+    obj_v, obj_f, rot, transl = _object_frames(object_vertices, object_faces, object_rotvec, object_transl)
+    hand = _as_array(hand_vertices, "hand vertices")
+    if hand.ndim == 2:
+        hand = hand[None]
+    rot, transl, hand = _select_frames(frames, rot, transl, hand)
+    return obj_v, obj_f, _into_object_frame(hand, rot, transl)
 
 
 def _select_frames(frames, rot, transl, hand):
