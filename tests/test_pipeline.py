@@ -492,20 +492,25 @@ def test_run_counts_and_noise_seed(tmp_path):
 
 
 @pytest.mark.parametrize(
-    ("second_holds", "retry", "first_refused"),
+    ("second_holds", "retry", "retry_too_deep", "first_refused"),
     [
-        (True, "attraction.falloff=0", False),
-        (False, "attraction.falloff=0", False),
-        (True, "", False),
-        (True, "attraction.falloff=0", True),
+        (True, "attraction.falloff=0", "", ""),
+        (False, "attraction.falloff=0", "", ""),
+        (True, "", "", ""),
+        (True, "", "attraction.falloff=0", ""),  # retry_too_deep is for refused hands only
+        (True, "attraction.falloff=0", "", "too deep"),  # retry is for simulated hands only
+        (True, "", "attraction.falloff=0", "too deep"),
+        (False, "", "attraction.falloff=0", "too deep"),
+        (True, "attraction.falloff=0", "attraction.falloff=0", "other"),  # failed, not as too deep
     ],
 )
 def test_a_dropped_refinement_is_refined_again_and_kept_only_if_held(
-    second_holds, retry, first_refused, tmp_path, monkeypatch
+    second_holds, retry, retry_too_deep, first_refused, tmp_path, monkeypatch
 ):
-    """RefineConfig.retry: simulation in the loop. MuJoCo's verdict is faked here (the
-    first refinement drops, or is refused as too deep; the second holds or not) to
-    check what is refined again and what is kept where."""
+    """RefineConfig.retry and retry_too_deep: simulation in the loop. MuJoCo's verdict is
+    faked here (the first refinement drops, or is refused as too deep or for another
+    reason; the second holds or not) to check what is refined again and what is kept
+    where."""
     from hpr.config import load_config
     from hpr.pipeline import runner
     from hpr.refine.result import RefinementResult
@@ -514,7 +519,8 @@ def test_a_dropped_refinement_is_refined_again_and_kept_only_if_held(
 
     ds, npz = tiny_dataset(tmp_path / "ds")
     sets = [f"hand_model={npz}", "validate_initial=false", "picture=false", "progress=false", "device=cpu"]
-    sets += [s for s in FAST if s.startswith("refine.")] + [f"refine.retry={retry}", "refine.attraction.falloff=0.003"]
+    sets += [s for s in FAST if s.startswith("refine.")] + ["refine.attraction.falloff=0.003"]
+    sets += [f"refine.retry={retry}", f"refine.retry_too_deep={retry_too_deep}"]
     cfg = load_config(runner.RunConfig, None, sets)
     verdicts = []
 
@@ -522,8 +528,12 @@ def test_a_dropped_refinement_is_refined_again_and_kept_only_if_held(
         falloff = learned.config["attraction"]["falloff"]
         verdicts.append(falloff)
         if first_refused and falloff != 0.0:
-            reason = "hand starts 12.0 mm inside the object (more than 10 mm); not simulated"
-            return ValidationResult(name=sequence.name, status="failed", reason=reason, verdict="failed")
+            deep = first_refused == "too deep"
+            reason = "hand starts 12.0 mm inside the object (more than 10 mm); not simulated" if deep else "no contact"
+            return ValidationResult(
+                name=sequence.name, status="failed", reason=reason, verdict="failed",
+                initial_penetration=0.012 if deep else 0.001,
+            )  # fmt: skip
         held = falloff == 0.0 and second_holds
         (Path(out_dir) / PER_FRAME_CSV).write_text(f"falloff {falloff}\n")
         return ValidationResult(name=sequence.name, verdict="held" if held else "dropped", held=held)
@@ -535,7 +545,8 @@ def test_a_dropped_refinement_is_refined_again_and_kept_only_if_held(
     row = runner.process_grasp(ref, out, cfg)
 
     kept = RefinementResult.load(out / "refinement").config["attraction"]["falloff"]
-    if not retry or first_refused:
+    retried = bool(retry_too_deep) if first_refused == "too deep" else bool(retry) and not first_refused
+    if not retried:
         assert verdicts == [0.003] and row["refinements"] == 1 and row["kept_refinement"] == 1
         assert row["refined_verdict"] == ("failed" if first_refused else "dropped")
         assert kept == 0.003 and not (out / runner.OTHER_ATTEMPT_DIR).exists()
@@ -546,11 +557,16 @@ def test_a_dropped_refinement_is_refined_again_and_kept_only_if_held(
         assert row["kept_refinement"] == 2 and row["refined_verdict"] == "held"
         assert (kept, other) == (0.0, 0.003)
     else:
-        assert row["kept_refinement"] == 1 and row["refined_verdict"] == "dropped"
+        assert row["kept_refinement"] == 1 and row["refined_verdict"] == ("failed" if first_refused else "dropped")
         assert (kept, other) == (0.003, 0.0)
-    # The grasp folder's validation files are the kept refinement's, the other's beside it.
-    assert (out / PER_FRAME_CSV).read_text() == f"falloff {kept}\n"
-    assert (out / runner.OTHER_ATTEMPT_DIR / PER_FRAME_CSV).read_text() == f"falloff {other}\n"
+    # The grasp folder's validation files are the kept refinement's, the other's beside it
+    # (a refused hand was not simulated and has none).
+    for folder, falloff in ((out, kept), (out / runner.OTHER_ATTEMPT_DIR, other)):
+        simulated = not first_refused or falloff == 0.0
+        csv = folder / PER_FRAME_CSV
+        assert csv.exists() == simulated
+        if simulated:
+            assert csv.read_text() == f"falloff {falloff}\n"
     assert RefinementResult.load(out / "refinement").metrics["mpjpe_mm_refined"] == pytest.approx(
         row["mpjpe_mm_refined"]
     )

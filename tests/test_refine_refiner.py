@@ -173,9 +173,12 @@ def test_presets_are_override_sets_of_the_defaults():
     contact = preset_config("contact")
     assert contact.weights.attraction > 0 and physical.weights.attraction == 0
     assert contact.schedule.pose_smoothing and not physical.schedule.pose_smoothing
-    # contact = physical + the prior + the smoothing + hpr run's retry, nothing else
+    # contact = physical + the prior + the smoothing + hpr run's two retries, nothing else
     assert contact.retry == ("attraction.falloff=0",) and physical.retry == ()
-    assert replace(contact, weights=physical.weights, schedule=physical.schedule, retry=()) == physical
+    assert contact.retry_too_deep == ("schedule.wall_escape=true",) and physical.retry_too_deep == ()
+    assert not contact.schedule.wall_escape
+    no_retry = {"retry": (), "retry_too_deep": ()}
+    assert replace(contact, weights=physical.weights, schedule=physical.schedule, **no_retry) == physical
     assert replace(contact.schedule, pose_smoothing=False) == physical.schedule
     static = preset_config("static")
     assert static.schedule.shared_grasp and not contact.schedule.shared_grasp

@@ -277,6 +277,12 @@ def _validate(sequence, hand, config: RunConfig, learned, out_dir: Path):
     return validate_with_config(sequence, hand, config.validate, learned=learned, out_dir=out_dir)
 
 
+def refused_as_too_deep(result, config: ValidateConfig) -> bool:
+    """Whether the validator refused to simulate a sequence because its hand starts
+    deeper inside the object than ``replay.max_initial_penetration``."""
+    return result.status == "failed" and result.initial_penetration > config.replay.max_initial_penetration
+
+
 def process_grasp(ref, out_dir: str | Path, config: RunConfig) -> dict[str, Any]:
     """Refine and validate one grasp, writing its outputs into ``out_dir``.
 
@@ -321,12 +327,12 @@ def process_grasp(ref, out_dir: str | Path, config: RunConfig) -> dict[str, Any]
     val_refined = _validate(result.sequence, hand, config, result, out_dir)
     validate_s = clock() - t
     attempts, kept = 1, 1
-    second = retry_config(config.refine)
-    if second is not None and not val_refined.held and val_refined.status == "ok":
-        # Simulation in the loop (RefineConfig.retry): a second hypothesis where MuJoCo
-        # simulated the first and did not hold it; the grasp folder's own files are the
-        # kept one's. A hand refused as starting too deep is not retried: a stronger
-        # fingertip pull cannot take it out (none of six such retries on benchmark v2 held).
+    # Simulation in the loop (RefineConfig.retry, retry_too_deep): a second hypothesis
+    # where MuJoCo simulated the first and did not hold it, or refused to simulate it as
+    # starting too deep; the grasp folder's own files are the kept one's.
+    too_deep = refused_as_too_deep(val_refined, config.validate)
+    second = retry_config(config.refine, too_deep=too_deep) if too_deep or val_refined.status == "ok" else None
+    if second is not None and not val_refined.held:
         other = out_dir / OTHER_ATTEMPT_DIR
         other.mkdir(exist_ok=True)
         t = clock()
@@ -403,17 +409,19 @@ def process_grasp(ref, out_dir: str | Path, config: RunConfig) -> dict[str, Any]
 
 
 def _swap_attempts(out_dir: Path, other: Path) -> None:
-    """Exchange the refinement and validation files of the grasp folder and ``other``."""
+    """Exchange the refinement and validation files of the grasp folder and ``other``;
+    a file only one of them has (a refused hand has no replay) moves to the other."""
     from validation.validate import PER_FRAME_CSV, SCENE_XML
 
     for name in (REFINEMENT_DIR, PER_FRAME_CSV, SCENE_XML):
         a, b = out_dir / name, other / name
-        if not (a.exists() and b.exists()):
-            continue
         parked = other / f".{name}.swap"
-        a.rename(parked)
-        b.rename(a)
-        parked.rename(b)
+        if a.exists():
+            a.rename(parked)
+        if b.exists():
+            b.rename(a)
+        if parked.exists():
+            parked.rename(b)
 
 
 # ----------------------------------------------------------------------- the run

@@ -246,13 +246,24 @@ class ScheduleConfig:
         the mean MPJPE no further than slower global poses do
         (``reports/refine_diagnosis.md``, "Deep starts"); the ``static`` preset uses it,
         after the pose stages have moved the object.
+    wall_escape : bool
+        Before the first epoch (after the pose stages, before ``penetration_first``),
+        take each finger that a thin wall of the object crosses (a bowl's rim, a
+        scissors handle) off it, by the least-motion exit along the finger pose's
+        directions that move that finger most and the rest of the hand least
+        (:mod:`hpr.refine.wall_escape`; hpr, off by default; needs a shared finger
+        pose). The penetration hinges leave such a wall where it is. ``hpr run`` uses
+        it in the second refinement of a hand MuJoCo refused as too deep
+        (:attr:`RefineConfig.retry_too_deep`), because the least-motion side of a
+        wall is not always the true one.
     penetration_first_weight : float
         Weight of that stage's squared hinge against its deviation (hpr: 1e3). At frame 0
         on benchmark v2's split 0 (``benchmarks/contact_oracle.py --mode penetration``)
         1e3 and 1e4 leave 94.9 and 94.4 % of the initial MPJPE and improve 9 and 8 of
         the 16 grasps; 1e1 and 1e2 leave more.
     penetration_first_frames : int
-        Frames, spread over the sequence, whose penetration that stage removes (hpr: 4).
+        Frames, spread over the sequence, whose penetration that stage (and
+        ``wall_escape``) removes (hpr: 4).
     penetration_first_moves : {"fingers", "object"}
         What that stage moves (hpr: ``"fingers"``). ``"object"``: one rigid motion of
         the object in the hand's frame, the fingers kept, for input whose object is
@@ -280,6 +291,7 @@ class ScheduleConfig:
     shuffle_batches: bool = True
     shared_grasp: bool = False
     pose_smoothing: bool = False
+    wall_escape: bool = False
     penetration_first: bool = False
     penetration_first_weight: float = 1.0e3
     penetration_first_frames: int = 4
@@ -430,6 +442,13 @@ class RefineConfig:
         to drop (``reports/refine_diagnosis.md``, "First-step kicks"); of the hands
         refused as too deep, none held at a second refinement ("Calibrated noise with
         the retry").
+    retry_too_deep : tuple of str
+        The same for a refined hand that the validator refuses to simulate because it
+        starts too deep inside the object: refine once more from the same input with
+        these changes, and keep that refinement if MuJoCo holds it. Empty (the
+        paper): no second refinement. hpr's presets take the fingers off thin walls
+        first (``schedule.wall_escape=true``), which a stronger pull cannot do
+        (``reports/refine_diagnosis.md``, "Thin walls").
     """
 
     physics: PhysicsConfig = field(default_factory=PhysicsConfig)
@@ -444,6 +463,7 @@ class RefineConfig:
     reference: bool = False
     reference_search: Literal["bruteforce", "exact"] = "bruteforce"
     retry: tuple[str, ...] = ()
+    retry_too_deep: tuple[str, ...] = ()
 
 
 #: Named override sets for :func:`preset_config` and ``--preset``. ``paper``: the
@@ -461,28 +481,32 @@ class RefineConfig:
 _PHYSICAL = ("physics.aggregate=area_sum", "schedule.z_end=0.005", "force.normal_bias=-4")
 #: hpr run's second refinement where MuJoCo drops the first (:attr:`RefineConfig.retry`).
 _RETRY = "retry=attraction.falloff=0"
+#: ... and where the validator refuses the first as too deep (:attr:`RefineConfig.retry_too_deep`).
+_RETRY_TOO_DEEP = "retry_too_deep=schedule.wall_escape=true"
 PRESETS: dict[str, tuple[str, ...]] = {
     "paper": (),
     "physical": _PHYSICAL,
     # The smoothing leaves noise-free trajectories exactly as they are (paper and
     # calibrated noise) and removes most of per-frame noise (reports/refine_quality.md).
-    "contact": _PHYSICAL + ("weights.attraction=1e7", "schedule.pose_smoothing=true", _RETRY),
+    "contact": _PHYSICAL + ("weights.attraction=1e7", "schedule.pose_smoothing=true", _RETRY, _RETRY_TOO_DEEP),
     # contact, plus one object pose in the hand's frame fused with the hand's, the hand
     # taken out of the object first, and an object deviation ten times weaker than the
     # hand's: for static grasps from an estimator that places the object worse than the
     # hand (reports/refine_diagnosis.md, "Estimator noise").
     "static": _PHYSICAL
     + ("weights.attraction=1e7", "schedule.shared_grasp=true", "schedule.pose_smoothing=true")
-    + ("schedule.penetration_first=true", "weights.deviation=2e5", _RETRY),
+    + ("schedule.penetration_first=true", "weights.deviation=2e5", _RETRY, _RETRY_TOO_DEEP),
 }
 
 
-def retry_config(config: RefineConfig) -> RefineConfig | None:
-    """The settings of ``hpr run``'s second refinement (:attr:`RefineConfig.retry`
-    applied to ``config``), or None where it has no retry. A bad key raises HprError."""
+def retry_config(config: RefineConfig, *, too_deep: bool = False) -> RefineConfig | None:
+    """The settings of ``hpr run``'s second refinement (:attr:`RefineConfig.retry`, or
+    with ``too_deep`` :attr:`RefineConfig.retry_too_deep`, applied to ``config``), or
+    None where it has no such retry. A bad key raises HprError."""
     from hpr.config import apply_overrides
 
-    return apply_overrides(config, config.retry) if config.retry else None
+    changes = config.retry_too_deep if too_deep else config.retry
+    return apply_overrides(config, changes) if changes else None
 
 
 def preset_overrides(name: str | None, prefix: str = "") -> list[str]:

@@ -30,9 +30,7 @@ import torch
 from hpr.config import to_dict
 from hpr.data.sequence import Sequence
 from hpr.errors import HprError
-from hpr.geometry.distances import MeshDistanceField, MeshTopology
 from hpr.geometry.rotations import axis_angle_to_matrix, matrix_to_axis_angle_np
-from hpr.geometry.sdf import ObjectSDF
 from hpr.geometry.surface import vertex_areas
 from hpr.hand.layer import HandLayer
 from hpr.hand.loading import load_hand_model
@@ -45,44 +43,14 @@ from hpr.refine.hand_penetration import HandPenetrationCache
 from hpr.refine.objective import BatchObjective
 from hpr.refine.penetration_first import frames_spread, out_of_object
 from hpr.refine.result import RefinementResult
-from hpr.refine.setup import MAX_SEED, make_batches, resolve_device, segment_vertex_index
+from hpr.refine.setup import MAX_SEED, HandToObject, make_batches, resolve_device, segment_vertex_index
 from hpr.refine.shared_grasp import prepared_poses
+from hpr.refine.wall_escape import finger_of_segment, finger_pose_off_walls
 
 #: Short names for the progress bar.
 _SHORT = {"physics": "phy", "force_reg": "fr", "penetration": "pen", "hand_penetration": "hpen", "deviation": "dev",
           "hand_deviation": "hdev", "smoothness": "sm", "hand_smoothness": "hsm", "torque": "tq",
           "rotation_smoothness": "rsm", "attraction": "att"}  # fmt: skip
-
-
-class _HandToObject:
-    """Signed distances of hand points (object frame) to the object: grid or exact.
-
-    Exact values come from the object's :class:`~hpr.geometry.distances.MeshDistanceField`:
-    its bounding-volume search (``reference_search="exact"``, and without a grid) or its
-    brute force (``"bruteforce"``).
-    """
-
-    def __init__(self, obj, cfg: RefineConfig, dtype, device) -> None:
-        self.reference = cfg.reference
-        self.search = cfg.reference_search
-        self.vertices = torch.as_tensor(obj.vertices, dtype=dtype, device=device)
-        self.topology = MeshTopology(obj.faces, num_vertices=obj.num_vertices)
-        self.field = MeshDistanceField(self.vertices, topology=self.topology)
-        self.sdf = None
-        if not cfg.reference:
-            self.sdf = ObjectSDF.from_mesh(obj.vertices, obj.faces, cell=cfg.fast.sdf_cell, band=cfg.fast.sdf_band)
-
-    def __call__(self, points: torch.Tensor) -> torch.Tensor:
-        """(..., 3) object-frame points -> (...) signed distances, positive outside."""
-        if self.reference:
-            flat = points.reshape(-1, 3)
-            if self.search == "exact":
-                return self.field.exact(flat).distance.reshape(points.shape[:-1])
-            return self.field.bruteforce(flat).distance.reshape(points.shape[:-1])
-        if self.sdf is not None:
-            return self.sdf(points)
-        flat = points.reshape(-1, 3)
-        return self.field.exact(flat).distance.reshape(points.shape[:-1])
 
 
 class Refiner(BatchObjective):
@@ -152,6 +120,7 @@ class Refiner(BatchObjective):
             device=self.device,
         )
         self.surface = HandSurface(model.f, model.num_vertices)
+        self.finger_of_vertex = finger_of_segment(model.parents)[model.segment_of_vertex]  # schedule.wall_escape
         self.betas = self._tensor(seq.betas)
         with torch.no_grad():
             probe = self.layer(hand_pose=self._tensor(seq.finger_pose_per_frame()[:1]), betas=self.betas)
@@ -252,20 +221,29 @@ class Refiner(BatchObjective):
 
     def _first_stages(self) -> None:
         """Optional, at the start of :meth:`run` (:meth:`initial_state` stays the input's):
-        :mod:`hpr.refine.shared_grasp` (shared grasp, smoothing), then :mod:`~hpr.refine.penetration_first`."""
+        :mod:`hpr.refine.shared_grasp` (shared grasp, smoothing), :mod:`~hpr.refine.wall_escape`,
+        then :mod:`~hpr.refine.penetration_first`."""
         s = self.cfg.schedule
         if s.shared_grasp or s.pose_smoothing:
             poses = (self.r0_hand, self.t0_hand, self.r0_obj, self.x0_obj, self.wrist, self.com)
             poses = prepared_poses(*poses, shared_grasp=s.shared_grasp, smooth=s.pose_smoothing)
             self.r0_hand, self.t0_hand, self.r0_obj, self.x0_obj = poses  # the deviations' anchors too
             self._set_up_deviation_constants(self.sequence.finger_pose_per_frame())  # of the hand's poses only
-        if s.penetration_first:
-            k = torch.as_tensor(frames_spread(self.num_frames, s.penetration_first_frames), device=self.device)
-            poses = (self.r0_hand, self.t0_hand, self.r0_obj, self.x0_obj, self.wrist)
-            theta, self.r0_obj, self.x0_obj = out_of_object(
-                self.layer, self.finger[0], self.betas, poses, self.sequence.object, frames=k,
-                moves=s.penetration_first_moves, allowance=self.cfg.physics.d_pen, weight=s.penetration_first_weight,
+        theta = self.finger[0]
+        k = torch.as_tensor(frames_spread(self.num_frames, s.penetration_first_frames), device=self.device)
+        poses = (self.r0_hand, self.t0_hand, self.r0_obj, self.x0_obj, self.wrist)
+        obj, allowance = self.sequence.object, self.cfg.physics.d_pen
+        if s.wall_escape:
+            theta = finger_pose_off_walls(
+                self.layer, theta, self.betas, poses, obj, self.surface, self.finger_of_vertex,
+                frames=k, allowance=allowance,
             )  # fmt: skip
+        if s.penetration_first:
+            theta, self.r0_obj, self.x0_obj = out_of_object(
+                self.layer, theta, self.betas, poses, obj, frames=k,
+                moves=s.penetration_first_moves, allowance=allowance, weight=s.penetration_first_weight,
+            )  # fmt: skip
+        if s.wall_escape or s.penetration_first:
             with torch.no_grad():
                 self.finger[0].copy_(theta)
         self._first_stages_done = True
@@ -277,7 +255,7 @@ class Refiner(BatchObjective):
         self.closed_form_hand = (
             (not cfg.reference) and (not cfg.per_frame_finger_pose) and (not self.sequence.per_frame_pose)
         )
-        self.hand_to_object = _HandToObject(obj, cfg, self.dtype, self.device)
+        self.hand_to_object = HandToObject(obj, cfg, self.dtype, self.device)
         self.cache = None
         self.hand_pen = None
         if not cfg.reference:
@@ -301,10 +279,11 @@ class Refiner(BatchObjective):
         cfg = self.cfg
         # Each number's own range (RANGES of the config classes); then what relates two.
         check_ranges(cfg)
-        if cfg.schedule.penetration_first and cfg.per_frame_finger_pose:
-            raise HprError(
-                "refine config: schedule.penetration_first needs a shared finger pose, not per_frame_finger_pose = true"
-            )
+        for stage in ("penetration_first", "wall_escape"):
+            if getattr(cfg.schedule, stage) and cfg.per_frame_finger_pose:
+                raise HprError(
+                    f"refine config: schedule.{stage} needs a shared finger pose, not per_frame_finger_pose = true"
+                )
         if not cfg.fast.p_tol < cfg.physics.p0:
             raise HprError(f"refine config: fast.p_tol must be in (0, physics.p0), not {cfg.fast.p_tol}")
 

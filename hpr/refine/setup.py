@@ -1,5 +1,6 @@
 """What a refinement is set up from: its batches of frames, the attracted hand
-segments, the device it runs on and the range of its seed."""
+segments, the device it runs on, the range of its seed, and how it measures hand
+points against the object (:class:`HandToObject`)."""
 
 from __future__ import annotations
 
@@ -9,6 +10,8 @@ import numpy as np
 import torch
 
 from hpr.errors import HprError
+from hpr.geometry.distances import MeshDistanceField, MeshTopology
+from hpr.geometry.sdf import ObjectSDF
 from hpr.hand.model import HandModel
 
 
@@ -82,3 +85,34 @@ def resolve_device(spec: str | torch.device) -> torch.device:
     elif device.type != "cpu":
         raise HprError(f"--device must be auto, cpu, cuda, cuda:N or mps, not {spec!r}")
     return device
+
+
+class HandToObject:
+    """Signed distances of hand points (object frame) to the object: grid or exact.
+
+    Exact values come from the object's :class:`~hpr.geometry.distances.MeshDistanceField`:
+    its bounding-volume search (``reference_search="exact"``, and without a grid) or its
+    brute force (``"bruteforce"``).
+    """
+
+    def __init__(self, obj, cfg, dtype, device) -> None:
+        self.reference = cfg.reference
+        self.search = cfg.reference_search
+        self.vertices = torch.as_tensor(obj.vertices, dtype=dtype, device=device)
+        self.topology = MeshTopology(obj.faces, num_vertices=obj.num_vertices)
+        self.field = MeshDistanceField(self.vertices, topology=self.topology)
+        self.sdf = None
+        if not cfg.reference:
+            self.sdf = ObjectSDF.from_mesh(obj.vertices, obj.faces, cell=cfg.fast.sdf_cell, band=cfg.fast.sdf_band)
+
+    def __call__(self, points: torch.Tensor) -> torch.Tensor:
+        """(..., 3) object-frame points -> (...) signed distances, positive outside."""
+        if self.reference:
+            flat = points.reshape(-1, 3)
+            if self.search == "exact":
+                return self.field.exact(flat).distance.reshape(points.shape[:-1])
+            return self.field.bruteforce(flat).distance.reshape(points.shape[:-1])
+        if self.sdf is not None:
+            return self.sdf(points)
+        flat = points.reshape(-1, 3)
+        return self.field.exact(flat).distance.reshape(points.shape[:-1])
