@@ -553,6 +553,11 @@ def test_a_dropped_refinement_is_refined_again_and_kept_only_if_held(
         return
     assert verdicts == [0.003, 0.0] and row["refinements"] == 2
     other = RefinementResult.load(out / runner.OTHER_ATTEMPT_DIR / "refinement").config["attraction"]["falloff"]
+    # Each folder's validation.csv gives its own refinement's verdict.
+    kept_verdict = pd.read_csv(out / runner.GRASP_VALIDATION_CSV).set_index("poses").loc["refined", "verdict"]
+    other_verdict = pd.read_csv(out / runner.OTHER_ATTEMPT_DIR / runner.GRASP_VALIDATION_CSV)["verdict"].tolist()
+    assert kept_verdict == row["refined_verdict"]
+    assert other_verdict == [("failed" if first_refused else "dropped") if second_holds else "dropped"]
     if second_holds:
         assert row["kept_refinement"] == 2 and row["refined_verdict"] == "held"
         assert (kept, other) == (0.0, 0.003)

@@ -299,6 +299,8 @@ def process_grasp(ref, out_dir: str | Path, config: RunConfig) -> dict[str, Any]
         The grasp's report row (without the identity and status columns the runner
         adds): metrics initial and refined, validation of both, timings.
     """
+    import pandas as pd
+
     from hpr.io import write_csv_atomic
     from hpr.refine import refine_and_score
     from hpr.scoring import POSE_CONTACT_STEMS, learned_force_metrics
@@ -342,12 +344,14 @@ def process_grasp(ref, out_dir: str | Path, config: RunConfig) -> dict[str, Any]
         val2 = _validate(result2.sequence, hand, config, result2, other)
         validate_s += clock() - t
         attempts = 2
+        other_verdict = val_refined if val2.held else val2
         if val2.held:
             _swap_attempts(out_dir, other)
             init, result, val_refined, kept = init2, result2, val2, 2
+        # Why the other was not kept, beside its files.
+        write_csv_atomic(other / GRASP_VALIDATION_CSV, pd.DataFrame([{"poses": "refined", **other_verdict.to_row()}]))
     t = clock()
     val_initial = _validate(seq, hand, config, None, out_dir / INITIAL_DIR) if config.validate_initial else None
-    import pandas as pd
 
     val_rows = [("initial", val_initial), ("refined", val_refined)]
     write_csv_atomic(
