@@ -29,7 +29,9 @@ Which side of a wall a finger belongs on is contact knowledge the refiner does n
 have: the least-motion exit can take a thumb out of a handle's loop where the truth
 has it inside. ``hpr run`` therefore uses the stage only in a second refinement where
 MuJoCo refused the first as too deep, and keeps that one only if MuJoCo holds it
-(:attr:`hpr.refine.config.RefineConfig.retry_too_deep`).
+(:attr:`hpr.refine.config.RefineConfig.retry_too_deep`; measured in
+``reports/refine_diagnosis.md``, "Thin walls": one of split 0's three such grasps then
+holds).
 """
 
 from __future__ import annotations
