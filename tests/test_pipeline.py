@@ -502,6 +502,7 @@ def test_run_counts_and_noise_seed(tmp_path):
         (True, "", "attraction.falloff=0", "too deep"),
         (False, "", "attraction.falloff=0", "too deep"),
         (True, "attraction.falloff=0", "attraction.falloff=0", "other"),  # failed, not as too deep
+        (True, "", "attraction.falloff=0.003", "too deep"),  # the retry's settings are the first's
     ],
 )
 def test_a_dropped_refinement_is_refined_again_and_kept_only_if_held(
@@ -545,7 +546,8 @@ def test_a_dropped_refinement_is_refined_again_and_kept_only_if_held(
     row = runner.process_grasp(ref, out, cfg)
 
     kept = RefinementResult.load(out / "refinement").config["attraction"]["falloff"]
-    retried = bool(retry_too_deep) if first_refused == "too deep" else bool(retry) and not first_refused
+    changes = retry_too_deep if first_refused == "too deep" else "" if first_refused else retry
+    retried = changes not in ("", "attraction.falloff=0.003")
     if not retried:
         assert verdicts == [0.003] and row["refinements"] == 1 and row["kept_refinement"] == 1
         assert row["refined_verdict"] == ("failed" if first_refused else "dropped")

@@ -334,7 +334,7 @@ def process_grasp(ref, out_dir: str | Path, config: RunConfig) -> dict[str, Any]
     # starting too deep; the grasp folder's own files are the kept one's.
     too_deep = refused_as_too_deep(val_refined, config.validate)
     second = retry_config(config.refine, too_deep=too_deep) if too_deep or val_refined.status == "ok" else None
-    if second is not None and not val_refined.held:
+    if second is not None and second != config.refine and not val_refined.held:  # equal: the same result again
         other = out_dir / OTHER_ATTEMPT_DIR
         other.mkdir(exist_ok=True)
         t = clock()
