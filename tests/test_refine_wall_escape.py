@@ -90,6 +90,14 @@ def test_a_hand_without_a_deep_finger_is_left_as_it_is():
     np.testing.assert_array_equal(_escape(far).numpy(), np.zeros(15))
 
 
+def test_no_exit_swings_the_finger_farther_than_the_cap(monkeypatch):
+    import hpr.refine.wall_escape as wall_escape
+
+    plate = _plate_through(INDEX_TIP, thickness=0.002)
+    monkeypatch.setattr(wall_escape, "MAX_FINGER_MOTION", 0.001)  # the exit needs more than 3 mm
+    np.testing.assert_array_equal(_escape(plate).numpy(), np.zeros(15))
+
+
 def _plate_sequence(num_frames: int = 3) -> Sequence:
     zeros = np.zeros((num_frames, 3))
     return Sequence(

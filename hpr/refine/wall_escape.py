@@ -22,8 +22,9 @@ at a time, the deepest first (two rounds):
    ``J_f`` and ``J_r`` the Jacobians of the finger's and the other vertices' positions.
 3. A line search along each of them, both ways, for the first step that leaves the
    finger within ``allowance + clear`` (``clear < slack``) and no part of the hand
-   deeper than the deepest was before (or than that); of these exits the one whose
-   hand moves least (RMS over its vertices) is taken.
+   deeper than the deepest was before (or than that), without moving the finger
+   farther than ``MAX_FINGER_MOTION``; of these exits the one whose hand moves least
+   (RMS over its vertices) is taken.
 
 Which side of a wall a finger belongs on is contact knowledge the refiner does not
 have: the least-motion exit can take a thumb out of a handle's loop where the truth
@@ -57,6 +58,11 @@ CLEAR = 2.0e-4
 DIRECTIONS = 4
 STEPS = (0.001, 0.002, 0.003, 0.004, 0.005, 0.006, 0.008, 0.010)
 ROUNDS = 2
+#: No exit may move a vertex of its finger farther than this from the stage's start: the
+#: calibrated noise's largest joint error is 35.6 mm for the median grasp of benchmark
+#: v2's split 0 (63.5 mm at most), and a finger swung farther (split 0's `full2` mustard
+#: bottle: 98 mm) has left the object's side it was on, not a wall.
+MAX_FINGER_MOTION = 0.04
 #: Object vertices farther than this from every hand vertex at the start are left out.
 REACH = 0.04
 #: Finite-difference step of the Jacobian, in the pose space's units.
@@ -222,8 +228,11 @@ def _least_motion_exit(theta, f, current, depths, hand, jac, finger_of_vertex, s
                 pose = theta + sign * step * d
                 u = hand(pose)
                 after = depths(u)
+                moved = (u - start).norm(dim=-1)
+                if float(moved[mine].max()) > MAX_FINGER_MOTION:
+                    break  # the longer steps along this way go farther still
                 if after[f] <= allowance + CLEAR and max(after.values()) <= worst:
-                    motion = float(((u - start) ** 2).sum(-1).mean().sqrt())
+                    motion = float((moved**2).mean().sqrt())
                     if best is None or motion < best[0]:
                         best = (motion, pose, after)
                     break
