@@ -173,21 +173,19 @@ def test_presets_are_override_sets_of_the_defaults():
     contact = preset_config("contact")
     assert contact.weights.attraction > 0 and physical.weights.attraction == 0
     assert contact.schedule.pose_smoothing and not physical.schedule.pose_smoothing
-    # contact = physical + the prior + the smoothing + the wall escape + hpr run's retry, nothing else
+    # contact = physical + the prior + the smoothing + hpr run's two retries, nothing else
     assert contact.retry == ("attraction.falloff=0",) and physical.retry == ()
-    assert contact.schedule.wall_escape and not physical.schedule.wall_escape
-    assert contact.retry_too_deep == physical.retry_too_deep == ()
-    assert replace(contact, weights=physical.weights, schedule=physical.schedule, retry=()) == physical
-    assert replace(contact.schedule, pose_smoothing=False, wall_escape=False) == physical.schedule
+    assert contact.retry_too_deep == ("schedule.wall_escape=true",) and physical.retry_too_deep == ()
+    assert not contact.schedule.wall_escape
+    no_retry = {"retry": (), "retry_too_deep": ()}
+    assert replace(contact, weights=physical.weights, schedule=physical.schedule, **no_retry) == physical
+    assert replace(contact.schedule, pose_smoothing=False) == physical.schedule
     static = preset_config("static")
     assert static.schedule.shared_grasp and not contact.schedule.shared_grasp
     assert static.schedule.pose_smoothing and static.schedule.penetration_first
     assert static.weights.deviation == 0.1 * contact.weights.deviation
-    # static = contact + the pose stages + a weaker object deviation, with the wall
-    # escape in the second refinement of a hand refused as too deep instead of first
-    assert not static.schedule.wall_escape and static.retry_too_deep == ("schedule.wall_escape=true",)
-    assert replace(static, schedule=contact.schedule, weights=contact.weights, retry_too_deep=()) == contact
-    assert replace(static.schedule, shared_grasp=False, penetration_first=False, wall_escape=True) == contact.schedule
+    # static = contact + the pose stages + a weaker object deviation, nothing else
+    assert replace(static, schedule=contact.schedule, weights=contact.weights) == contact
     assert preset_overrides("physical", prefix="refine.")[0].startswith("refine.physics.")
     with pytest.raises(HprError, match="unknown refiner preset"):
         preset_overrides("fast")

@@ -251,12 +251,14 @@ class ScheduleConfig:
         take each finger that a thin wall of the object crosses (a bowl's rim, a
         scissors handle) off it, by the least-motion exit along the finger pose's
         directions that move that finger most and the rest of the hand least
-        (:mod:`hpr.refine.wall_escape`; hpr, off here, on in the ``contact`` preset;
-        needs a shared finger pose). The penetration hinges leave such a wall where
-        it is. On benchmark v2's split 0 (calibrated noise) it raised the held grasps
-        from 13 to 15 of 16 and lowered MPJPE 8.44 -> 8.31 mm against using it only
-        in :attr:`RefineConfig.retry_too_deep` (``reports/refine_diagnosis.md``,
-        "Thin walls"); the least-motion side of a wall is not always the true one.
+        (:mod:`hpr.refine.wall_escape`; hpr, off by default; needs a shared finger
+        pose). The penetration hinges leave such a wall where it is. ``hpr run`` uses
+        it in the second refinement of a hand MuJoCo refused as too deep
+        (:attr:`RefineConfig.retry_too_deep`), because the least-motion side of a
+        wall is not always the true one: run first in every refinement it held 15
+        of 16 grasps of benchmark v2's split 0 (calibrated noise) against 13, but 13
+        of 16 on split 1 either way with MPJPE 0.15 mm worse, and it bends fingers
+        on jittered input (``reports/refine_diagnosis.md``, "Thin walls").
     penetration_first_weight : float
         Weight of that stage's squared hinge against its deviation (hpr: 1e3). At frame 0
         on benchmark v2's split 0 (``benchmarks/contact_oracle.py --mode penetration``)
@@ -447,9 +449,8 @@ class RefineConfig:
         The same for a refined hand that the validator refuses to simulate because it
         starts too deep inside the object: refine once more from the same input with
         these changes, and keep that refinement if MuJoCo holds it. Empty (the
-        paper): no second refinement. The ``static`` preset takes the fingers off
-        thin walls there (``schedule.wall_escape=true``), which a stronger pull cannot
-        do; ``contact`` does it in the first refinement and needs none
+        paper): no second refinement. hpr's presets take the fingers off thin walls
+        first (``schedule.wall_escape=true``), which a stronger pull cannot do
         (``reports/refine_diagnosis.md``, "Thin walls").
     """
 
@@ -490,10 +491,7 @@ PRESETS: dict[str, tuple[str, ...]] = {
     "physical": _PHYSICAL,
     # The smoothing leaves noise-free trajectories exactly as they are (paper and
     # calibrated noise) and removes most of per-frame noise (reports/refine_quality.md).
-    # The wall escape first: held 15 of 16 on split 0 against 13 with it only in
-    # retry_too_deep (reports/refine_diagnosis.md, "Thin walls").
-    "contact": _PHYSICAL
-    + ("weights.attraction=1e7", "schedule.pose_smoothing=true", "schedule.wall_escape=true", _RETRY),
+    "contact": _PHYSICAL + ("weights.attraction=1e7", "schedule.pose_smoothing=true", _RETRY, _RETRY_TOO_DEEP),
     # contact, plus one object pose in the hand's frame fused with the hand's, the hand
     # taken out of the object first, and an object deviation ten times weaker than the
     # hand's: for static grasps from an estimator that places the object worse than the

@@ -28,11 +28,12 @@ at a time, the deepest first (two rounds):
 
 Which side of a wall a finger belongs on is contact knowledge the refiner does not
 have: the least-motion exit can take a thumb out of a handle's loop where the truth
-has it inside. Measured on benchmark v2 (``reports/refine_diagnosis.md``, "Thin
-walls"), the stage before the epochs still holds more grasps in MuJoCo (15 of 16 on
-split 0, against 13 with it only in a second refinement), so the ``contact`` preset
-runs it first; ``static`` runs it only in ``hpr run``'s second refinement of a hand
-MuJoCo refused as too deep (:attr:`hpr.refine.config.RefineConfig.retry_too_deep`).
+has it inside. ``hpr run`` therefore uses the stage only in a second refinement where
+MuJoCo refused the first as too deep, and keeps that one only if MuJoCo holds it
+(:attr:`hpr.refine.config.RefineConfig.retry_too_deep`; measured in
+``reports/refine_diagnosis.md``, "Thin walls": one of split 0's three such grasps then
+holds; run first in every refinement it held more on split 0 only, and cost MPJPE on
+split 1 and on jittered input).
 """
 
 from __future__ import annotations
