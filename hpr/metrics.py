@@ -354,25 +354,13 @@ def _object_depths(hand_local: np.ndarray, hand_faces, obj_v: np.ndarray) -> np.
     depth = np.zeros((hand_local.shape[0], obj_v.shape[0]))
     for t in range(hand_local.shape[0]):
         hand_field = MeshDistanceField(fill.vertices(torch.from_numpy(hand_local[t])), topology=topology)
-        inside = hand_field.inside(obj_v)
-        if inside.any():
-            with torch.no_grad():
-                d = hand_field.exact(torch.from_numpy(obj_v[inside])).distance.numpy()
-            depth[t, inside] = np.maximum(-d, 0.0)
+        depth[t] = hand_field.depth_inside(obj_v)
     return depth
 
 
 def _hand_depths(hand_local: np.ndarray, obj_field) -> np.ndarray:
     """(T, V) depths of object-frame hand points (T, V, 3) inside the object's field."""
-    # Exact distances only for the vertices a ray-parity test finds inside the other
-    # mesh: those are few, and their depth is their exact distance to the surface.
-    depth = np.zeros(hand_local.shape[:2])
-    inside = obj_field.inside(hand_local.reshape(-1, 3)).reshape(hand_local.shape[:2])
-    if inside.any():
-        with torch.no_grad():
-            d = obj_field.exact(torch.from_numpy(hand_local[inside])).distance.numpy()
-        depth[inside] = np.maximum(-d, 0.0)
-    return depth
+    return obj_field.depth_inside(hand_local.reshape(-1, 3)).reshape(hand_local.shape[:2])
 
 
 def surface_distances(hand_vertices, obj, object_rotvec, object_transl, *, within: float) -> np.ndarray:

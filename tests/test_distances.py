@@ -428,6 +428,13 @@ def test_inside_by_parity_agrees_with_the_sign():
     assert np.array_equal(grid.reshape(-1)[clear], (dn < 0)[clear])
 
 
+def test_depth_inside_is_the_distance_inside_and_zero_outside():
+    mesh = trimesh.creation.box(extents=2 * HALF)
+    field = MeshDistanceField(mesh.vertices, mesh.faces)
+    pts = np.array([[0.0, 0.0, 0.0], [0.0, 0.0, 0.012], [0.028, 0.0, 0.0], [0.0, 0.0, 0.02], [0.05, 0.0, 0.0]])
+    np.testing.assert_allclose(field.depth_inside(pts), [0.015, 0.003, 0.002, 0.0, 0.0], atol=1e-12)
+
+
 def test_inside_by_parity_on_columns_that_cross_the_surface_four_times():
     # Two balls one above the other: points between them, above and below both lie in
     # the z range of their bins' triangles or outside it, and all must be judged alike.

@@ -297,6 +297,8 @@ class MeshDistanceField:
     :meth:`signed_by_trimesh`      trimesh's closest point, numpy float64
                                    (:class:`~hpr.geometry.distance_strategies.TrimeshClosestPoint`)
     :meth:`inside`                 ray parity for points, no distances
+    :meth:`depth_inside`           how deep points lie inside: parity, then
+                                   :meth:`exact` for the points inside only
     :meth:`inside_grid`            ray parity for the points of a grid
     =============================  ====================================================
 
@@ -395,6 +397,22 @@ class MeshDistanceField:
         if self._parity is None:
             self._parity = RayParityIndex(self._vertex_array(), self.topology.faces.numpy())
         return self._parity.inside(points)
+
+    def depth_inside(self, points: np.ndarray) -> np.ndarray:
+        """(P, 3) points -> (P,) float64: how deep each lies inside the (closed) mesh,
+        metres, 0 outside.
+
+        Exact distances only for the points :meth:`inside` finds inside: those are
+        usually few, and their depth is their distance to the surface.
+        """
+        points = np.asarray(points, dtype=np.float64)
+        depth = np.zeros(points.shape[0])
+        inside = self.inside(points)
+        if inside.any():
+            with torch.no_grad():
+                d = self.exact(torch.from_numpy(points[inside])).distance.numpy()
+            depth[inside] = np.maximum(-d, 0.0)
+        return depth
 
     def inside_grid(self, origin, shape, spacing: float) -> np.ndarray:
         """Which grid points ``origin + spacing * (i, j, k)`` lie inside, (nx, ny, nz) bool.

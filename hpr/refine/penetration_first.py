@@ -66,6 +66,21 @@ def distinct_poses(a: torch.Tensor, b: torch.Tensor, radius: float, tolerance: f
     return torch.as_tensor(kept, dtype=torch.long, device=a.device)
 
 
+def hand_to_object_maps(c: torch.Tensor, e: torch.Tensor, start: torch.Tensor):
+    """Each frame's map of hand-local points to the object frame, ``p = a u + b`` (the
+    inverse of :func:`hpr.refine.contact.object_in_hand_frame`'s ``c, e``), and which
+    frames have distinct relative poses (:func:`distinct_poses`, for hand points within
+    a hand's reach, 20 cm, of the local vertices ``start`` (V, 3)).
+
+    Returns
+    -------
+    a : (k, 3, 3) tensor, b : (k, 3) tensor, keep : (j,) long tensor
+    """
+    a = c.transpose(-1, -2)
+    b = -torch.einsum("kij,kj->ki", a, e)
+    return a, b, distinct_poses(a, b, float(start.norm(dim=-1).max()) + 0.2)
+
+
 class _Geometry:
     """What both solves share, in float64: the layer, the object's mesh, and each kept
     frame's map of hand-local points to the object frame, ``p = a u + b``.
@@ -84,10 +99,7 @@ class _Geometry:
         self.theta0 = finger.detach().to(f64)
         with torch.no_grad():
             self.start = self.layer(hand_pose=self.theta0[None], betas=self.betas).vertices[0]
-        a = c.transpose(-1, -2)  # the inverse: local hand point u -> object frame, a u + b
-        b = -torch.einsum("kij,kj->ki", a, e)
-        # Hand points stay within a hand's reach (20 cm) of where they start.
-        self.keep = distinct_poses(a, b, float(self.start.norm(dim=-1).max()) + 0.2)
+        a, b, self.keep = hand_to_object_maps(c, e, self.start)
         self.a, self.b = a[self.keep], b[self.keep]
 
     def hinge(self, u: torch.Tensor) -> torch.Tensor:

@@ -48,7 +48,7 @@ from hpr.geometry.distances import MeshDistanceField
 from hpr.hand.layer import HandLayer
 from hpr.objects.mesh import ObjectMesh
 from hpr.refine.contact import HandSurface, object_in_hand_frame
-from hpr.refine.penetration_first import distinct_poses
+from hpr.refine.penetration_first import hand_to_object_maps
 
 #: Metres of depth past the allowance that make a finger worth moving, and the depth
 #: past it that counts as out.
@@ -97,23 +97,23 @@ class FingerDepths:
     finger_of_vertex : (V,) int array
         Each hand vertex's finger (:func:`finger_of_segment` of its segment), -1 palm.
     obj : ObjectMesh
-    c, e : (k, 3, 3), (k, 3) float64 tensors
-        :func:`hpr.refine.contact.object_in_hand_frame` of the frames that count.
+    a, b : (k, 3, 3), (k, 3) float64 tensors
+        The counted frames' maps of hand-local points to the object frame, ``a u + b``
+        (:func:`hpr.refine.penetration_first.hand_to_object_maps`).
     start : (V, 3) float64 tensor
         The hand's local vertices at the start, to choose the object vertices in reach.
     """
 
-    def __init__(self, surface: HandSurface, finger_of_vertex, obj: ObjectMesh, c, e, start) -> None:
+    def __init__(self, surface: HandSurface, finger_of_vertex, obj: ObjectMesh, a, b, start) -> None:
         self.surface = surface
         self.finger_of_vertex = np.asarray(finger_of_vertex)
         self.parts = np.unique(self.finger_of_vertex)  # the fingers, and -1 for the palm
         vertices = torch.as_tensor(obj.vertices, dtype=torch.float64)
         self.object_field = MeshDistanceField(vertices, obj.faces)
-        q = torch.einsum("kij,nj->kni", c, vertices) + e[:, None]  # object vertices, hand frame
+        q = torch.einsum("kji,knj->kni", a, vertices[None] - b[:, None])  # object vertices, hand frame
         near = torch.cdist(q.reshape(-1, 3), start).amin(dim=1).reshape(q.shape[:2]) < REACH
         self.object_points = [qk[nk] for qk, nk in zip(q, near)]
-        self.a = c.transpose(-1, -2)  # hand-local point u -> object frame a u + b
-        self.b = -torch.einsum("kij,kj->ki", self.a, e)
+        self.a, self.b = a, b
 
     def __call__(self, u: torch.Tensor) -> dict[int, float]:
         """Deepest penetration (metres) per part of the hand (V, 3), local frame: finger
@@ -122,18 +122,12 @@ class FingerDepths:
         hand = MeshDistanceField(self.surface.closed(u), topology=self.surface.topology)
         for points, a, b in zip(self.object_points, self.a, self.b):
             if points.shape[0]:
-                inside = torch.from_numpy(hand.inside(points.numpy()))
-                if bool(inside.any()):
-                    deep = points[inside]
-                    d = -hand.exact(deep).distance
-                    nearest = torch.cdist(deep, u).argmin(dim=1).numpy()
-                    np.maximum.at(depth, nearest, d.numpy())
-            p = u @ a.T + b
-            inside = torch.from_numpy(self.object_field.inside(p.numpy()))
-            if bool(inside.any()):
-                idx = torch.nonzero(inside).squeeze(1)
-                d = -self.object_field.exact(p[idx]).distance
-                np.maximum.at(depth, idx.numpy(), d.numpy())
+                d = hand.depth_inside(points.numpy())
+                deep = d > 0.0
+                if deep.any():  # each object point's depth goes to its nearest hand vertex
+                    nearest = torch.cdist(points[torch.from_numpy(deep)], u).argmin(dim=1).numpy()
+                    np.maximum.at(depth, nearest, d[deep])
+            np.maximum(depth, self.object_field.depth_inside((u @ a.T + b).numpy()), out=depth)
         return {int(f): float(depth[self.finger_of_vertex == f].max(initial=0.0)) for f in self.parts}
 
 
@@ -187,9 +181,9 @@ def finger_pose_off_walls(
     wrist = poses[4].detach().to(f64)
     c, e = object_in_hand_frame(r_obj, x_obj, r_hand, t_hand, wrist)
     start = hand(theta)
-    keep = distinct_poses(c.transpose(-1, -2), -torch.einsum("kji,kj->ki", c, e), float(start.norm(dim=-1).max()) + 0.2)
+    a, b, keep = hand_to_object_maps(c, e, start)
     finger_of_vertex = np.asarray(finger_of_vertex)
-    depths = FingerDepths(surface, finger_of_vertex, obj, c[keep], e[keep], start)
+    depths = FingerDepths(surface, finger_of_vertex, obj, a[keep], b[keep], start)
     limit = allowance + SLACK
     current = depths(start)
     if max(current.values()) <= limit:
